@@ -1,0 +1,62 @@
+//! The library's error type: every failure names what it is about (file, key, instance).
+
+use std::path::PathBuf;
+
+use crate::model::ParamError;
+
+/// Everything that can go wrong in vibrosweep.
+#[derive(thiserror::Error, Debug)]
+pub enum Error {
+    /// The sweep file is malformed or refers to something that does not exist.
+    #[error("{path}: {reason}", path = .path.display())]
+    Sweep {
+        /// The sweep file.
+        path: PathBuf,
+        /// One line: key, value, what is allowed.
+        reason: String,
+    },
+    /// One instance of the sweep has parameters out of range.
+    #[error("{path}: instance {instance} ({point}): {source}", path = .path.display())]
+    Instance {
+        /// The sweep file.
+        path: PathBuf,
+        /// Instance index (from 0).
+        instance: u64,
+        /// The swept values of that instance, `key=value` separated by spaces.
+        point: String,
+        /// The parameter at fault.
+        source: ParamError,
+    },
+    /// Bad command-line usage (e.g. an output file that exists without `--force`).
+    #[error("{0}")]
+    Usage(String),
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}", path = .path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Writing CSV failed.
+    #[error("{path}: {source}", path = .path.display())]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: csv::Error,
+    },
+    /// The run itself failed.
+    #[error("run failed: {0}")]
+    Run(String),
+}
+
+impl Error {
+    /// True for errors caused by the user's input (exit code 2); false for run failures (1).
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, Error::Sweep { .. } | Error::Instance { .. } | Error::Usage(_))
+    }
+}
+
+/// Result with the library's error.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
