@@ -7,3 +7,5 @@ pub mod model;
 pub mod sweep;
 
 pub use error::{Error, Result};
+pub mod cpu;
+pub mod metrics;

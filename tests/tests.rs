@@ -1,1 +1,2 @@
-
+mod sweep_input;
+mod physics;

@@ -1,0 +1,589 @@
+//! State, contact modes and the right-hand side of the f64 reference model (MODEL.md 1-3).
+//!
+//! Conventions: tray frame (t, n) = (u, w) = (x, y); `f = (F_t, N_1)` is the force the tray
+//! exerts on the bottom layer; `W` is the inverse effective mass at the contact, so that the
+//! relative acceleration of the material is `a_rel = W f + b`.
+
+use nalgebra::{Matrix2, Vector2};
+
+use crate::model::{Contact, Drive, Instance, Machine, Supply, MAX_LAYERS};
+
+/// Running integrals (quadratures) carried in the state, integrated with the same RK4 steps.
+pub mod quad {
+    /// Mechanical drive input.
+    pub const DRIVE: usize = 0;
+    /// Machine damping loss.
+    pub const DAMPING: usize = 1;
+    /// Sliding friction loss.
+    pub const FRICTION: usize = 2;
+    /// Compliant contact loss.
+    pub const CONTACT: usize = 3;
+    /// Air drag loss.
+    pub const DRAG: usize = 4;
+    /// Electrical input U i.
+    pub const ELECTRICAL: usize = 5;
+    /// Copper loss R i^2.
+    pub const COPPER: usize = 6;
+    /// Number of quadratures.
+    pub const N: usize = 7;
+}
+
+/// Index of the first machine coordinate (one_mass: x, x', y, y'; two_mass: s1, s1', s2, s2').
+pub const MACH: usize = quad::N;
+/// Index of the magnetic flux.
+pub const PHI: usize = MACH + 4;
+/// Index of the material's along-tray position.
+pub const U: usize = PHI + 1;
+/// Index of the material's along-tray velocity.
+pub const VU: usize = U + 1;
+/// Index of layer j's normal position (j from 0).
+#[inline]
+pub const fn w(j: usize) -> usize {
+    VU + 1 + 2 * j
+}
+/// Index of layer j's normal velocity (j from 0).
+#[inline]
+pub const fn vw(j: usize) -> usize {
+    VU + 2 + 2 * j
+}
+/// Size of the state array.
+pub const NS: usize = w(MAX_LAYERS);
+
+/// The integrated state: quadratures, machine, flux, material.
+pub type State = [f64; NS];
+
+/// Tangential contact state of the bottom layer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Friction {
+    /// No normal force: no friction, v_r free.
+    Free,
+    /// Sticking: u' = x'.
+    Stick,
+    /// Sliding with sign(v_r) = sigma.
+    Slide(i8),
+}
+
+/// State of one compliant contact (layer j on what is under it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// p <= 0: apart.
+    Open,
+    /// p > 0 and c p + d p' > 0: pushing.
+    Pressing,
+    /// p > 0 but c p + d p' <= 0: the clamp holds the force at zero.
+    Clamped,
+}
+
+/// The discrete mode: which smooth equations apply between events.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Mode {
+    /// Rigid contact: the lump is in persistent contact.
+    pub rigid_contact: bool,
+    /// Friction at the bottom layer.
+    pub friction: Friction,
+    /// Compliant contacts, layer by layer.
+    pub phase: [Phase; MAX_LAYERS],
+    /// Half-wave supply: the diode blocks, Phi = 0.
+    pub flux_blocked: bool,
+}
+
+/// Which machine equations apply (copied out of [`Machine`] for the hot loop).
+#[derive(Clone, Copy, Debug)]
+pub enum Body {
+    /// Prescribed tray.
+    Kinematic {
+        /// Amplitude along x.
+        ax: f64,
+        /// Amplitude along y.
+        ay: f64,
+        /// Phase lead of y.
+        psi: f64,
+    },
+    /// One active mass.
+    OneMass,
+    /// Two masses.
+    TwoMass,
+}
+
+/// Everything constant about an instance, prepared for the right-hand side.
+#[derive(Clone, Debug)]
+pub struct Ctx {
+    /// The instance.
+    pub inst: Instance,
+    /// Machine equations.
+    pub body: Body,
+    /// 2 pi f.
+    pub omega: f64,
+    /// sin beta.
+    pub sb: f64,
+    /// cos beta.
+    pub cb: f64,
+    /// Gravity along u.
+    pub g_u: f64,
+    /// Gravity along w.
+    pub g_w: f64,
+    /// Layers (0 = no material).
+    pub k: usize,
+    /// Total material mass (0 = none).
+    pub m_t: f64,
+    /// Layer mass.
+    pub m_l: f64,
+    /// Rigid contact.
+    pub rigid: bool,
+    /// Restitution (rigid).
+    pub e: f64,
+    /// Compliant stiffness and damping at the tray and between layers.
+    pub c_tray: f64,
+    /// See `c_tray`.
+    pub d_tray: f64,
+    /// See `c_tray`.
+    pub c_layer: f64,
+    /// See `c_tray`.
+    pub d_layer: f64,
+    /// Static friction.
+    pub f_k: f64,
+    /// Sliding friction.
+    pub f_s: f64,
+    /// Drag per layer, kappa / K.
+    pub kappa_l: f64,
+    /// Inverse effective mass at the bottom contact.
+    pub w_mat: Matrix2<f64>,
+    /// Length of the active part of the state.
+    pub len: usize,
+}
+
+/// Forces and kinematics at one state, for events, metrics and traces.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Aux {
+    /// Tray displacement along / normal to the tray.
+    pub x: f64,
+    /// See `x`.
+    pub y: f64,
+    /// Tray velocity.
+    pub vx: f64,
+    /// See `vx`.
+    pub vy: f64,
+    /// Tray acceleration.
+    pub ax: f64,
+    /// See `ax`.
+    pub ay: f64,
+    /// Drive force F.
+    pub force: f64,
+    /// Air gap (electromagnet), m.
+    pub gap: f64,
+    /// Supply voltage over U0 (cos of the supply phase).
+    pub supply: f64,
+    /// Tangential force on the material.
+    pub f_t: f64,
+    /// Normal forces N_j (j from 0 = on the tray).
+    pub n: [f64; MAX_LAYERS],
+    /// The tangential force that sticking would need (F_t*), where defined.
+    pub f_t_star: f64,
+    /// Relative velocity u' - x'.
+    pub v_r: f64,
+}
+
+impl Ctx {
+    /// Prepare an instance.
+    pub fn new(inst: &Instance) -> Ctx {
+        let (sb, cb) = inst.sin_cos_beta();
+        let body = match inst.machine {
+            Machine::Kinematic { ax, ay, psi } => Body::Kinematic { ax, ay, psi },
+            Machine::OneMass { .. } => Body::OneMass,
+            Machine::TwoMass { .. } => Body::TwoMass,
+        };
+        let (mut k, mut m_t, mut m_l, mut rigid, mut e) = (0, 0.0, 0.0, false, 0.0);
+        let (mut c_tray, mut d_tray, mut c_layer, mut d_layer) = (0.0, 0.0, 0.0, 0.0);
+        let (mut f_k, mut f_s, mut kappa_l) = (0.0, 0.0, 0.0);
+        if let Some(mat) = inst.material {
+            k = mat.layers;
+            m_t = mat.m_t;
+            m_l = mat.m_layer();
+            f_k = mat.f_static;
+            f_s = mat.f_sliding;
+            kappa_l = mat.kappa / k as f64;
+            match mat.contact {
+                Contact::Rigid { e: er } => {
+                    rigid = true;
+                    e = er;
+                }
+                Contact::Compliant {
+                    c_tray: ct,
+                    d_tray: dt,
+                    c_layer: cl,
+                    d_layer: dl,
+                    ..
+                } => {
+                    (c_tray, d_tray, c_layer, d_layer) = (ct, dt, cl, dl);
+                }
+            }
+        }
+        let inv_mt = if m_t > 0.0 { 1.0 / m_t } else { 0.0 };
+        let w_mat = match inst.machine {
+            Machine::Kinematic { .. } => Matrix2::identity() * inv_mt,
+            Machine::OneMass { m, .. } => Matrix2::identity() * (inv_mt + 1.0 / m),
+            Machine::TwoMass { m1, .. } => {
+                // Indices (t, n): the tray moves along (cos b, sin b) only.
+                Matrix2::identity() * inv_mt + Matrix2::new(cb * cb, sb * cb, sb * cb, sb * sb) / m1
+            }
+        };
+        Ctx {
+            inst: *inst,
+            body,
+            omega: inst.omega,
+            sb,
+            cb,
+            g_u: inst.g_u,
+            g_w: inst.g_w,
+            k,
+            m_t,
+            m_l,
+            rigid,
+            e,
+            c_tray,
+            d_tray,
+            c_layer,
+            d_layer,
+            f_k,
+            f_s,
+            kappa_l,
+            w_mat,
+            len: w(k),
+        }
+    }
+
+    /// Stiffness and damping of contact j (0 = at the tray).
+    #[inline]
+    pub fn contact_coeffs(&self, j: usize) -> (f64, f64) {
+        if j == 0 {
+            (self.c_tray, self.d_tray)
+        } else {
+            (self.c_layer, self.d_layer)
+        }
+    }
+
+    /// Penetration p_j and its rate at contact j (0 = at the tray), given the tray's y, y'.
+    #[inline]
+    pub fn penetration(&self, s: &State, j: usize, y: f64, vy: f64) -> (f64, f64) {
+        if j == 0 {
+            (y - s[w(0)], vy - s[vw(0)])
+        } else {
+            (s[w(j - 1)] - s[w(j)], s[vw(j - 1)] - s[vw(j)])
+        }
+    }
+
+    /// Tray kinematics that do not depend on contact forces: position, velocity, and the
+    /// acceleration the machine would have without material (`a0`).
+    #[inline]
+    fn tray(&self, t: f64, s: &State, force: f64) -> ([f64; 6], f64) {
+        // Returns ([x, y, vx, vy, a0x, a0y], s2'' for two_mass).
+        match self.body {
+            Body::Kinematic { ax, ay, psi } => {
+                let w = self.omega;
+                let (sx, cx) = (w * t).sin_cos();
+                let (sy, cy) = (w * t + psi).sin_cos();
+                (
+                    [
+                        ax * sx,
+                        ay * sy,
+                        ax * w * cx,
+                        ay * w * cy,
+                        -ax * w * w * sx,
+                        -ay * w * w * sy,
+                    ],
+                    0.0,
+                )
+            }
+            Body::OneMass => {
+                let Machine::OneMass { m, x: sx, y: sy } = self.inst.machine else {
+                    unreachable!()
+                };
+                let (x, vx, y, vy) = (s[MACH], s[MACH + 1], s[MACH + 2], s[MACH + 3]);
+                let qx = force * self.cb - sx.n * vx - sx.force(x);
+                let qy = force * self.sb - sy.n * vy - sy.force(y);
+                ([x, y, vx, vy, qx / m, qy / m], 0.0)
+            }
+            Body::TwoMass => {
+                let Machine::TwoMass {
+                    m1,
+                    m2,
+                    c,
+                    n,
+                    c1,
+                    n1,
+                    c2,
+                    n2,
+                } = self.inst.machine
+                else {
+                    unreachable!()
+                };
+                let (s1, v1, s2, v2) = (s[MACH], s[MACH + 1], s[MACH + 2], s[MACH + 3]);
+                let spring = n * (v1 - v2) + c * (s1 - s2);
+                let p1 = force - spring - n1 * v1 - c1 * s1;
+                let a2 = (-force + spring - n2 * v2 - c2 * s2) / m2;
+                let a1 = p1 / m1;
+                (
+                    [
+                        s1 * self.cb,
+                        s1 * self.sb,
+                        v1 * self.cb,
+                        v1 * self.sb,
+                        a1 * self.cb,
+                        a1 * self.sb,
+                    ],
+                    a2,
+                )
+            }
+        }
+    }
+
+    /// Displacement that closes the magnet's gap (s = x cos b + y sin b, or s1 - s2).
+    #[inline]
+    pub fn stroke(&self, s: &State, x: f64, y: f64) -> f64 {
+        match self.body {
+            Body::TwoMass => s[MACH] - s[MACH + 2],
+            _ => x * self.cb + y * self.sb,
+        }
+    }
+
+    /// Its rate.
+    #[inline]
+    pub fn stroke_rate(&self, s: &State, vx: f64, vy: f64) -> f64 {
+        match self.body {
+            Body::TwoMass => s[MACH + 1] - s[MACH + 3],
+            _ => vx * self.cb + vy * self.sb,
+        }
+    }
+
+    /// The drive: force, gap, supply phase and dPhi/dt.
+    #[inline]
+    fn drive(&self, t: f64, s: &State, mode: &Mode) -> (f64, f64, f64, f64) {
+        match self.inst.drive {
+            Drive::Kinematic => (0.0, f64::NAN, f64::NAN, 0.0),
+            Drive::Force { f0 } => (f0 * (self.omega * t).sin(), f64::NAN, f64::NAN, 0.0),
+            Drive::Electromagnetic {
+                supply,
+                b,
+                c0,
+                k,
+                delta,
+            } => {
+                let (x, y) = match self.body {
+                    Body::OneMass => (s[MACH], s[MACH + 2]),
+                    _ => (0.0, 0.0),
+                };
+                let gap = delta - self.stroke(s, x, y);
+                let u = match supply {
+                    Supply::Ac => (0.5 * self.omega * t).cos(),
+                    Supply::HalfWave => (self.omega * t).cos(),
+                };
+                let phi = s[PHI];
+                let dphi = if mode.flux_blocked {
+                    0.0
+                } else {
+                    b * u - c0 * gap * phi
+                };
+                (k * phi * phi, gap, u, dphi)
+            }
+        }
+    }
+
+    /// Contact forces `f = (F_t, N_1)` and the relative-acceleration offset `b`, for the mode.
+    /// Returns (F_t, N_1, F_t*, painleve) where F_t* is the force sticking would need.
+    #[inline]
+    fn bottom_forces(
+        &self,
+        b: Vector2<f64>,
+        n1_known: Option<f64>,
+        mode: &Mode,
+    ) -> (f64, f64, f64, bool) {
+        let wm = &self.w_mat;
+        match n1_known {
+            // Compliant: N_1 comes from the contact law.
+            Some(n1) => {
+                let star = -(b[0] + wm[(0, 1)] * n1) / wm[(0, 0)];
+                let ft = match mode.friction {
+                    Friction::Free => 0.0,
+                    Friction::Stick => star,
+                    Friction::Slide(sg) => -self.f_s * sg as f64 * n1,
+                };
+                (ft, n1, star, false)
+            }
+            // Rigid: N_1 is a constraint force while in contact.
+            None => {
+                if !mode.rigid_contact {
+                    return (0.0, 0.0, f64::NAN, false);
+                }
+                match mode.friction {
+                    Friction::Stick | Friction::Free => {
+                        let f = wm.lu().solve(&(-b)).unwrap_or(Vector2::zeros());
+                        (f[0], f[1], f[0], false)
+                    }
+                    Friction::Slide(sg) => {
+                        let sg = sg as f64;
+                        let den = wm[(1, 1)] - self.f_s * sg * wm[(1, 0)];
+                        if den <= 0.0 {
+                            return (0.0, 0.0, f64::NAN, true);
+                        }
+                        let n = -b[1] / den;
+                        // F_t* for this state (used when v_r reaches 0).
+                        let f = wm.lu().solve(&(-b)).unwrap_or(Vector2::zeros());
+                        (-self.f_s * sg * n, n, f[0], false)
+                    }
+                }
+            }
+        }
+    }
+
+    /// Right-hand side: writes ds/dt into `d` and returns the forces and kinematics.
+    /// `painleve` is set when the mode has no consistent contact force.
+    pub fn eval(&self, t: f64, s: &State, mode: &Mode, d: &mut State) -> (Aux, bool) {
+        let mut aux = Aux::default();
+        let (force, gap, supply, dphi) = self.drive(t, s, mode);
+        let ([x, y, vx, vy, a0x, a0y], a2) = self.tray(t, s, force);
+        aux.force = force;
+        aux.gap = gap;
+        aux.supply = supply;
+        d[PHI] = dphi;
+        let mut painleve = false;
+
+        // Contact forces on the bottom layer.
+        let (mut ft, mut n1) = (0.0, 0.0);
+        if self.k > 0 {
+            let vu = s[VU];
+            d[U] = vu;
+            // Drag on each layer, from its absolute velocity.
+            let mut d_u = 0.0;
+            let mut d_w = [0.0; MAX_LAYERS];
+            if self.kappa_l > 0.0 {
+                let mut p_drag = 0.0;
+                for j in 0..self.k {
+                    let vwj = s[vw(j)];
+                    let sp = (vu * vu + vwj * vwj).sqrt();
+                    d_u -= self.kappa_l * sp * vu;
+                    d_w[j] = -self.kappa_l * sp * vwj;
+                    p_drag += self.kappa_l * sp * sp * sp;
+                }
+                d[quad::DRAG] = p_drag;
+            } else {
+                d[quad::DRAG] = 0.0;
+            }
+            let g_ut = self.m_t * self.g_u + d_u;
+            if self.rigid {
+                let g_wt = self.m_t * self.g_w + d_w[0];
+                let b = Vector2::new(g_ut / self.m_t - a0x, g_wt / self.m_t - a0y);
+                let (f_t, n, star, pl) = self.bottom_forces(b, None, mode);
+                painleve |= pl;
+                ft = f_t;
+                n1 = n;
+                aux.f_t_star = star;
+                aux.n[0] = n1;
+                d[w(0)] = s[vw(0)];
+                d[vw(0)] = (n1 + g_wt) / self.m_t;
+                d[quad::CONTACT] = 0.0;
+            } else {
+                // Compliant contacts from the mode's phases.
+                let mut p_contact = 0.0;
+                for j in 0..self.k {
+                    let (c, dd) = self.contact_coeffs(j);
+                    let (p, pd) = self.penetration(s, j, y, vy);
+                    aux.n[j] = match mode.phase[j] {
+                        Phase::Pressing => {
+                            p_contact += dd * pd * pd;
+                            c * p + dd * pd
+                        }
+                        Phase::Clamped => {
+                            p_contact -= c * p * pd;
+                            0.0
+                        }
+                        Phase::Open => 0.0,
+                    };
+                }
+                d[quad::CONTACT] = p_contact;
+                n1 = aux.n[0];
+                let b = Vector2::new(g_ut / self.m_t - a0x, 0.0);
+                let (f_t, _, star, _) = self.bottom_forces(b, Some(n1), mode);
+                ft = f_t;
+                aux.f_t_star = star;
+                for j in 0..self.k {
+                    let above = if j + 1 < self.k { aux.n[j + 1] } else { 0.0 };
+                    d[w(j)] = s[vw(j)];
+                    d[vw(j)] = (aux.n[j] - above + self.m_l * self.g_w + d_w[j]) / self.m_l;
+                }
+            }
+            d[VU] = (ft + g_ut) / self.m_t;
+            aux.v_r = vu - vx;
+            d[quad::FRICTION] = match mode.friction {
+                Friction::Slide(_) => -ft * aux.v_r,
+                _ => 0.0,
+            };
+        } else {
+            d[quad::DRAG] = 0.0;
+            d[quad::FRICTION] = 0.0;
+            d[quad::CONTACT] = 0.0;
+        }
+        aux.f_t = ft;
+
+        // The machine, loaded by -f.
+        let (ax, ay);
+        match self.body {
+            Body::Kinematic { .. } => {
+                ax = a0x;
+                ay = a0y;
+                d[quad::DRIVE] = ft * vx + n1 * vy;
+                d[quad::DAMPING] = 0.0;
+            }
+            Body::OneMass => {
+                let Machine::OneMass { m, x: sx, y: sy } = self.inst.machine else {
+                    unreachable!()
+                };
+                ax = a0x - ft / m;
+                ay = a0y - n1 / m;
+                d[MACH] = vx;
+                d[MACH + 1] = ax;
+                d[MACH + 2] = vy;
+                d[MACH + 3] = ay;
+                d[quad::DRIVE] = force * (vx * self.cb + vy * self.sb);
+                d[quad::DAMPING] = sx.n * vx * vx + sy.n * vy * vy;
+            }
+            Body::TwoMass => {
+                let Machine::TwoMass {
+                    m1, n, n1: nn1, n2, ..
+                } = self.inst.machine
+                else {
+                    unreachable!()
+                };
+                let a1 = (a0x * self.cb + a0y * self.sb) - (ft * self.cb + n1 * self.sb) / m1;
+                ax = a1 * self.cb;
+                ay = a1 * self.sb;
+                let (v1, v2) = (s[MACH + 1], s[MACH + 3]);
+                d[MACH] = v1;
+                d[MACH + 1] = a1;
+                d[MACH + 2] = v2;
+                d[MACH + 3] = a2;
+                d[quad::DRIVE] = force * (v1 - v2);
+                d[quad::DAMPING] = n * (v1 - v2).powi(2) + nn1 * v1 * v1 + n2 * v2 * v2;
+            }
+        }
+        if let Drive::Electromagnetic { b, c0, k, .. } = self.inst.drive {
+            // turns i = 2 k gap Phi;  U i = b cos(.) turns i;  R i^2 = 2 c0 k gap^2 Phi^2.
+            let phi = s[PHI];
+            d[quad::ELECTRICAL] = if mode.flux_blocked {
+                0.0
+            } else {
+                b * supply * 2.0 * k * gap * phi
+            };
+            d[quad::COPPER] = 2.0 * c0 * k * gap * gap * phi * phi;
+        } else {
+            d[quad::ELECTRICAL] = 0.0;
+            d[quad::COPPER] = 0.0;
+        }
+        aux.x = x;
+        aux.y = y;
+        aux.vx = vx;
+        aux.vy = vy;
+        aux.ax = ax;
+        aux.ay = ay;
+        (aux, painleve)
+    }
+}

@@ -1,0 +1,812 @@
+//! The f64 reference integrator: fixed-step RK4 on the nominal grid, with every event located
+//! inside the step (touchdown, lift-off, stick/slip changes, compliant contact opening and
+//! clamping, bilinear kinks, gap closure, diode blocking) and every time mark met exactly
+//! (cycle boundaries, window start and end, impulse time).
+
+use nalgebra::Vector2;
+
+use super::accum::Window;
+use super::dynamics::{
+    quad, vw, w, Aux, Body, Ctx, Friction, Mode, Phase, State, MACH, NS, PHI, U, VU,
+};
+use crate::metrics::Metrics;
+use crate::model::{Drive, Instance, Machine, Supply, MAX_LAYERS};
+use crate::sweep::Timing;
+
+/// What a trace sees at each accepted step end and at each event.
+pub struct Sample<'a> {
+    /// Time, s.
+    pub t: f64,
+    /// The state.
+    pub s: &'a State,
+    /// Forces and tray kinematics.
+    pub aux: &'a Aux,
+    /// The mode after the step or event.
+    pub mode: &'a Mode,
+    /// The prepared instance.
+    pub ctx: &'a Ctx,
+}
+
+/// Receives samples during a run (a trace); the plain run uses [`NoObserver`].
+pub trait Observer {
+    /// Called at t = 0, after each step and after each event.
+    fn sample(&mut self, sample: &Sample<'_>);
+}
+
+/// Observes nothing.
+pub struct NoObserver;
+impl Observer for NoObserver {
+    #[inline]
+    fn sample(&mut self, _: &Sample<'_>) {}
+}
+
+/// Why an instance stopped early.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stop {
+    /// The air gap closed.
+    GapClosed,
+    /// The state became non-finite (or events stalled the clock).
+    NonFinite,
+    /// No consistent sliding contact force.
+    Painleve,
+}
+
+/// One event function of the current mode; it fires when its value goes from > 0 to <= 0.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Ev {
+    Touch,
+    Lift,
+    Slip,
+    Reverse,
+    Press(usize),
+    Clamp(usize),
+    Open(usize),
+    Repress(usize),
+    Gap,
+    FluxZero,
+    FluxUnblock,
+    KinkX,
+    KinkY,
+}
+
+const MAX_EV: usize = 4 * MAX_LAYERS + 8;
+
+struct Events {
+    n: usize,
+    kind: [Ev; MAX_EV],
+    val: [f64; MAX_EV],
+}
+
+impl Events {
+    fn new() -> Events {
+        Events {
+            n: 0,
+            kind: [Ev::Touch; MAX_EV],
+            val: [0.0; MAX_EV],
+        }
+    }
+    #[inline]
+    fn push(&mut self, k: Ev, v: f64) {
+        self.kind[self.n] = k;
+        self.val[self.n] = v;
+        self.n += 1;
+    }
+}
+
+/// The integrator of one instance.
+pub struct Integrator<'a, O: Observer> {
+    /// Prepared constants.
+    pub ctx: Ctx,
+    timing: Timing,
+    obs: &'a mut O,
+    /// Current time.
+    t: f64,
+    s: State,
+    mode: Mode,
+    /// Side of the bilinear kink for x and y (+1: q >= 0).
+    kink: [f64; 2],
+    window: Window,
+    /// Largest state magnitude for the nonfinite check.
+    stop: Option<Stop>,
+    impulse_done: bool,
+    /// The last impact left the material sticking (v_r = 0).
+    last_impact_stuck: bool,
+    /// Number of steps counted on the nominal grid.
+    pub steps: u64,
+}
+
+/// RK4 with the first stage given.
+#[inline]
+fn rk4(ctx: &Ctx, t: f64, s: &State, k1: &State, mode: &Mode, h: f64, out: &mut State) -> bool {
+    let n = ctx.len;
+    let mut tmp = *s;
+    let mut k2 = [0.0; NS];
+    let mut k3 = [0.0; NS];
+    let mut k4 = [0.0; NS];
+    for i in 0..n {
+        tmp[i] = s[i] + 0.5 * h * k1[i];
+    }
+    let (_, p2) = ctx.eval(t + 0.5 * h, &tmp, mode, &mut k2);
+    for i in 0..n {
+        tmp[i] = s[i] + 0.5 * h * k2[i];
+    }
+    let (_, p3) = ctx.eval(t + 0.5 * h, &tmp, mode, &mut k3);
+    for i in 0..n {
+        tmp[i] = s[i] + h * k3[i];
+    }
+    let (_, p4) = ctx.eval(t + h, &tmp, mode, &mut k4);
+    *out = *s;
+    for i in 0..n {
+        out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+    }
+    p2 || p3 || p4
+}
+
+impl<'a, O: Observer> Integrator<'a, O> {
+    /// Set up the initial state (MODEL.md section 3, "Initial state").
+    pub fn new(inst: &Instance, timing: &Timing, obs: &'a mut O) -> Self {
+        let ctx = Ctx::new(inst);
+        let mut s = [0.0; NS];
+        let mut mode = Mode {
+            rigid_contact: false,
+            friction: Friction::Free,
+            phase: [Phase::Open; MAX_LAYERS],
+            flux_blocked: false,
+        };
+        let dropped = inst.initial.drop_height;
+        // The weight the machine carries at rest (none while the material is in the air).
+        let load = if dropped.is_none() { ctx.m_t } else { 0.0 };
+        let (x0, y0, vx0, vy0) = match inst.machine {
+            Machine::Kinematic { ax, ay, psi } => (
+                0.0,
+                ay * psi.sin(),
+                ax * ctx.omega,
+                ay * ctx.omega * psi.cos(),
+            ),
+            Machine::OneMass { x, y, .. } => {
+                let x0 = x.displacement(load * ctx.g_u);
+                let y0 = y.displacement(load * ctx.g_w);
+                s[MACH] = x0;
+                s[MACH + 2] = y0;
+                (x0, y0, 0.0, 0.0)
+            }
+            Machine::TwoMass { c, c1, c2, .. } => {
+                let wb = load * (ctx.g_u * ctx.cb + ctx.g_w * ctx.sb);
+                let det = (c + c1) * (c + c2) - c * c;
+                let (s1, s2) = if wb == 0.0 || det <= 0.0 {
+                    (0.0, 0.0)
+                } else {
+                    ((c + c2) * wb / det, c * wb / det)
+                };
+                s[MACH] = s1;
+                s[MACH + 2] = s2;
+                (s1 * ctx.cb, s1 * ctx.sb, 0.0, 0.0)
+            }
+        };
+        if ctx.k > 0 {
+            match dropped {
+                None => {
+                    s[U] = 0.0;
+                    s[VU] = inst.initial.velocity_u.unwrap_or(vx0);
+                    let mut wj = y0;
+                    for j in 0..ctx.k {
+                        let (c, _) = ctx.contact_coeffs(j);
+                        if !ctx.rigid {
+                            // Static compression under the weight of the layers above.
+                            wj -= -((ctx.k - j) as f64) * ctx.m_l * ctx.g_w / c;
+                            mode.phase[j] = Phase::Pressing;
+                        }
+                        s[w(j)] = wj;
+                        s[vw(j)] = vy0;
+                    }
+                    mode.rigid_contact = ctx.rigid;
+                }
+                Some(h) => {
+                    s[VU] = inst.initial.velocity_u.unwrap_or(0.0);
+                    for j in 0..ctx.k {
+                        s[w(j)] = y0 + h;
+                        s[vw(j)] = inst.initial.velocity_w.unwrap_or(0.0);
+                        // Stacked layers touch at zero force; the bottom one is apart unless h = 0.
+                        mode.phase[j] = if j == 0 && h > 0.0 {
+                            Phase::Open
+                        } else {
+                            Phase::Pressing
+                        };
+                    }
+                    mode.rigid_contact = ctx.rigid && h == 0.0;
+                }
+            }
+        }
+        let kink = [
+            if x0 >= 0.0 { 1.0 } else { -1.0 },
+            if y0 >= 0.0 { 1.0 } else { -1.0 },
+        ];
+        let window = Window::new(&ctx, timing);
+        let mut it = Integrator {
+            ctx,
+            timing: *timing,
+            obs,
+            t: 0.0,
+            s,
+            mode,
+            kink,
+            window,
+            stop: None,
+            impulse_done: false,
+            last_impact_stuck: false,
+            steps: 0,
+        };
+        let has_contact =
+            it.ctx.k > 0 && (it.mode.rigid_contact || it.mode.phase[0] == Phase::Pressing);
+        if has_contact {
+            it.settle_contact(false);
+        }
+        it
+    }
+
+    fn eval(&self, t: f64, s: &State, mode: &Mode, d: &mut State) -> Aux {
+        let (aux, _) = self.ctx.eval(t, s, mode, d);
+        aux
+    }
+
+    /// Event functions of `mode` at a state.
+    fn events(&self, s: &State, aux: &Aux, mode: &Mode, ev: &mut Events) {
+        ev.n = 0;
+        let c = &self.ctx;
+        if c.k > 0 {
+            if c.rigid {
+                if mode.rigid_contact {
+                    ev.push(Ev::Lift, aux.n[0]);
+                } else {
+                    ev.push(Ev::Touch, s[w(0)] - aux.y);
+                }
+            } else {
+                for j in 0..c.k {
+                    let (cc, dd) = c.contact_coeffs(j);
+                    let (p, pd) = c.penetration(s, j, aux.y, aux.vy);
+                    match mode.phase[j] {
+                        Phase::Open => ev.push(Ev::Press(j), -p),
+                        Phase::Pressing => ev.push(Ev::Clamp(j), cc * p + dd * pd),
+                        Phase::Clamped => {
+                            ev.push(Ev::Open(j), p);
+                            ev.push(Ev::Repress(j), -(cc * p + dd * pd));
+                        }
+                    }
+                }
+            }
+            match mode.friction {
+                Friction::Stick => ev.push(Ev::Slip, c.f_k * aux.n[0] - aux.f_t_star.abs()),
+                Friction::Slide(sg) => ev.push(Ev::Reverse, sg as f64 * aux.v_r),
+                Friction::Free => {}
+            }
+        }
+        if let Drive::Electromagnetic { supply, .. } = c.inst.drive {
+            ev.push(Ev::Gap, aux.gap);
+            if supply == Supply::HalfWave {
+                if mode.flux_blocked {
+                    ev.push(Ev::FluxUnblock, -aux.supply);
+                } else {
+                    ev.push(Ev::FluxZero, s[PHI]);
+                }
+            }
+        }
+        if let Machine::OneMass { x, y, .. } = c.inst.machine {
+            if x.is_bilinear() {
+                ev.push(Ev::KinkX, self.kink[0] * s[MACH]);
+            }
+            if y.is_bilinear() {
+                ev.push(Ev::KinkY, self.kink[1] * s[MACH + 2]);
+            }
+        }
+    }
+
+    /// Run to the end of the window and return the metrics.
+    pub fn run(mut self) -> Metrics {
+        let dt = self.timing.dt;
+        let t_end = self.timing.t_end;
+        let f = self.ctx.inst.frequency;
+        let mut grid: u64 = 0; // index of the last grid point reached
+        let mut next_cycle: u64 = 1;
+        let mut k1 = [0.0; NS];
+        let mut aux0 = self.eval(0.0, &self.s, &self.mode, &mut k1);
+        self.obs.sample(&Sample {
+            t: 0.0,
+            s: &self.s,
+            aux: &aux0,
+            mode: &self.mode,
+            ctx: &self.ctx,
+        });
+        if self.timing.t_settle <= 0.0 {
+            self.window
+                .start(&self.ctx, 0.0, &self.s, &aux0, &self.mode);
+        }
+        let mut ev0 = Events::new();
+        let mut ev1 = Events::new();
+        let mut s1 = [0.0; NS];
+        let mut k_end = [0.0; NS];
+        let mut events_here = 0u32;
+        while self.stop.is_none() {
+            // Next time to reach: the grid point or a mark, whichever comes first.
+            let t_grid = (grid + 1) as f64 * dt;
+            let mut t_mark = (next_cycle as f64) / f;
+            if !self.window.started && self.timing.t_settle < t_mark {
+                t_mark = self.timing.t_settle;
+            }
+            t_mark = t_mark.min(t_end);
+            if let Some(imp) = self.ctx.inst.impulse {
+                if !self.impulse_done && imp.time < t_mark {
+                    t_mark = imp.time;
+                }
+            }
+            let merge = 1e-9 * dt;
+            let (t_next, on_grid, on_mark) = if (t_grid - t_mark).abs() <= merge {
+                (t_mark, true, true)
+            } else if t_grid < t_mark {
+                (t_grid, true, false)
+            } else {
+                (t_mark, false, true)
+            };
+            let h = t_next - self.t;
+            if h > 0.0 {
+                if rk4(&self.ctx, self.t, &self.s, &k1, &self.mode, h, &mut s1) {
+                    self.stop = Some(Stop::Painleve);
+                    break;
+                }
+                let (aux1, pl) = self.ctx.eval(t_next, &s1, &self.mode, &mut k_end);
+                if pl {
+                    self.stop = Some(Stop::Painleve);
+                    break;
+                }
+                if !s1[..self.ctx.len].iter().all(|v| v.is_finite()) {
+                    self.stop = Some(Stop::NonFinite);
+                    break;
+                }
+                self.events(&self.s, &aux0, &self.mode, &mut ev0);
+                self.events(&s1, &aux1, &self.mode, &mut ev1);
+                // Earliest event inside the step.
+                let mut first: Option<(f64, usize)> = None;
+                for i in 0..ev0.n {
+                    if ev0.val[i] > 0.0 && ev1.val[i] <= 0.0 {
+                        let theta = self.locate(
+                            &k1,
+                            h,
+                            ev0.kind[i],
+                            ev0.val[i],
+                            ev1.val[i],
+                            first.map(|f| f.0),
+                        );
+                        if first.is_none_or(|(th, _)| theta < th) {
+                            first = Some((theta, i));
+                        }
+                    }
+                }
+                if let Some((theta, i)) = first {
+                    events_here += 1;
+                    if events_here > 10_000 {
+                        // Events without end inside one step (a Zeno cascade): give up honestly.
+                        self.stop = Some(Stop::NonFinite);
+                        break;
+                    }
+                    let te = self.t + theta * h;
+                    let mut se = [0.0; NS];
+                    rk4(
+                        &self.ctx,
+                        self.t,
+                        &self.s,
+                        &k1,
+                        &self.mode,
+                        theta * h,
+                        &mut se,
+                    );
+                    let mut kd = [0.0; NS];
+                    let auxe = self.eval(te, &se, &self.mode, &mut kd);
+                    self.window
+                        .segment(&self.ctx, self.t, te, &se, &auxe, &self.mode);
+                    self.t = te;
+                    self.s = se;
+                    self.transition(ev0.kind[i], &auxe);
+                    if self.stop.is_some() {
+                        break;
+                    }
+                    aux0 = self.eval(self.t, &self.s, &self.mode, &mut k1);
+                    self.obs.sample(&Sample {
+                        t: self.t,
+                        s: &self.s,
+                        aux: &aux0,
+                        mode: &self.mode,
+                        ctx: &self.ctx,
+                    });
+                    continue;
+                }
+                self.window
+                    .segment(&self.ctx, self.t, t_next, &s1, &aux1, &self.mode);
+                self.s = s1;
+                k1 = k_end;
+                aux0 = aux1;
+                self.snap();
+            }
+            self.t = t_next;
+            events_here = 0;
+            if on_grid {
+                grid += 1;
+                self.steps += 1;
+            }
+            if on_mark {
+                // Marks due at this time, in order: window start, cycle boundary, impulse, end.
+                let mut changed = false;
+                if !self.window.started && (self.timing.t_settle - t_next).abs() <= merge {
+                    self.window
+                        .start(&self.ctx, t_next, &self.s, &aux0, &self.mode);
+                }
+                if ((next_cycle as f64) / f - t_next).abs() <= merge {
+                    self.window.cycle_boundary(&self.ctx, &self.s, &aux0);
+                    next_cycle += 1;
+                }
+                if let Some(imp) = self.ctx.inst.impulse {
+                    if !self.impulse_done && (imp.time - t_next).abs() <= merge {
+                        self.impulse_done = true;
+                        self.apply_impulse(imp.j);
+                        changed = true;
+                    }
+                }
+                if changed {
+                    aux0 = self.eval(self.t, &self.s, &self.mode, &mut k1);
+                }
+                if (t_end - t_next).abs() <= merge || t_next >= t_end {
+                    self.obs.sample(&Sample {
+                        t: self.t,
+                        s: &self.s,
+                        aux: &aux0,
+                        mode: &self.mode,
+                        ctx: &self.ctx,
+                    });
+                    break;
+                }
+            }
+            self.obs.sample(&Sample {
+                t: self.t,
+                s: &self.s,
+                aux: &aux0,
+                mode: &self.mode,
+                ctx: &self.ctx,
+            });
+        }
+        if let Some(stop) = self.stop {
+            let mut m = Metrics::nan();
+            match stop {
+                Stop::GapClosed => m.gap_closed = true,
+                Stop::NonFinite => m.nonfinite = true,
+                Stop::Painleve => m.painleve = true,
+            }
+            m.unresolved_contact = self.timing.unresolved;
+            return m;
+        }
+        let mut kd = [0.0; NS];
+        let aux = self.eval(self.t, &self.s, &self.mode, &mut kd);
+        let mut m = self
+            .window
+            .finish(&self.ctx, self.t, &self.s, &aux, &self.mode);
+        m.unresolved_contact = self.timing.unresolved;
+        m
+    }
+
+    /// Locate the root of an event function inside the step (fraction of h), Illinois method.
+    fn locate(&self, k1: &State, h: f64, kind: Ev, g0: f64, g1: f64, before: Option<f64>) -> f64 {
+        let (mut a, mut ga, mut b, mut gb) = (0.0f64, g0, 1.0f64, g1);
+        let _ = before;
+        let mut side = 0i8;
+        let mut se = [0.0; NS];
+        let mut kd = [0.0; NS];
+        let mut ev = Events::new();
+        let tol = 1e-15f64.max(4.0 * f64::EPSILON * self.t.max(1e-300) / h.abs().max(1e-300));
+        for _ in 0..100 {
+            if b - a <= tol {
+                break;
+            }
+            let mut c = b - gb * (b - a) / (gb - ga);
+            if !(c > a && c < b) {
+                c = 0.5 * (a + b);
+            }
+            rk4(&self.ctx, self.t, &self.s, k1, &self.mode, c * h, &mut se);
+            let aux = self.eval(self.t + c * h, &se, &self.mode, &mut kd);
+            self.events(&se, &aux, &self.mode, &mut ev);
+            let gc = (0..ev.n)
+                .find(|&i| ev.kind[i] == kind)
+                .map(|i| ev.val[i])
+                .unwrap_or(0.0);
+            if gc > 0.0 {
+                a = c;
+                ga = gc;
+                if side == -1 {
+                    gb *= 0.5;
+                }
+                side = -1;
+            } else {
+                b = c;
+                gb = gc;
+                if side == 1 {
+                    ga *= 0.5;
+                }
+                side = 1;
+            }
+        }
+        b
+    }
+
+    /// Keep constrained coordinates exactly on their constraint after each step.
+    #[inline]
+    fn snap(&mut self) {
+        if self.ctx.k == 0 {
+            return;
+        }
+        let (x, y, vx, vy) = self.tray_state(self.t);
+        let _ = (x, y);
+        if self.mode.rigid_contact {
+            self.s[w(0)] = y;
+            self.s[vw(0)] = vy;
+        }
+        if self.mode.friction == Friction::Stick {
+            self.s[VU] = vx;
+        }
+    }
+
+    /// Tray position and velocity at the current state.
+    fn tray_state(&self, t: f64) -> (f64, f64, f64, f64) {
+        let s = &self.s;
+        match self.ctx.body {
+            Body::Kinematic { ax, ay, psi } => {
+                let om = self.ctx.omega;
+                let (sx, cx) = (om * t).sin_cos();
+                let (sy, cy) = (om * t + psi).sin_cos();
+                (ax * sx, ay * sy, ax * om * cx, ay * om * cy)
+            }
+            Body::OneMass => (s[MACH], s[MACH + 2], s[MACH + 1], s[MACH + 3]),
+            Body::TwoMass => {
+                let (cb, sb) = (self.ctx.cb, self.ctx.sb);
+                (
+                    s[MACH] * cb,
+                    s[MACH] * sb,
+                    s[MACH + 1] * cb,
+                    s[MACH + 1] * sb,
+                )
+            }
+        }
+    }
+
+    /// Contact forces as if the mode were `mode`.
+    fn aux_for(&self, mode: &Mode) -> (Aux, bool) {
+        let mut d = [0.0; NS];
+        self.ctx.eval(self.t, &self.s, mode, &mut d)
+    }
+
+    /// Choose the friction state once the bottom layer carries a normal force.
+    /// `stuck`: the relative velocity is known to be zero (v_r reached 0, sticking impact).
+    fn resolve_friction(&mut self, stuck: bool) {
+        let (_, _, vx, _) = self.tray_state(self.t);
+        let v_r = self.s[VU] - vx;
+        if !stuck && v_r != 0.0 {
+            self.mode.friction = Friction::Slide(if v_r > 0.0 { 1 } else { -1 });
+            return;
+        }
+        let mut m = self.mode;
+        m.friction = Friction::Stick;
+        let (aux, _) = self.aux_for(&m);
+        if aux.f_t_star.abs() <= self.ctx.f_k * aux.n[0] {
+            self.mode.friction = Friction::Stick;
+            self.s[VU] = vx;
+        } else {
+            self.mode.friction = Friction::Slide(if aux.f_t_star > 0.0 { -1 } else { 1 });
+        }
+    }
+
+    /// After the bottom contact closed (or at t = 0): friction, then lift-off if N_req < 0.
+    fn settle_contact(&mut self, stuck: bool) {
+        self.resolve_friction(stuck);
+        if self.ctx.rigid {
+            let (aux, pl) = self.aux_for(&self.mode.clone());
+            if pl {
+                self.stop = Some(Stop::Painleve);
+                return;
+            }
+            if aux.n[0] < 0.0 {
+                // The material leaves as soon as N_req < 0.
+                self.mode.rigid_contact = false;
+                self.mode.friction = Friction::Free;
+            }
+        }
+    }
+
+    /// Apply the transition of an event that fired.
+    fn transition(&mut self, kind: Ev, aux: &Aux) {
+        match kind {
+            Ev::Touch => self.touchdown(aux),
+            Ev::Lift => {
+                self.mode.rigid_contact = false;
+                self.mode.friction = Friction::Free;
+            }
+            Ev::Slip => {
+                self.mode.friction = Friction::Slide(if aux.f_t_star > 0.0 { -1 } else { 1 });
+            }
+            Ev::Reverse => {
+                self.resolve_friction(true);
+                if self.mode.friction == Friction::Stick {
+                    self.snap();
+                }
+            }
+            Ev::Press(j) => {
+                let (cc, dd) = self.ctx.contact_coeffs(j);
+                let (p, pd) = self.ctx.penetration(&self.s, j, aux.y, aux.vy);
+                self.mode.phase[j] = if cc * p.max(0.0) + dd * pd > 0.0 {
+                    Phase::Pressing
+                } else {
+                    Phase::Clamped
+                };
+                if j == 0 {
+                    self.window.impact();
+                    if self.mode.phase[0] == Phase::Pressing {
+                        self.resolve_friction(false);
+                    }
+                }
+            }
+            Ev::Clamp(j) => {
+                self.mode.phase[j] = Phase::Clamped;
+                if j == 0 {
+                    self.mode.friction = Friction::Free;
+                }
+            }
+            Ev::Open(j) => self.mode.phase[j] = Phase::Open,
+            Ev::Repress(j) => {
+                self.mode.phase[j] = Phase::Pressing;
+                if j == 0 {
+                    self.resolve_friction(false);
+                }
+            }
+            Ev::Gap => self.stop = Some(Stop::GapClosed),
+            Ev::FluxZero => {
+                self.mode.flux_blocked = true;
+                self.s[PHI] = 0.0;
+            }
+            Ev::FluxUnblock => self.mode.flux_blocked = false,
+            Ev::KinkX => self.kink[0] = -self.kink[0],
+            Ev::KinkY => self.kink[1] = -self.kink[1],
+        }
+    }
+
+    /// Rigid impact with restitution `e` (MODEL.md section 3). Returns false on a Painleve case.
+    fn impact(&mut self, e: f64) -> bool {
+        let c = &self.ctx;
+        let (_, _, vx, vy) = self.tray_state(self.t);
+        let vm = Vector2::new(self.s[VU] - vx, self.s[vw(0)] - vy);
+        let wm = c.w_mat;
+        let rhs = Vector2::new(-vm[0], -(1.0 + e) * vm[1]);
+        let mut j = wm.lu().solve(&rhs).unwrap_or(Vector2::zeros());
+        let mut stuck = true;
+        if j[0].abs() > c.f_s * j[1] {
+            stuck = false;
+            let sg = if vm[0] != 0.0 {
+                vm[0].signum()
+            } else {
+                -j[0].signum()
+            };
+            let den = wm[(1, 1)] - c.f_s * sg * wm[(1, 0)];
+            if den <= 0.0 {
+                return false;
+            }
+            let jn = -(1.0 + e) * vm[1] / den;
+            j = Vector2::new(-c.f_s * sg * jn, jn);
+        }
+        // Material gets +J, the tray -J.
+        self.s[VU] += j[0] / c.m_t;
+        self.s[vw(0)] += j[1] / c.m_t;
+        match c.inst.machine {
+            Machine::Kinematic { .. } => {}
+            Machine::OneMass { m, .. } => {
+                self.s[MACH + 1] -= j[0] / m;
+                self.s[MACH + 3] -= j[1] / m;
+            }
+            Machine::TwoMass { m1, .. } => {
+                self.s[MACH + 1] -= (j[1] * c.sb + j[0] * c.cb) / m1;
+            }
+        }
+        let (_, _, vx2, vy2) = self.tray_state(self.t);
+        let mut vp = Vector2::new(self.s[VU] - vx2, self.s[vw(0)] - vy2);
+        if stuck {
+            vp[0] = 0.0;
+            self.s[VU] = vx2;
+        }
+        self.window.impact_energy(j, vm, vp, Vector2::new(vx, vy));
+        self.last_impact_stuck = stuck;
+        true
+    }
+
+    fn touchdown(&mut self, aux: &Aux) {
+        let e = self.ctx.e;
+        let (_, y, _, vy) = self.tray_state(self.t);
+        let _ = aux;
+        self.s[w(0)] = y;
+        let v_n = self.s[vw(0)] - vy;
+        if v_n >= 0.0 {
+            return;
+        }
+        self.window.impact();
+        let saved = self.s;
+        let win_saved = self.window.clone();
+        if !self.impact(e) {
+            self.stop = Some(Stop::Painleve);
+            return;
+        }
+        let mut plastic = e == 0.0;
+        if !plastic {
+            // Chatter that has run out: take it as one plastic impact.
+            let mut m = self.mode;
+            m.rigid_contact = true;
+            let (_, _, vx, _) = self.tray_state(self.t);
+            m.friction = if self.last_impact_stuck || self.s[VU] == vx {
+                Friction::Stick
+            } else {
+                Friction::Slide(if self.s[VU] > vx { 1 } else { -1 })
+            };
+            let (a, _) = self.aux_for(&m);
+            let a_n = a.n[0] / self.ctx.m_t;
+            if a_n > 0.0 && 2.0 * e * v_n.abs() / ((1.0 - e) * a_n) < 1e-6 / self.ctx.inst.frequency
+            {
+                self.s = saved;
+                self.window = win_saved;
+                self.window.impact();
+                if !self.impact(0.0) {
+                    self.stop = Some(Stop::Painleve);
+                    return;
+                }
+                plastic = true;
+            }
+        }
+        if plastic {
+            self.mode.rigid_contact = true;
+            let (_, y, _, vy) = self.tray_state(self.t);
+            self.s[w(0)] = y;
+            self.s[vw(0)] = vy;
+            let stuck = self.last_impact_stuck;
+            self.settle_contact(stuck);
+        }
+    }
+
+    /// The impulse drive: a velocity jump of the active mass along the vibration direction.
+    fn apply_impulse(&mut self, j: f64) {
+        let c = &self.ctx;
+        let (v_before, v_after);
+        match c.inst.machine {
+            Machine::OneMass { m, .. } => {
+                v_before = self.s[MACH + 1] * c.cb + self.s[MACH + 3] * c.sb;
+                self.s[MACH + 1] += j / m * c.cb;
+                self.s[MACH + 3] += j / m * c.sb;
+                v_after = v_before + j / m;
+            }
+            Machine::TwoMass { m1, .. } => {
+                v_before = self.s[MACH + 1];
+                self.s[MACH + 1] += j / m1;
+                v_after = self.s[MACH + 1];
+            }
+            Machine::Kinematic { .. } => return,
+        }
+        self.window.impulse_work(j * 0.5 * (v_before + v_after));
+        if c.k > 0 && self.mode.rigid_contact {
+            // The jump is resolved by the impact law (or the tray moves away).
+            let (_, _, _, vy) = self.tray_state(self.t);
+            let v_n = self.s[vw(0)] - vy;
+            if v_n < 0.0 {
+                self.mode.rigid_contact = false;
+                let aux = Aux::default();
+                self.touchdown(&aux);
+                if !self.mode.rigid_contact && self.stop.is_none() {
+                    self.mode.friction = Friction::Free;
+                }
+            } else if v_n > 0.0 {
+                self.mode.rigid_contact = false;
+                self.mode.friction = Friction::Free;
+            } else {
+                self.settle_contact(false);
+            }
+        }
+        let _ = quad::N;
+    }
+}

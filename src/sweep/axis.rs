@@ -1,0 +1,432 @@
+//! Sweep axes: one key (or several zipped keys) with its values, built and checked from the
+//! raw `[[axis]]` tables; `linspace` and `logspace` with inclusive ends.
+
+use std::fmt;
+
+use crate::model::params::{is_integer_key, scalar_key, ScalarKey, SCALAR_KEYS};
+
+use super::file::{AxisFile, ZipEntry};
+use super::run::sig;
+
+/// The most values one axis may have (its values are kept; the grid is not).
+pub const MAX_AXIS_LEN: usize = 1 << 24;
+
+/// One axis of the grid: one column, or several that vary together (zipped).
+#[derive(Clone)]
+pub struct Axis {
+    /// Each key with its values; all columns have the same length.
+    pub columns: Vec<(&'static ScalarKey, Vec<f64>)>,
+}
+
+impl Axis {
+    /// Number of points along the axis.
+    pub fn len(&self) -> usize {
+        self.columns.first().map_or(0, |(_, v)| v.len())
+    }
+
+    /// True for an axis without points (never the case for a loaded sweep).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The dotted keys of the columns, in file order.
+    pub fn keys(&self) -> impl Iterator<Item = &'static str> + '_ {
+        self.columns.iter().map(|(k, _)| k.key)
+    }
+}
+
+impl fmt::Debug for Axis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_map()
+            .entries(self.columns.iter().map(|(k, v)| (k.key, v)))
+            .finish()
+    }
+}
+
+/// `count` evenly spaced values from `start` to `end`, both included (`count = 1`: `[start]`).
+pub fn linspace(start: f64, end: f64, count: usize) -> Vec<f64> {
+    match count {
+        0 => Vec::new(),
+        1 => vec![start],
+        _ => {
+            let last = (count - 1) as f64;
+            (0..count)
+                .map(|i| {
+                    if i == count - 1 {
+                        end
+                    } else {
+                        start + (end - start) * (i as f64 / last)
+                    }
+                })
+                .collect()
+        }
+    }
+}
+
+/// `count` geometrically spaced values from `start` to `end` (both > 0), both included.
+pub fn logspace(start: f64, end: f64, count: usize) -> Vec<f64> {
+    let (a, b) = (start.ln(), end.ln());
+    let mut v: Vec<f64> = linspace(a, b, count).into_iter().map(f64::exp).collect();
+    if let Some(first) = v.first_mut() {
+        *first = start;
+    }
+    if count > 1 {
+        v[count - 1] = end;
+    }
+    v
+}
+
+/// A column as written, checked but not yet expanded.
+struct ColumnSpec {
+    key: &'static ScalarKey,
+    gen: Gen,
+}
+
+/// How a column's values are given.
+enum Gen {
+    Values(Vec<f64>),
+    Lin(f64, f64, usize),
+    Log(f64, f64, usize),
+}
+
+impl Gen {
+    fn len(&self) -> usize {
+        match self {
+            Gen::Values(v) => v.len(),
+            Gen::Lin(_, _, n) | Gen::Log(_, _, n) => *n,
+        }
+    }
+    fn expand(self) -> Vec<f64> {
+        match self {
+            Gen::Values(v) => v,
+            Gen::Lin(a, b, n) => linspace(a, b, n),
+            Gen::Log(a, b, n) => logspace(a, b, n),
+        }
+    }
+}
+
+/// Build and check every axis; returns the axes and the instance count (axes x initial states).
+pub(crate) fn build(raw: &[AxisFile], initials: usize) -> Result<(Vec<Axis>, u64), String> {
+    let mut specs: Vec<Vec<ColumnSpec>> = Vec::with_capacity(raw.len());
+    let mut seen: Vec<(&'static str, usize)> = Vec::new();
+    for (i, a) in raw.iter().enumerate() {
+        let label = format!("axis {}", i + 1);
+        let has_gen = a.values.is_some() || a.linspace.is_some() || a.logspace.is_some();
+        let entries: Vec<ZipEntryRef> = match &a.zip {
+            Some(zip) => {
+                if a.key.is_some() || has_gen {
+                    return Err(format!(
+                        "{label}: give key with values, linspace or logspace, or zip, not both"
+                    ));
+                }
+                if zip.is_empty() {
+                    return Err(format!("{label}: zip = []: needs at least one entry"));
+                }
+                zip.iter().map(ZipEntryRef::from).collect()
+            }
+            None => vec![ZipEntryRef {
+                key: a.key.as_deref(),
+                values: a.values.as_deref(),
+                linspace: a.linspace.as_deref(),
+                logspace: a.logspace.as_deref(),
+            }],
+        };
+        let zipped = a.zip.is_some();
+        let mut cols = Vec::with_capacity(entries.len());
+        for (j, e) in entries.iter().enumerate() {
+            let where_ = if zipped {
+                format!("{label} zip entry {}", j + 1)
+            } else {
+                label.clone()
+            };
+            let col = column(&where_, e, initials)?;
+            if let Some(&(_, other)) = seen.iter().find(|(k, _)| *k == col.key.key) {
+                return Err(if other == i + 1 {
+                    format!("{label} ({}): key given twice in this zip", col.key.key)
+                } else {
+                    format!(
+                        "{label} ({}): key already swept by axis {other}; a key may be in one axis only",
+                        col.key.key
+                    )
+                });
+            }
+            seen.push((col.key.key, i + 1));
+            if let Some(first) = cols.first() {
+                let first: &ColumnSpec = first;
+                if first.gen.len() != col.gen.len() {
+                    return Err(format!(
+                        "{label} ({}): length {}, but {} has length {}: zipped entries must have equal lengths",
+                        col.key.key,
+                        col.gen.len(),
+                        first.key.key,
+                        first.gen.len()
+                    ));
+                }
+            }
+            cols.push(col);
+        }
+        specs.push(cols);
+    }
+
+    // Count before expanding, so that a huge grid is refused without allocating its axes.
+    let mut count: u64 = 1;
+    for (i, cols) in specs.iter().enumerate() {
+        let n = cols[0].gen.len() as u64;
+        count = count.checked_mul(n).ok_or_else(|| {
+            format!(
+                "axis {} ({}): its {n} values make more instances than the index can address \
+                 (at most {} in all)",
+                i + 1,
+                cols[0].key.key,
+                u64::MAX
+            )
+        })?;
+    }
+    let count = count.checked_mul(initials as u64).ok_or_else(|| {
+        format!(
+            "initial: {initials} states make more instances than the index can address (at most {} in all)",
+            u64::MAX
+        )
+    })?;
+
+    let mut axes = Vec::with_capacity(specs.len());
+    for (i, cols) in specs.into_iter().enumerate() {
+        let mut columns = Vec::with_capacity(cols.len());
+        for c in cols {
+            let values = c.gen.expand();
+            if is_integer_key(c.key.key) {
+                if let Some(v) = values.iter().find(|v| v.fract() != 0.0) {
+                    return Err(format!(
+                        "axis {} ({}): value {}: must be a whole number (the key counts something)",
+                        i + 1,
+                        c.key.key,
+                        v
+                    ));
+                }
+            }
+            columns.push((c.key, values));
+        }
+        axes.push(Axis { columns });
+    }
+    Ok((axes, count))
+}
+
+/// An axis's single column or one zip entry, borrowed.
+struct ZipEntryRef<'a> {
+    key: Option<&'a str>,
+    values: Option<&'a [f64]>,
+    linspace: Option<&'a [f64]>,
+    logspace: Option<&'a [f64]>,
+}
+
+impl<'a> From<&'a ZipEntry> for ZipEntryRef<'a> {
+    fn from(e: &'a ZipEntry) -> Self {
+        ZipEntryRef {
+            key: e.key.as_deref(),
+            values: e.values.as_deref(),
+            linspace: e.linspace.as_deref(),
+            logspace: e.logspace.as_deref(),
+        }
+    }
+}
+
+/// Check one column: its key, and exactly one well-formed generator.
+fn column(where_: &str, e: &ZipEntryRef, initials: usize) -> Result<ColumnSpec, String> {
+    let Some(name) = e.key else {
+        return Err(format!(
+            "{where_}: key missing; give key = \"section.name\" with values, linspace or logspace{}",
+            if where_.contains("zip") { "" } else { ", or zip = [...]" }
+        ));
+    };
+    let key = scalar_key(name).ok_or_else(|| unknown_key(where_, name))?;
+    let label = format!("{where_} ({name})");
+    if initials > 1 && name.starts_with("initial.") {
+        return Err(format!(
+            "{label}: cannot sweep an initial-state key when [[initial]] lists {initials} states; \
+             write each state as its own [[initial]] table instead"
+        ));
+    }
+    let given: Vec<&str> = [
+        ("values", e.values),
+        ("linspace", e.linspace),
+        ("logspace", e.logspace),
+    ]
+    .iter()
+    .filter(|(_, v)| v.is_some())
+    .map(|(n, _)| *n)
+    .collect();
+    if given.len() != 1 {
+        return Err(if given.is_empty() {
+            format!("{label}: no values; give one of values, linspace or logspace")
+        } else {
+            format!(
+                "{label}: {} given; give only one of values, linspace, logspace",
+                given.join(" and ")
+            )
+        });
+    }
+    let gen = if let Some(v) = e.values {
+        if v.is_empty() {
+            return Err(format!("{label}: values = []: needs at least one value"));
+        }
+        if v.len() > MAX_AXIS_LEN {
+            return Err(format!(
+                "{label}: {} values: at most {MAX_AXIS_LEN} per axis",
+                v.len()
+            ));
+        }
+        if let Some((k, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(format!(
+                "{label}: values element {} = {x}: must be a finite number",
+                k + 1
+            ));
+        }
+        Gen::Values(v.to_vec())
+    } else if let Some(v) = e.linspace {
+        let (a, b, n) = triple(&label, "linspace", v)?;
+        Gen::Lin(a, b, n)
+    } else {
+        let v = e.logspace.unwrap_or_default();
+        let (a, b, n) = triple(&label, "logspace", v)?;
+        if a <= 0.0 || b <= 0.0 {
+            return Err(format!(
+                "{label}: logspace = {}: start and end must be > 0",
+                list(v)
+            ));
+        }
+        Gen::Log(a, b, n)
+    };
+    Ok(ColumnSpec { key, gen })
+}
+
+/// `[start, end, count]` with finite ends and a whole count in 1..=MAX_AXIS_LEN.
+fn triple(label: &str, what: &str, v: &[f64]) -> Result<(f64, f64, usize), String> {
+    let &[a, b, n] = v else {
+        return Err(format!(
+            "{label}: {what} = {}: must be [start, end, count]",
+            list(v)
+        ));
+    };
+    if !(a.is_finite() && b.is_finite()) {
+        return Err(format!(
+            "{label}: {what} = {}: start and end must be finite numbers",
+            list(v)
+        ));
+    }
+    if !(n.fract() == 0.0 && n >= 1.0) {
+        return Err(format!(
+            "{label}: {what} count = {n}: must be a whole number >= 1"
+        ));
+    }
+    if n > MAX_AXIS_LEN as f64 {
+        return Err(format!(
+            "{label}: {what} count = {n}: at most {MAX_AXIS_LEN} values per axis"
+        ));
+    }
+    Ok((a, b, n as usize))
+}
+
+/// A list of numbers as TOML writes it.
+fn list(v: &[f64]) -> String {
+    format!(
+        "[{}]",
+        v.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", ")
+    )
+}
+
+/// An unknown axis key, with the closest sweepable keys.
+fn unknown_key(where_: &str, name: &str) -> String {
+    let mut msg = format!("{where_} ({name}): unknown key");
+    if name.starts_with("run.") || name == "run" {
+        msg.push_str("; the run section is not sweepable");
+        return msg;
+    }
+    let close = closest(name, SCALAR_KEYS.iter().map(|k| k.key));
+    if close.is_empty() {
+        msg.push_str(
+            "; sweepable keys are the numbers of machine, drive, impulse, tray, material, initial",
+        );
+    } else {
+        msg.push_str(&format!("; did you mean {}?", close.join(" or ")));
+    }
+    msg
+}
+
+/// Up to three candidates closest to `given`: by edit distance, or sharing its prefix or last part.
+pub(crate) fn closest<'a>(given: &str, candidates: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
+    let limit = (given.chars().count() / 3).max(2);
+    let mut scored: Vec<(usize, usize, &str)> = candidates
+        .enumerate()
+        .filter_map(|(i, c)| {
+            let mut d = edit_distance(given, c);
+            let suffix = c.rsplit('.').next() == Some(given);
+            if (given.len() >= 3 && c.starts_with(given)) || suffix {
+                d = d.min(1);
+            }
+            (d <= limit).then_some((d, i, c))
+        })
+        .collect();
+    scored.sort_unstable();
+    scored.into_iter().take(3).map(|(_, _, c)| c).collect()
+}
+
+/// Levenshtein distance between two strings (characters).
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = (prev + usize::from(ca != cb)).min(row[j] + 1).min(cur + 1);
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn linspace_has_inclusive_ends_and_count() {
+        let v = linspace(10.0, 100.0, 16);
+        assert_eq!(v.len(), 16);
+        assert_eq!(v[0], 10.0);
+        assert_eq!(v[15], 100.0);
+        assert!((v[1] - 16.0).abs() < 1e-12);
+        assert_eq!(linspace(3.0, 7.0, 1), vec![3.0]);
+        assert_eq!(linspace(1.0, 4.0, 4), vec![1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(linspace(5.0, 1.0, 3), vec![5.0, 3.0, 1.0]);
+    }
+
+    #[test]
+    fn logspace_is_geometric_with_inclusive_ends() {
+        let v = logspace(1e-4, 1e-2, 5);
+        assert_eq!(v.len(), 5);
+        assert_eq!(v[0], 1e-4);
+        assert_eq!(v[4], 1e-2);
+        for w in v.windows(2) {
+            assert!((w[1] / w[0] - 10f64.sqrt()).abs() < 1e-12);
+        }
+        assert_eq!(logspace(2.0, 8.0, 1), vec![2.0]);
+    }
+
+    #[test]
+    fn closest_keys_by_prefix_suffix_and_distance() {
+        let keys = || SCALAR_KEYS.iter().map(|k| k.key);
+        assert_eq!(closest("drive.frequncy", keys())[0], "drive.frequency");
+        assert!(closest("drive.freq", keys()).contains(&"drive.frequency"));
+        assert!(closest("frequency", keys()).contains(&"drive.frequency"));
+        assert!(closest("zzzzzzzz.qqqq", keys()).is_empty());
+    }
+
+    #[test]
+    fn edit_distance_counts_edits() {
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(edit_distance("same", "same"), 0);
+    }
+}

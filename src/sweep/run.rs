@@ -1,0 +1,298 @@
+//! `[run]`: how long each instance runs and with which step, and the per-instance [`Timing`]
+//! a backend receives (cycles turned into seconds, the step checked against the contact).
+
+use serde::Deserialize;
+
+use crate::model::{Instance, ParamError};
+
+use super::file::RunFile;
+
+/// A length of time, as the sweep file gives it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Span {
+    /// Whole excitation cycles (`n / f` seconds).
+    Cycles(u64),
+    /// Seconds.
+    Seconds(f64),
+}
+
+impl Span {
+    /// The span in seconds for an excitation frequency in Hz.
+    pub fn seconds(&self, frequency: f64) -> f64 {
+        match *self {
+            Span::Cycles(n) => n as f64 / frequency,
+            Span::Seconds(s) => s,
+        }
+    }
+}
+
+/// The nominal integration step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StepSpec {
+    /// This many steps per excitation cycle (`dt = 1 / (f n)`).
+    PerCycle(u32),
+    /// A fixed step, s.
+    Fixed(f64),
+}
+
+/// What to do when the step is coarser than a compliant contact needs (MODEL.md sections 3, 5).
+#[derive(Deserialize, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum StepCheck {
+    /// Refuse the instance (and so the sweep).
+    #[default]
+    Refuse,
+    /// Use a finer step that resolves the contact.
+    Refine,
+    /// Keep the step and flag the instance `unresolved_contact`.
+    Flag,
+}
+
+/// The validated `[run]` section (not sweepable).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunSpec {
+    /// Settling time before the measurement window.
+    pub settle: Span,
+    /// Length of the measurement window.
+    pub measure: Span,
+    /// The nominal step.
+    pub step: StepSpec,
+    /// What to do with a step too coarse for the contact.
+    pub step_check: StepCheck,
+    /// Largest period searched for (MODEL.md section 4), 1..=64.
+    pub period_max: u32,
+}
+
+/// What a backend needs to know about time for one instance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Timing {
+    /// Nominal step, s (already refined under `step_check = "refine"`).
+    pub dt: f64,
+    /// Start of the measurement window, s.
+    pub t_settle: f64,
+    /// End of the measurement window (end of the run), s.
+    pub t_end: f64,
+    /// Largest period searched for.
+    pub period_max: u32,
+    /// The step is coarser than the contact needs (only under `step_check = "flag"`).
+    pub unresolved: bool,
+}
+
+/// Relative slack when comparing a step with the contact's largest step.
+const STEP_SLACK: f64 = 1e-12;
+
+/// Largest whole number of cycles or steps accepted (exact in f64).
+const MAX_WHOLE: f64 = 9_007_199_254_740_992.0;
+
+impl RunSpec {
+    /// Read and check `[run]`; the error is the one-line reason.
+    pub(crate) fn from_file(r: &RunFile) -> Result<RunSpec, String> {
+        let settle = span(
+            ("settle_cycles", r.settle_cycles),
+            ("settle_time", r.settle_time),
+            0.0,
+        )?;
+        let measure = span(
+            ("measure_cycles", r.measure_cycles),
+            ("measure_time", r.measure_time),
+            1.0,
+        )?;
+        let step = match (r.steps_per_cycle, r.dt) {
+            (Some(n), None) => {
+                if !(n.fract() == 0.0 && (4.0..=u32::MAX as f64).contains(&n)) {
+                    return Err(format!(
+                        "run.steps_per_cycle = {n}: must be a whole number >= 4 (at most {})",
+                        u32::MAX
+                    ));
+                }
+                StepSpec::PerCycle(n as u32)
+            }
+            (None, Some(dt)) => {
+                if !(dt.is_finite() && dt > 0.0) {
+                    return Err(format!("run.dt = {dt}: must be a finite step > 0 (s)"));
+                }
+                StepSpec::Fixed(dt)
+            }
+            (Some(n), Some(dt)) => {
+                return Err(format!(
+                    "run.steps_per_cycle = {n}, run.dt = {dt}: give exactly one of them"
+                ))
+            }
+            (None, None) => {
+                return Err(
+                    "run.steps_per_cycle: missing; give run.steps_per_cycle (a whole \
+                            number >= 4) or run.dt (s)"
+                        .to_string(),
+                )
+            }
+        };
+        let period_max = match r.period_max {
+            None => 16,
+            Some(p) if p.fract() == 0.0 && (1.0..=64.0).contains(&p) => p as u32,
+            Some(p) => {
+                return Err(format!(
+                    "run.period_max = {p}: must be a whole number in 1..=64"
+                ))
+            }
+        };
+        Ok(RunSpec {
+            settle,
+            measure,
+            step,
+            step_check: r.step_check.unwrap_or_default(),
+            period_max,
+        })
+    }
+
+    /// The step before any refinement, s, at an excitation frequency in Hz.
+    pub fn nominal_dt(&self, frequency: f64) -> f64 {
+        match self.step {
+            StepSpec::PerCycle(n) => 1.0 / (frequency * n as f64),
+            StepSpec::Fixed(dt) => dt,
+        }
+    }
+
+    /// The timing of one instance: spans in seconds, the step checked against the contact.
+    ///
+    /// A step coarser than [`Instance::max_contact_step`] is refused, refined or flagged as
+    /// `step_check` says; a refused one names `run.steps_per_cycle` or `run.dt`.
+    pub fn timing(&self, inst: &Instance) -> Result<Timing, ParamError> {
+        self.timing_detail(inst).map(|(t, _)| t)
+    }
+
+    /// [`Self::timing`], and whether the step was refined.
+    pub(crate) fn timing_detail(&self, inst: &Instance) -> Result<(Timing, bool), ParamError> {
+        let f = inst.frequency;
+        let t_settle = self.settle.seconds(f);
+        let mut timing = Timing {
+            dt: self.nominal_dt(f),
+            t_settle,
+            t_end: t_settle + self.measure.seconds(f),
+            period_max: self.period_max,
+            unresolved: false,
+        };
+        let Some(hmax) = inst.max_contact_step() else {
+            return Ok((timing, false));
+        };
+        let fits = |dt: f64| dt <= hmax * (1.0 + STEP_SLACK);
+        if fits(timing.dt) {
+            return Ok((timing, false));
+        }
+        // The finer step that would do: whole steps per cycle, or the fixed step split in k.
+        let (key, value, finer) = match self.step {
+            StepSpec::PerCycle(n) => {
+                let mut m = (1.0 / (f * hmax)).ceil().max(n as f64 + 1.0);
+                while !fits(1.0 / (f * m)) {
+                    m += 1.0;
+                }
+                ("run.steps_per_cycle", n.to_string(), Finer::PerCycle(m))
+            }
+            StepSpec::Fixed(dt) => {
+                let mut k = (dt / hmax).ceil().max(2.0);
+                while !fits(dt / k) {
+                    k += 1.0;
+                }
+                ("run.dt", sig(dt), Finer::Fixed(dt / k))
+            }
+        };
+        let refuse = |advice: String| {
+            ParamError {
+            key: key.to_string(),
+            value: value.clone(),
+            allowed: format!(
+                "step {} s is coarser than the contact needs (<= {} s = contact period / 20): {advice}",
+                sig(timing.dt),
+                sig(hmax)
+            ),
+        }
+        };
+        let advice = match finer {
+            Finer::PerCycle(m) => format!("use steps_per_cycle >= {m}"),
+            Finer::Fixed(_) => format!("use dt <= {}", sig(hmax)),
+        };
+        match self.step_check {
+            StepCheck::Refuse => Err(refuse(format!("{advice}, or run.step_check = \"refine\""))),
+            StepCheck::Flag => {
+                timing.unresolved = true;
+                Ok((timing, false))
+            }
+            StepCheck::Refine => {
+                timing.dt = match finer {
+                    Finer::PerCycle(m) if m <= u32::MAX as f64 => 1.0 / (f * m),
+                    Finer::PerCycle(_) => {
+                        return Err(refuse(format!(
+                            "refining needs more than {} steps per cycle",
+                            u32::MAX
+                        )))
+                    }
+                    Finer::Fixed(dt) => dt,
+                };
+                Ok((timing, true))
+            }
+        }
+    }
+}
+
+/// A resolving step: whole steps per cycle, or a fixed step.
+enum Finer {
+    PerCycle(f64),
+    Fixed(f64),
+}
+
+/// One of `<what>_cycles` (whole, >= `min_cycles`) or `<what>_time` (s).
+fn span(
+    cycles: (&str, Option<f64>),
+    time: (&str, Option<f64>),
+    min_cycles: f64,
+) -> Result<Span, String> {
+    let positive = min_cycles > 0.0;
+    match (cycles.1, time.1) {
+        (Some(n), None) => {
+            if n.fract() == 0.0 && n >= min_cycles && n <= MAX_WHOLE {
+                Ok(Span::Cycles(n as u64))
+            } else {
+                Err(format!(
+                    "run.{} = {n}: must be a whole number of cycles >= {min_cycles}",
+                    cycles.0
+                ))
+            }
+        }
+        (None, Some(t)) => {
+            if t.is_finite() && (t > 0.0 || (!positive && t == 0.0)) {
+                Ok(Span::Seconds(t))
+            } else {
+                let bound = if positive { "> 0" } else { ">= 0" };
+                Err(format!(
+                    "run.{} = {t}: must be a finite time {bound} (s)",
+                    time.0
+                ))
+            }
+        }
+        (Some(n), Some(t)) => Err(format!(
+            "run.{} = {n}, run.{} = {t}: give exactly one of them",
+            cycles.0, time.0
+        )),
+        (None, None) => Err(format!(
+            "run.{}: missing; give run.{} (whole cycles) or run.{} (s)",
+            cycles.0, cycles.0, time.0
+        )),
+    }
+}
+
+/// A number with 4 significant digits, compact (`2.5e-5`, `0.001`, `400`).
+pub(crate) fn sig(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return x.to_string();
+    }
+    let s = format!("{x:.3e}");
+    let (mantissa, exp) = s.split_once('e').unwrap_or((&s, "0"));
+    let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
+    let exp: i32 = exp.parse().unwrap_or(0);
+    if (-3..6).contains(&exp) {
+        // Re-read the rounded value and print it plainly.
+        let v: f64 = format!("{mantissa}e{exp}").parse().unwrap_or(x);
+        v.to_string()
+    } else {
+        format!("{mantissa}e{exp}")
+    }
+}
