@@ -9,3 +9,4 @@ pub mod sweep;
 pub use error::{Error, Result};
 pub mod cpu;
 pub mod metrics;
+pub mod backend;

@@ -215,6 +215,22 @@ pub struct Initial {
     pub velocity_u: Option<f64>,
     /// Absolute normal velocity (dropped material only).
     pub velocity_w: Option<f64>,
+    /// Offsets added to the initial state after it is set up (zero from sweep files; used by
+    /// `check` to perturb the reference ensemble at the scale of f32 rounding).
+    pub nudge: Nudge,
+}
+
+/// Small offsets of the initial state, m and m/s.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Nudge {
+    /// Added to every layer's normal position.
+    pub w: f64,
+    /// Added to every layer's normal velocity.
+    pub vw: f64,
+    /// Added to the material's along-tray velocity.
+    pub vu: f64,
+    /// Added to the machine's first coordinate (one_mass x, two_mass s1; ignored by a kinematic tray).
+    pub machine: f64,
 }
 
 /// The most layers a material may have (fixed-size integrator state).
@@ -674,6 +690,7 @@ impl Instance {
             drop_height: ini.drop_height.map(|h| nonneg("initial.drop_height", h)).transpose()?,
             velocity_u: ini.velocity_u.map(|v| finite("initial.velocity_u", v)).transpose()?,
             velocity_w: ini.velocity_w.map(|v| finite("initial.velocity_w", v)).transpose()?,
+            nudge: Nudge::default(),
         };
         if initial.velocity_w.is_some() && initial.drop_height.is_none() {
             return Err(err("initial.velocity_w", initial.velocity_w.unwrap(), "needs initial.drop_height (material resting on the tray moves with it)"));

@@ -1,6 +1,17 @@
 //! The sweep file (TOML), its validation with one-line key-named errors, and the lazy grid:
 //! instance `i` decodes to its parameter point by mixed radix, so the grid is never built.
 //!
+//! A sweep file holds optional `name` and `output`, a `[run]` section (settle and measure spans
+//! in cycles or seconds, `steps_per_cycle` or `dt`, `step_check`, `period_max`), the physical
+//! sections `[machine]`, `[drive]`, `[impulse]`, `[tray]`, `[material]` and `[initial]` (or
+//! several `[[initial]]` states), and `[[axis]]` tables: a `key` with `values`, `linspace =
+//! [start, end, count]` or `logspace = [start, end, count]`, or a `zip` of such entries that vary
+//! together. An axis overrides the value its key has in a section.
+//!
+//! [`Sweep::from_toml`] refuses malformed files (unknown keys, wrong types, bad axes, a grid
+//! too large to index) as [`Error::Sweep`]; the physics of each instance is checked by
+//! [`Sweep::instance`] and [`Sweep::validate_all`] as [`Error::Instance`].
+//!
 //! Index mapping (fixed): the initial state is the fastest digit, then the last axis, ..., the
 //! first axis is the slowest: `i = ((a0 n1 + a1) n2 + a2) n_init + init`.
 
@@ -388,6 +399,32 @@ linspace = [1e-3, 2e-3, 2]
         assert_eq!(
             s.point(5),
             "drive.frequency=30 machine.amplitude=0.001 initial=1"
+        );
+    }
+
+    #[test]
+    fn ten_million_instances_are_decoded_lazily() {
+        let s = sweep(
+            r#"
+[[axis]]
+key = "drive.frequency"
+linspace = [10.0, 100.0, 1000]
+[[axis]]
+key = "machine.amplitude"
+logspace = [1e-4, 1e-2, 100]
+[[axis]]
+key = "tray.inclination"
+linspace = [-5.0, 5.0, 100]
+"#,
+        );
+        assert_eq!(s.instance_count(), 10_000_000);
+        let last = s.params(9_999_999);
+        assert_eq!(last.drive.frequency, Some(100.0));
+        assert_eq!(last.machine.amplitude, Some(1e-2));
+        assert_eq!(last.tray.inclination, Some(5.0));
+        assert_eq!(
+            s.column_values(100 * 100 + 1),
+            vec![10.0 + 90.0 / 999.0, 1e-4, -5.0 + 10.0 / 99.0]
         );
     }
 

@@ -1,0 +1,57 @@
+//! The backend boundary: a batch of derived instances in, one metrics row per instance out,
+//! in the same order. Backends never parse sweep files and never write output.
+
+use crate::error::Result;
+use crate::metrics::Metrics;
+use crate::model::Instance;
+use crate::sweep::Timing;
+
+/// Something that integrates instances: the f64 CPU reference or the f32 GPU integrator.
+pub trait Backend {
+    /// Short name for metadata and messages, e.g. `cpu` or `gpu`.
+    fn name(&self) -> &'static str;
+    /// The device it runs on, e.g. `cpu (2 threads)` or the wgpu adapter's name and type.
+    fn device(&self) -> String;
+    /// Integrate a batch; `metrics[i]` belongs to `batch[i]`. Called with batches of any size
+    /// (the caller streams a sweep through in chunks of `preferred_batch()`).
+    fn run_batch(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<Metrics>>;
+    /// A good batch size for streaming (memory-bounded).
+    fn preferred_batch(&self) -> usize;
+}
+
+/// The f64 reference on a rayon pool; results do not depend on the thread count.
+pub struct CpuBackend {
+    pool: rayon::ThreadPool,
+    threads: usize,
+}
+
+impl CpuBackend {
+    /// A pool of `threads` workers (None: one per core).
+    pub fn new(threads: Option<usize>) -> Result<CpuBackend> {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(n) = threads {
+            b = b.num_threads(n);
+        }
+        let pool = b.build().map_err(|e| crate::Error::Run(format!("thread pool: {e}")))?;
+        let threads = pool.current_num_threads();
+        Ok(CpuBackend { pool, threads })
+    }
+}
+
+impl Backend for CpuBackend {
+    fn name(&self) -> &'static str {
+        "cpu"
+    }
+    fn device(&self) -> String {
+        format!("f64 reference, {} thread{}", self.threads, if self.threads == 1 { "" } else { "s" })
+    }
+    fn run_batch(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<Metrics>> {
+        use rayon::prelude::*;
+        Ok(self.pool.install(|| {
+            batch.par_iter().with_min_len(1).map(|(inst, timing)| crate::cpu::simulate(inst, timing)).collect()
+        }))
+    }
+    fn preferred_batch(&self) -> usize {
+        256 * self.threads
+    }
+}
