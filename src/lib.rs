@@ -10,3 +10,5 @@ pub use error::{Error, Result};
 pub mod cpu;
 pub mod metrics;
 pub mod backend;
+pub mod output;
+pub mod runner;

@@ -398,3 +398,103 @@ sliding = 0.0
     assert!((du / expect_du - 1.0).abs() < 1e-3, "distance {du} vs {expect_du}");
     let _ = (first.vw0, first.w0);
 }
+
+fn energy_sweep(drive: &str, contact: &str) -> String {
+    format!(
+        r#"
+[run]
+settle_time = 0.5
+measure_time = 0.5
+steps_per_cycle = 400
+[machine]
+kind = "one_mass"
+vibration_angle = 20.0
+mass = 1.0
+[machine.x]
+natural_frequency = 55.0
+damping_ratio = 0.05
+[machine.y]
+natural_frequency = 55.0
+damping_ratio = 0.05
+[drive]
+frequency = 50.0
+{drive}
+[material]
+mass = 0.25
+{contact}
+[material.friction]
+static = 0.3
+sliding = 0.2
+"#
+    )
+}
+
+#[test]
+fn energy_balance_closes_for_force_and_electromagnetic_drives_with_sliding_material() {
+    let force = "kind = \"force\"\nforce = 3.0";
+    let magnet = |supply: &str| {
+        format!(
+            "kind = \"electromagnetic\"\nsupply = \"{supply}\"\nvoltage = 4.0\nturns = 500\nresistance = 1.0\npole_area = 4.0e-4\ngap = 2.0e-3"
+        )
+    };
+    let rigid = "contact = \"rigid\"\nrestitution = 0.0";
+    let compliant = "contact = \"compliant\"\nstiffness = 1.0e6\nrestitution = 0.5";
+    let bulk = "layers = 4\ncontact = \"compliant\"\nstiffness = 1.0e6\nrestitution = 0.5";
+    for (drive, contact) in [
+        (force.to_string(), rigid),
+        (force.to_string(), compliant),
+        (force.to_string(), bulk),
+        (magnet("ac"), rigid),
+        (magnet("ac"), compliant),
+        (magnet("half_wave"), rigid),
+    ] {
+        let s = sweep(&energy_sweep(&drive, contact));
+        let m = metrics(&s, 0);
+        assert!(m.slide > 0.5, "{drive} / {contact}: the material must slide: {m:?}");
+        assert!(m.friction_loss > 0.0 && m.drive_power > 0.0);
+        assert!(m.energy_residual.abs() < 1e-6, "{drive} / {contact}: energy residual {}", m.energy_residual);
+        if drive.contains("electromagnetic") {
+            assert!(m.electrical_power > m.copper_loss && m.copper_loss > 0.0, "{m:?}");
+        } else {
+            assert!(m.electrical_power.is_nan());
+        }
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    use vibrosweep::backend::{Backend, CpuBackend};
+    let s = sweep(
+        r#"
+[run]
+settle_cycles = 10
+measure_cycles = 10
+steps_per_cycle = 200
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.4
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.amplitude"
+linspace = [0.2e-3, 3e-3, 24]
+"#,
+    );
+    let batch: Vec<_> = (0..s.instance_count()).map(|i| s.instance(i).unwrap()).collect();
+    let one = CpuBackend::new(Some(1)).unwrap().run_batch(&batch).unwrap();
+    let two = CpuBackend::new(Some(2)).unwrap().run_batch(&batch).unwrap();
+    let three = CpuBackend::new(Some(3)).unwrap().run_batch(&batch[5..]).unwrap();
+    for i in 0..batch.len() {
+        assert_eq!(format!("{:?}", one[i]), format!("{:?}", two[i]), "instance {i}");
+    }
+    for i in 5..batch.len() {
+        assert_eq!(format!("{:?}", one[i]), format!("{:?}", three[i - 5]), "instance {i}");
+    }
+}

@@ -416,7 +416,9 @@ impl Window {
             m.regime = classify_regime(m.flight, m.slide, m.period);
             m.direction = classify_direction(m.transport_speed, a_ref * omega);
         }
-        let scale = drive.abs().max(abs_terms);
+        // Scale: the larger of the net and the gross power flow, so that a state that only
+        // exchanges energy with the tray (stick, no loss) is judged against what flows.
+        let scale = drive.abs().max(abs_terms).max(q(quad::DRIVE_ABS));
         let mut residual = if scale > 0.0 {
             (drive - losses - d_e) / scale
         } else {

@@ -24,8 +24,10 @@ pub mod quad {
     pub const ELECTRICAL: usize = 5;
     /// Copper loss R i^2.
     pub const COPPER: usize = 6;
+    /// Gross mechanical input: the integral of |drive power| (the scale of the energy check).
+    pub const DRIVE_ABS: usize = 7;
     /// Number of quadratures.
-    pub const N: usize = 7;
+    pub const N: usize = 8;
 }
 
 /// Index of the first machine coordinate (one_mass: x, x', y, y'; two_mass: s1, s1', s2, s2').
@@ -565,6 +567,7 @@ impl Ctx {
                 d[quad::DAMPING] = n * (v1 - v2).powi(2) + nn1 * v1 * v1 + n2 * v2 * v2;
             }
         }
+        d[quad::DRIVE_ABS] = d[quad::DRIVE].abs();
         if let Drive::Electromagnetic { b, c0, k, .. } = self.inst.drive {
             // turns i = 2 k gap Phi;  U i = b cos(.) turns i;  R i^2 = 2 c0 k gap^2 Phi^2.
             let phi = s[PHI];

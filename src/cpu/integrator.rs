@@ -347,6 +347,17 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 (t_mark, false, true)
             };
             let h = t_next - self.t;
+            if self.ctx.rigid && !self.mode.rigid_contact && self.ctx.k > 0 {
+                // A lump found at or below the tray surface while approaching it (rounding at a
+                // lift-off, an impulse) lands now rather than sinking through.
+                if self.s[w(0)] - aux0.y <= 0.0 && self.s[vw(0)] - aux0.vy < 0.0 {
+                    self.touchdown(&aux0);
+                    if self.stop.is_some() {
+                        break;
+                    }
+                    aux0 = self.eval(self.t, &self.s, &self.mode, &mut k1);
+                }
+            }
             if h > 0.0 {
                 if rk4(&self.ctx, self.t, &self.s, &k1, &self.mode, h, &mut s1) {
                     self.stop = Some(Stop::Painleve);
@@ -366,15 +377,18 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 // Earliest event inside the step.
                 let mut first: Option<(f64, usize)> = None;
                 for i in 0..ev0.n {
-                    if ev0.val[i] > 0.0 && ev1.val[i] <= 0.0 {
-                        let theta = self.locate(
-                            &k1,
-                            h,
-                            ev0.kind[i],
-                            ev0.val[i],
-                            ev1.val[i],
-                            first.map(|f| f.0),
-                        );
+                    let (g0, g1) = (ev0.val[i], ev1.val[i]);
+                    let bracket = if g0 > 0.0 && g1 <= 0.0 {
+                        Some((0.0, g0))
+                    } else if events_here > 0 && g0 <= 0.0 && g1 <= 0.0 {
+                        // Just after a transition this function starts on its boundary; it may
+                        // leave and come back inside one step (a short bounce or slip).
+                        self.probe_positive(&k1, h, ev0.kind[i])
+                    } else {
+                        None
+                    };
+                    if let Some((a, ga)) = bracket {
+                        let theta = self.locate(&k1, h, ev0.kind[i], a, ga, g1);
                         if first.is_none_or(|(th, _)| theta < th) {
                             first = Some((theta, i));
                         }
@@ -421,6 +435,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 self.window
                     .segment(&self.ctx, self.t, t_next, &s1, &aux1, &self.mode);
                 self.s = s1;
+                self.t = t_next;
                 k1 = k_end;
                 aux0 = aux1;
                 self.snap();
@@ -490,14 +505,36 @@ impl<'a, O: Observer> Integrator<'a, O> {
         m
     }
 
-    /// Locate the root of an event function inside the step (fraction of h), Illinois method.
-    fn locate(&self, k1: &State, h: f64, kind: Ev, g0: f64, g1: f64, before: Option<f64>) -> f64 {
-        let (mut a, mut ga, mut b, mut gb) = (0.0f64, g0, 1.0f64, g1);
-        let _ = before;
-        let mut side = 0i8;
+    /// The value of event `kind` after a sub-step of `theta * h` from the step start.
+    fn event_at(&self, k1: &State, h: f64, kind: Ev, theta: f64) -> f64 {
         let mut se = [0.0; NS];
         let mut kd = [0.0; NS];
         let mut ev = Events::new();
+        rk4(&self.ctx, self.t, &self.s, k1, &self.mode, theta * h, &mut se);
+        let aux = self.eval(self.t + theta * h, &se, &self.mode, &mut kd);
+        self.events(&se, &aux, &self.mode, &mut ev);
+        (0..ev.n).find(|&i| ev.kind[i] == kind).map(|i| ev.val[i]).unwrap_or(0.0)
+    }
+
+    /// Look for a point inside the step where the event function is positive, nearest the
+    /// start first (a bounce of duration 2 v / a returns at theta = 2 v / (a h)).
+    fn probe_positive(&self, k1: &State, h: f64, kind: Ev) -> Option<(f64, f64)> {
+        let mut theta = 0.5;
+        for _ in 0..40 {
+            let g = self.event_at(k1, h, kind, theta);
+            if g > 0.0 {
+                return Some((theta, g));
+            }
+            theta *= 0.25;
+        }
+        None
+    }
+
+    /// Locate the root of an event function in [a, 1] (fraction of h), with g(a) > 0 >= g(1),
+    /// by the Illinois method; returns the first point found on the fired side.
+    fn locate(&self, k1: &State, h: f64, kind: Ev, a: f64, ga: f64, g1: f64) -> f64 {
+        let (mut a, mut ga, mut b, mut gb) = (a, ga, 1.0f64, g1);
+        let mut side = 0i8;
         let tol = 1e-15f64.max(4.0 * f64::EPSILON * self.t.max(1e-300) / h.abs().max(1e-300));
         for _ in 0..100 {
             if b - a <= tol {
@@ -507,13 +544,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
             if !(c > a && c < b) {
                 c = 0.5 * (a + b);
             }
-            rk4(&self.ctx, self.t, &self.s, k1, &self.mode, c * h, &mut se);
-            let aux = self.eval(self.t + c * h, &se, &self.mode, &mut kd);
-            self.events(&se, &aux, &self.mode, &mut ev);
-            let gc = (0..ev.n)
-                .find(|&i| ev.kind[i] == kind)
-                .map(|i| ev.val[i])
-                .unwrap_or(0.0);
+            let gc = self.event_at(k1, h, kind, c);
             if gc > 0.0 {
                 a = c;
                 ga = gc;
