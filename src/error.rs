@@ -16,7 +16,7 @@ pub enum Error {
         reason: String,
     },
     /// One instance of the sweep has parameters out of range.
-    #[error("{path}: instance {instance} ({point}): {source}", path = .path.display())]
+    #[error("{path}: instance {instance} ({point}): {problem}", path = .path.display())]
     Instance {
         /// The sweep file.
         path: PathBuf,
@@ -24,27 +24,27 @@ pub enum Error {
         instance: u64,
         /// The swept values of that instance, `key=value` separated by spaces.
         point: String,
-        /// The parameter at fault.
-        source: ParamError,
+        /// The parameter at fault (in the message, not chained: it would print twice).
+        problem: ParamError,
     },
     /// Bad command-line usage (e.g. an output file that exists without `--force`).
     #[error("{0}")]
     Usage(String),
     /// Reading or writing a file failed.
-    #[error("{path}: {source}", path = .path.display())]
+    #[error("{path}: {cause}", path = .path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (in the message, not chained).
+        cause: std::io::Error,
     },
     /// Writing CSV failed.
-    #[error("{path}: {source}", path = .path.display())]
+    #[error("{path}: {cause}", path = .path.display())]
     Csv {
         /// The file.
         path: PathBuf,
-        /// The cause.
-        source: csv::Error,
+        /// The cause (in the message, not chained).
+        cause: csv::Error,
     },
     /// The run itself failed.
     #[error("run failed: {0}")]

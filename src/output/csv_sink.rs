@@ -26,7 +26,7 @@ pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
     }
     if let Some(dir) = path.parent() {
         if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;
+            std::fs::create_dir_all(dir).map_err(|cause| Error::Io { path: dir.to_path_buf(), cause })?;
         }
     }
     Ok(())
@@ -57,12 +57,12 @@ pub fn format_real(v: f64) -> String {
 impl CsvSink {
     /// Create the file and write the header: `instance`, the swept columns, the metrics.
     pub fn create(path: &Path, swept: &[String]) -> Result<CsvSink> {
-        let file = File::create(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+        let file = File::create(path).map_err(|cause| Error::Io { path: path.to_path_buf(), cause })?;
         let mut writer = csv::Writer::from_writer(BufWriter::new(file));
         let mut header = vec!["instance".to_string()];
         header.extend(swept.iter().cloned());
         header.extend(METRIC_COLUMNS.iter().map(|c| c.0.to_string()));
-        writer.write_record(&header).map_err(|source| Error::Csv { path: path.to_path_buf(), source })?;
+        writer.write_record(&header).map_err(|cause| Error::Csv { path: path.to_path_buf(), cause })?;
         Ok(CsvSink { path: path.to_path_buf(), writer, record: Vec::with_capacity(header.len()), rows: 0 })
     }
 
@@ -74,14 +74,14 @@ impl CsvSink {
         self.record.extend(m.cells().iter().map(cell_text));
         self.writer
             .write_record(&self.record)
-            .map_err(|source| Error::Csv { path: self.path.clone(), source })?;
+            .map_err(|cause| Error::Csv { path: self.path.clone(), cause })?;
         self.rows += 1;
         Ok(())
     }
 
     /// Push everything written so far to the file.
     pub fn flush(&mut self) -> Result<()> {
-        self.writer.flush().map_err(|source| Error::Io { path: self.path.clone(), source })
+        self.writer.flush().map_err(|cause| Error::Io { path: self.path.clone(), cause })
     }
 
     /// Rows written.

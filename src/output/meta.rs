@@ -50,6 +50,6 @@ impl RunMeta {
     pub fn write(&self, csv: &Path) -> Result<()> {
         let path = Self::path_for(csv);
         let text = toml::to_string(self).map_err(|e| Error::Run(format!("metadata: {e}")))?;
-        std::fs::write(&path, text).map_err(|source| Error::Io { path, source })
+        std::fs::write(&path, text).map_err(|cause| Error::Io { path, cause })
     }
 }

@@ -109,7 +109,7 @@ pub fn write_trace<W: Write>(inst: &Instance, timing: &Timing, out: W, every: u6
         magnet: matches!(inst.drive, Drive::Electromagnetic { .. }),
         layers: inst.material.map(|m| m.layers).unwrap_or(0),
     };
-    let csv_err = |source| Error::Csv { path: label.into(), source };
+    let csv_err = |cause| Error::Csv { path: label.into(), cause };
     let mut out = csv::Writer::from_writer(out);
     out.write_record(cols.header()).map_err(csv_err)?;
     let mut tw = TraceWriter { out, cols, every: every.max(1), seen: 0, last_mode: None, error: None, row: Vec::new() };
@@ -117,6 +117,6 @@ pub fn write_trace<W: Write>(inst: &Instance, timing: &Timing, out: W, every: u6
     if let Some(e) = tw.error.take() {
         return Err(csv_err(e));
     }
-    tw.out.flush().map_err(|source| Error::Io { path: label.into(), source })?;
+    tw.out.flush().map_err(|cause| Error::Io { path: label.into(), cause })?;
     Ok(m)
 }

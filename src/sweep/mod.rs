@@ -81,9 +81,10 @@ const VALIDATE_CHUNK: u64 = 4096;
 impl Sweep {
     /// Read, parse and validate a sweep file (file-level rules; see [`Self::validate_all`]).
     pub fn load(path: &Path) -> Result<Sweep> {
-        let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        // A sweep file that cannot be read is the user's input: exit code 2, like a bad key.
+        let bytes = std::fs::read(path).map_err(|cause| Error::Sweep {
             path: path.to_path_buf(),
-            source,
+            reason: format!("cannot read the sweep file: {cause}"),
         })?;
         let text = String::from_utf8(bytes).map_err(|e| Error::Sweep {
             path: path.to_path_buf(),
@@ -200,11 +201,11 @@ impl Sweep {
                     .timing_detail(&inst)
                     .map(|(t, refined)| (inst, t, refined))
             })
-            .map_err(|source: ParamError| Error::Instance {
+            .map_err(|problem: ParamError| Error::Instance {
                 path: self.path.clone(),
                 instance: index,
                 point: self.point(index),
-                source,
+                problem,
             })
     }
 
