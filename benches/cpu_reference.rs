@@ -1,3 +1,4 @@
+#![expect(missing_docs, reason = "criterion's macros generate undocumented items")]
 //! Throughput of the f64 CPU reference on sweeps/bench.toml, in nominal instance-steps per
 //! second (simulated time over the nominal step), through the same backend `run` uses.
 

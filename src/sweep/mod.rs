@@ -514,7 +514,9 @@ values = [0.0, 5.0, 10.0]
         );
         let s = Sweep::from_toml(&text, Path::new("t.toml")).unwrap();
         let Err(Error::Instance {
-            instance, source, ..
+            instance,
+            problem: source,
+            ..
         }) = s.instance(0)
         else {
             panic!("not refused")
@@ -592,7 +594,10 @@ values = [0.0, 5.0, 10.0]
             .unwrap()
             .instance(0)
             .unwrap_err();
-        let Error::Instance { source, .. } = err else {
+        let Error::Instance {
+            problem: source, ..
+        } = err
+        else {
             panic!()
         };
         assert_eq!(source.key, "run.dt");
