@@ -11,11 +11,12 @@ use vibrosweep::sweep::Sweep;
 fn bench_sweep(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml");
     let sweep = Sweep::load(&path).expect("sweeps/bench.toml loads");
-    // A sample spread evenly over the whole grid (every friction, frequency, amplitude, angle),
-    // sized so that one iteration takes a few seconds on 2 cores.
+    // A sample of the grid, sized so that one iteration takes a few seconds on 2 cores.
     let n = sweep.instance_count();
     let sample: u64 = std::env::var("VIBROSWEEP_BENCH_SAMPLE").ok().and_then(|s| s.parse().ok()).unwrap_or(512);
-    let batch: Vec<_> = (0..sample.min(n)).map(|k| sweep.instance(k * n / sample.min(n)).unwrap()).collect();
+    // A multiplicative hash spreads the sample over every axis (a plain stride would alias
+    // with the mixed-radix numbering).
+    let batch: Vec<_> = (0..sample.min(n)).map(|k| sweep.instance((k * 2_654_435_761) % n).unwrap()).collect();
     let steps: f64 = batch.iter().map(|(_, t)| t.t_end / t.dt).sum();
     let mut backend = CpuBackend::new(None).unwrap();
     let mut group = c.benchmark_group("cpu_reference");

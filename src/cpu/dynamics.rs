@@ -89,6 +89,55 @@ pub struct Mode {
     pub flux_blocked: bool,
 }
 
+/// The drive's phase at one time: sin and cos of omega t and of omega t / 2 (the supply phase
+/// of an `ac` electromagnet). Carried from step to step by exact rotations, so that a step costs
+/// no trigonometric call; recomputed from t at every cycle boundary and event.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Clock {
+    /// sin(omega t).
+    pub s: f64,
+    /// cos(omega t).
+    pub c: f64,
+    /// sin(omega t / 2).
+    pub sh: f64,
+    /// cos(omega t / 2).
+    pub ch: f64,
+}
+
+/// The rotation of a [`Clock`] by a time step.
+#[derive(Clone, Copy, Debug)]
+pub struct Rot(Clock);
+
+impl Clock {
+    /// The phase at time t, reduced by whole cycles first so that f64 keeps its digits.
+    pub fn at(frequency: f64, t: f64) -> Clock {
+        let x = t * frequency;
+        let two = x - 2.0 * (0.5 * x).floor(); // in [0, 2): cycles modulo 2
+        let (sh, ch) = (std::f64::consts::PI * two).sin_cos();
+        Clock { s: 2.0 * sh * ch, c: ch * ch - sh * sh, sh, ch }
+    }
+
+    /// Advance by a rotation.
+    #[inline]
+    pub fn rotate(&self, r: &Rot) -> Clock {
+        let r = &r.0;
+        Clock {
+            s: self.s * r.c + self.c * r.s,
+            c: self.c * r.c - self.s * r.s,
+            sh: self.sh * r.ch + self.ch * r.sh,
+            ch: self.ch * r.ch - self.sh * r.sh,
+        }
+    }
+}
+
+impl Rot {
+    /// The rotation by a step h.
+    pub fn by(frequency: f64, h: f64) -> Rot {
+        let (sh, ch) = (std::f64::consts::PI * frequency * h).sin_cos();
+        Rot(Clock { s: 2.0 * sh * ch, c: ch * ch - sh * sh, sh, ch })
+    }
+}
+
 /// Which machine equations apply (copied out of [`Machine`] for the hot loop).
 #[derive(Clone, Copy, Debug)]
 pub enum Body {
@@ -152,6 +201,10 @@ pub struct Ctx {
     pub w_mat: Matrix2<f64>,
     /// Length of the active part of the state.
     pub len: usize,
+    /// cos and sin of the kinematic phase lead psi.
+    pub cos_psi: f64,
+    /// See `cos_psi`.
+    pub sin_psi: f64,
 }
 
 /// Forces and kinematics at one state, for events, metrics and traces.
@@ -251,6 +304,14 @@ impl Ctx {
             kappa_l,
             w_mat,
             len: w(k),
+            cos_psi: match inst.machine {
+                Machine::Kinematic { psi, .. } => psi.cos(),
+                _ => 1.0,
+            },
+            sin_psi: match inst.machine {
+                Machine::Kinematic { psi, .. } => psi.sin(),
+                _ => 0.0,
+            },
         }
     }
 
@@ -277,13 +338,15 @@ impl Ctx {
     /// Tray kinematics that do not depend on contact forces: position, velocity, and the
     /// acceleration the machine would have without material (`a0`).
     #[inline]
-    fn tray(&self, t: f64, s: &State, force: f64) -> ([f64; 6], f64) {
+    pub fn tray(&self, clk: &Clock, s: &State, force: f64) -> ([f64; 6], f64) {
         // Returns ([x, y, vx, vy, a0x, a0y], s2'' for two_mass).
         match self.body {
-            Body::Kinematic { ax, ay, psi } => {
+            Body::Kinematic { ax, ay, .. } => {
                 let w = self.omega;
-                let (sx, cx) = (w * t).sin_cos();
-                let (sy, cy) = (w * t + psi).sin_cos();
+                let (sx, cx) = (clk.s, clk.c);
+                // sin and cos of omega t + psi by the addition theorem.
+                let sy = sx * self.cos_psi + cx * self.sin_psi;
+                let cy = cx * self.cos_psi - sx * self.sin_psi;
                 (
                     [
                         ax * sx,
@@ -359,10 +422,10 @@ impl Ctx {
 
     /// The drive: force, gap, supply phase and dPhi/dt.
     #[inline]
-    fn drive(&self, t: f64, s: &State, mode: &Mode) -> (f64, f64, f64, f64) {
+    fn drive(&self, clk: &Clock, s: &State, mode: &Mode) -> (f64, f64, f64, f64) {
         match self.inst.drive {
             Drive::Kinematic => (0.0, f64::NAN, f64::NAN, 0.0),
-            Drive::Force { f0 } => (f0 * (self.omega * t).sin(), f64::NAN, f64::NAN, 0.0),
+            Drive::Force { f0 } => (f0 * clk.s, f64::NAN, f64::NAN, 0.0),
             Drive::Electromagnetic {
                 supply,
                 b,
@@ -376,8 +439,8 @@ impl Ctx {
                 };
                 let gap = delta - self.stroke(s, x, y);
                 let u = match supply {
-                    Supply::Ac => (0.5 * self.omega * t).cos(),
-                    Supply::HalfWave => (self.omega * t).cos(),
+                    Supply::Ac => clk.ch,
+                    Supply::HalfWave => clk.c,
                 };
                 let phi = s[PHI];
                 let dphi = if mode.flux_blocked {
@@ -440,9 +503,14 @@ impl Ctx {
     /// Right-hand side: writes ds/dt into `d` and returns the forces and kinematics.
     /// `painleve` is set when the mode has no consistent contact force.
     pub fn eval(&self, t: f64, s: &State, mode: &Mode, d: &mut State) -> (Aux, bool) {
+        self.eval_at(&Clock::at(self.inst.frequency, t), s, mode, d)
+    }
+
+    /// Right-hand side at a known drive phase (the hot path: no trigonometry).
+    pub fn eval_at(&self, clk: &Clock, s: &State, mode: &Mode, d: &mut State) -> (Aux, bool) {
         let mut aux = Aux::default();
-        let (force, gap, supply, dphi) = self.drive(t, s, mode);
-        let ([x, y, vx, vy, a0x, a0y], a2) = self.tray(t, s, force);
+        let (force, gap, supply, dphi) = self.drive(clk, s, mode);
+        let ([x, y, vx, vy, a0x, a0y], a2) = self.tray(clk, s, force);
         aux.force = force;
         aux.gap = gap;
         aux.supply = supply;

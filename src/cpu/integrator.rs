@@ -6,8 +6,8 @@
 use nalgebra::Vector2;
 
 use super::accum::Window;
-use super::dynamics::{
-    quad, vw, w, Aux, Body, Ctx, Friction, Mode, Phase, State, MACH, NS, PHI, U, VU,
+use super::dynamics::{Clock, Rot, 
+    quad, vw, w, Aux, Ctx, Friction, Mode, Phase, State, MACH, NS, PHI, U, VU,
 };
 use crate::metrics::Metrics;
 use crate::model::{Drive, Instance, Machine, Supply, MAX_LAYERS};
@@ -71,10 +71,13 @@ enum Ev {
 
 const MAX_EV: usize = 4 * MAX_LAYERS + 8;
 
+/// The event functions of a mode at one state, each with the rounding noise of its value (a
+/// value within the noise of zero is on its boundary: it neither fires nor counts as past).
 struct Events {
     n: usize,
     kind: [Ev; MAX_EV],
     val: [f64; MAX_EV],
+    noise: [f64; MAX_EV],
 }
 
 impl Events {
@@ -83,12 +86,15 @@ impl Events {
             n: 0,
             kind: [Ev::Touch; MAX_EV],
             val: [0.0; MAX_EV],
+            noise: [0.0; MAX_EV],
         }
     }
+    /// `scale`: the sum of the magnitudes the value was computed from.
     #[inline]
-    fn push(&mut self, k: Ev, v: f64) {
+    fn push(&mut self, k: Ev, v: f64, scale: f64) {
         self.kind[self.n] = k;
         self.val[self.n] = v;
+        self.noise[self.n] = 64.0 * f64::EPSILON * scale;
         self.n += 1;
     }
 }
@@ -115,29 +121,50 @@ pub struct Integrator<'a, O: Observer> {
     pub steps: u64,
 }
 
-/// RK4 with the first stage given.
+/// Stage buffers of one RK4 step, allocated once per run.
+struct Scratch {
+    tmp: State,
+    k2: State,
+    k3: State,
+    k4: State,
+}
+
+impl Scratch {
+    fn new() -> Scratch {
+        Scratch { tmp: [0.0; NS], k2: [0.0; NS], k3: [0.0; NS], k4: [0.0; NS] }
+    }
+}
+
+/// RK4 with the first stage given and the drive phase at the step's middle and end given.
+/// Only the active part of the state (`ctx.len`) is touched. Returns true on a Painleve case.
 #[inline]
-fn rk4(ctx: &Ctx, t: f64, s: &State, k1: &State, mode: &Mode, h: f64, out: &mut State) -> bool {
+#[allow(clippy::too_many_arguments)]
+fn rk4(
+    ctx: &Ctx,
+    mid: &Clock,
+    end: &Clock,
+    s: &State,
+    k1: &State,
+    mode: &Mode,
+    h: f64,
+    out: &mut State,
+    sc: &mut Scratch,
+) -> bool {
     let n = ctx.len;
-    let mut tmp = *s;
-    let mut k2 = [0.0; NS];
-    let mut k3 = [0.0; NS];
-    let mut k4 = [0.0; NS];
     for i in 0..n {
-        tmp[i] = s[i] + 0.5 * h * k1[i];
+        sc.tmp[i] = s[i] + 0.5 * h * k1[i];
     }
-    let (_, p2) = ctx.eval(t + 0.5 * h, &tmp, mode, &mut k2);
+    let (_, p2) = ctx.eval_at(mid, &sc.tmp, mode, &mut sc.k2);
     for i in 0..n {
-        tmp[i] = s[i] + 0.5 * h * k2[i];
+        sc.tmp[i] = s[i] + 0.5 * h * sc.k2[i];
     }
-    let (_, p3) = ctx.eval(t + 0.5 * h, &tmp, mode, &mut k3);
+    let (_, p3) = ctx.eval_at(mid, &sc.tmp, mode, &mut sc.k3);
     for i in 0..n {
-        tmp[i] = s[i] + h * k3[i];
+        sc.tmp[i] = s[i] + h * sc.k3[i];
     }
-    let (_, p4) = ctx.eval(t + h, &tmp, mode, &mut k4);
-    *out = *s;
+    let (_, p4) = ctx.eval_at(end, &sc.tmp, mode, &mut sc.k4);
     for i in 0..n {
-        out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * (sc.k2[i] + sc.k3[i]) + sc.k4[i]);
     }
     p2 || p3 || p4
 }
@@ -217,6 +244,21 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 }
             }
         }
+        // Offsets of the initial state (check's perturbed ensembles; zero from sweep files).
+        let nudge = inst.initial.nudge;
+        if !matches!(inst.machine, Machine::Kinematic { .. }) {
+            s[MACH] += nudge.machine;
+        }
+        if ctx.k > 0 {
+            s[VU] += nudge.vu;
+            // A rigid lump resting on the tray is held on it: only its slip can be nudged.
+            if !mode.rigid_contact {
+                for j in 0..ctx.k {
+                    s[w(j)] += nudge.w;
+                    s[vw(j)] += nudge.vw;
+                }
+            }
+        }
         let kink = [
             if x0 >= 0.0 { 1.0 } else { -1.0 },
             if y0 >= 0.0 { 1.0 } else { -1.0 },
@@ -256,46 +298,54 @@ impl<'a, O: Observer> Integrator<'a, O> {
         if c.k > 0 {
             if c.rigid {
                 if mode.rigid_contact {
-                    ev.push(Ev::Lift, aux.n[0]);
+                    ev.push(Ev::Lift, aux.n[0], aux.n[0].abs() + c.m_t * (c.g_w.abs() + aux.ay.abs()));
                 } else {
-                    ev.push(Ev::Touch, s[w(0)] - aux.y);
+                    ev.push(Ev::Touch, s[w(0)] - aux.y, s[w(0)].abs() + aux.y.abs());
                 }
             } else {
                 for j in 0..c.k {
                     let (cc, dd) = c.contact_coeffs(j);
                     let (p, pd) = c.penetration(s, j, aux.y, aux.vy);
+                    // Magnitudes behind p and c p + d p', for the rounding noise.
+                    let (lo, vlo) = if j == 0 { (aux.y, aux.vy) } else { (s[w(j - 1)], s[vw(j - 1)]) };
+                    let ps = lo.abs() + s[w(j)].abs();
+                    let fs = cc * ps + dd * (vlo.abs() + s[vw(j)].abs());
                     match mode.phase[j] {
-                        Phase::Open => ev.push(Ev::Press(j), -p),
-                        Phase::Pressing => ev.push(Ev::Clamp(j), cc * p + dd * pd),
+                        Phase::Open => ev.push(Ev::Press(j), -p, ps),
+                        Phase::Pressing => ev.push(Ev::Clamp(j), cc * p + dd * pd, fs),
                         Phase::Clamped => {
-                            ev.push(Ev::Open(j), p);
-                            ev.push(Ev::Repress(j), -(cc * p + dd * pd));
+                            ev.push(Ev::Open(j), p, ps);
+                            ev.push(Ev::Repress(j), -(cc * p + dd * pd), fs);
                         }
                     }
                 }
             }
             match mode.friction {
-                Friction::Stick => ev.push(Ev::Slip, c.f_k * aux.n[0] - aux.f_t_star.abs()),
-                Friction::Slide(sg) => ev.push(Ev::Reverse, sg as f64 * aux.v_r),
+                Friction::Stick => ev.push(
+                    Ev::Slip,
+                    c.f_k * aux.n[0] - aux.f_t_star.abs(),
+                    c.f_k * aux.n[0].abs() + aux.f_t_star.abs() + c.m_t * (c.g_w.abs() + aux.ax.abs() + aux.ay.abs()),
+                ),
+                Friction::Slide(sg) => ev.push(Ev::Reverse, sg as f64 * aux.v_r, s[VU].abs() + aux.vx.abs()),
                 Friction::Free => {}
             }
         }
         if let Drive::Electromagnetic { supply, .. } = c.inst.drive {
-            ev.push(Ev::Gap, aux.gap);
+            ev.push(Ev::Gap, aux.gap, aux.gap.abs() + (aux.x.abs() + aux.y.abs()));
             if supply == Supply::HalfWave {
                 if mode.flux_blocked {
-                    ev.push(Ev::FluxUnblock, -aux.supply);
+                    ev.push(Ev::FluxUnblock, -aux.supply, 1.0);
                 } else {
-                    ev.push(Ev::FluxZero, s[PHI]);
+                    ev.push(Ev::FluxZero, s[PHI], s[PHI].abs());
                 }
             }
         }
         if let Machine::OneMass { x, y, .. } = c.inst.machine {
             if x.is_bilinear() {
-                ev.push(Ev::KinkX, self.kink[0] * s[MACH]);
+                ev.push(Ev::KinkX, self.kink[0] * s[MACH], s[MACH].abs());
             }
             if y.is_bilinear() {
-                ev.push(Ev::KinkY, self.kink[1] * s[MACH + 2]);
+                ev.push(Ev::KinkY, self.kink[1] * s[MACH + 2], s[MACH + 2].abs());
             }
         }
     }
@@ -322,6 +372,14 @@ impl<'a, O: Observer> Integrator<'a, O> {
         }
         let mut ev0 = Events::new();
         let mut ev1 = Events::new();
+        let mut ev_fresh = false;
+        let mut suppressed: Option<Ev> = None;
+        let mut last_event: Option<(Ev, f64)> = None;
+        let mut repeats = 0u32;
+        let mut scratch = Scratch::new();
+        let rot_half = Rot::by(f, 0.5 * dt);
+        let rot_full = Rot::by(f, dt);
+        let mut clk0 = Clock::at(f, 0.0);
         let mut s1 = [0.0; NS];
         let mut k_end = [0.0; NS];
         let mut events_here = 0u32;
@@ -355,15 +413,23 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     if self.stop.is_some() {
                         break;
                     }
-                    aux0 = self.eval(self.t, &self.s, &self.mode, &mut k1);
+                    aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
+                    ev_fresh = false;
                 }
             }
             if h > 0.0 {
-                if rk4(&self.ctx, self.t, &self.s, &k1, &self.mode, h, &mut s1) {
+                // The drive phase at the step's middle and end, by rotation (no trigonometry
+                // on the nominal step).
+                let (mid, end) = if (h - dt).abs() <= merge {
+                    (clk0.rotate(&rot_half), clk0.rotate(&rot_full))
+                } else {
+                    (clk0.rotate(&Rot::by(f, 0.5 * h)), clk0.rotate(&Rot::by(f, h)))
+                };
+                if rk4(&self.ctx, &mid, &end, &self.s, &k1, &self.mode, h, &mut s1, &mut scratch) {
                     self.stop = Some(Stop::Painleve);
                     break;
                 }
-                let (aux1, pl) = self.ctx.eval(t_next, &s1, &self.mode, &mut k_end);
+                let (aux1, pl) = self.ctx.eval_at(&end, &s1, &self.mode, &mut k_end);
                 if pl {
                     self.stop = Some(Stop::Painleve);
                     break;
@@ -372,15 +438,22 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     self.stop = Some(Stop::NonFinite);
                     break;
                 }
-                self.events(&self.s, &aux0, &self.mode, &mut ev0);
+                // The start's event values are the last step's end values unless a transition
+                // or a mark changed the state since.
+                if !ev_fresh {
+                    self.events(&self.s, &aux0, &self.mode, &mut ev0);
+                }
                 self.events(&s1, &aux1, &self.mode, &mut ev1);
                 // Earliest event inside the step.
                 let mut first: Option<(f64, usize)> = None;
                 for i in 0..ev0.n {
+                    if Some(ev0.kind[i]) == suppressed {
+                        continue;
+                    }
                     let (g0, g1) = (ev0.val[i], ev1.val[i]);
-                    let bracket = if g0 > 0.0 && g1 <= 0.0 {
+                    let bracket = if g0 > ev0.noise[i] && g1 <= 0.0 {
                         Some((0.0, g0))
-                    } else if events_here > 0 && g0 <= 0.0 && g1 <= 0.0 {
+                    } else if events_here > 0 && g0 <= ev0.noise[i] && g1 <= 0.0 {
                         // Just after a transition this function starts on its boundary; it may
                         // leave and come back inside one step (a short bounce or slip).
                         self.probe_positive(&k1, h, ev0.kind[i])
@@ -402,27 +475,32 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         break;
                     }
                     let te = self.t + theta * h;
+                    // An event that fires again at the same instant without having changed
+                    // anything is rounding on its boundary: ignore it for the rest of this step.
+                    if te == self.t && last_event == Some((ev0.kind[i], self.t)) {
+                        repeats += 1;
+                        if repeats >= 3 {
+                            suppressed = Some(ev0.kind[i]);
+                        }
+                    } else {
+                        repeats = 0;
+                    }
+                    last_event = Some((ev0.kind[i], te));
                     let mut se = [0.0; NS];
-                    rk4(
-                        &self.ctx,
-                        self.t,
-                        &self.s,
-                        &k1,
-                        &self.mode,
-                        theta * h,
-                        &mut se,
-                    );
+                    self.substep(&k1, theta * h, &mut se);
                     let mut kd = [0.0; NS];
                     let auxe = self.eval(te, &se, &self.mode, &mut kd);
                     self.window
                         .segment(&self.ctx, self.t, te, &se, &auxe, &self.mode);
                     self.t = te;
                     self.s = se;
+                    ev_fresh = false;
                     self.transition(ev0.kind[i], &auxe);
                     if self.stop.is_some() {
                         break;
                     }
-                    aux0 = self.eval(self.t, &self.s, &self.mode, &mut k1);
+                    clk0 = Clock::at(f, self.t);
+                    aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     self.obs.sample(&Sample {
                         t: self.t,
                         s: &self.s,
@@ -438,7 +516,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 self.t = t_next;
                 k1 = k_end;
                 aux0 = aux1;
-                self.snap();
+                clk0 = end;
+                self.snap(&aux0);
+                std::mem::swap(&mut ev0, &mut ev1);
+                ev_fresh = true;
+                suppressed = None;
             }
             self.t = t_next;
             events_here = 0;
@@ -448,6 +530,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
             }
             if on_mark {
                 // Marks due at this time, in order: window start, cycle boundary, impulse, end.
+                // The clock is recomputed from t here, so rotations never drift past a cycle.
+                clk0 = Clock::at(f, t_next);
                 let mut changed = false;
                 if !self.window.started && (self.timing.t_settle - t_next).abs() <= merge {
                     self.window
@@ -465,7 +549,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     }
                 }
                 if changed {
-                    aux0 = self.eval(self.t, &self.s, &self.mode, &mut k1);
+                    aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
+                    ev_fresh = false;
                 }
                 if (t_end - t_next).abs() <= merge || t_next >= t_end {
                     self.obs.sample(&Sample {
@@ -507,13 +592,29 @@ impl<'a, O: Observer> Integrator<'a, O> {
 
     /// The value of event `kind` after a sub-step of `theta * h` from the step start.
     fn event_at(&self, k1: &State, h: f64, kind: Ev, theta: f64) -> f64 {
+        self.event_and_noise_at(k1, h, kind, theta).0
+    }
+
+    /// The value of event `kind` and its rounding noise after a sub-step of `theta * h`.
+    fn event_and_noise_at(&self, k1: &State, h: f64, kind: Ev, theta: f64) -> (f64, f64) {
         let mut se = [0.0; NS];
         let mut kd = [0.0; NS];
         let mut ev = Events::new();
-        rk4(&self.ctx, self.t, &self.s, k1, &self.mode, theta * h, &mut se);
+        self.substep(k1, theta * h, &mut se);
         let aux = self.eval(self.t + theta * h, &se, &self.mode, &mut kd);
         self.events(&se, &aux, &self.mode, &mut ev);
-        (0..ev.n).find(|&i| ev.kind[i] == kind).map(|i| ev.val[i]).unwrap_or(0.0)
+        (0..ev.n).find(|&i| ev.kind[i] == kind).map(|i| (ev.val[i], ev.noise[i])).unwrap_or((0.0, 0.0))
+    }
+
+    /// One RK4 sub-step of length h from the current state (event location; phases computed
+    /// directly from t).
+    fn substep(&self, k1: &State, h: f64, out: &mut State) {
+        let f = self.ctx.inst.frequency;
+        let mid = Clock::at(f, self.t + 0.5 * h);
+        let end = Clock::at(f, self.t + h);
+        let mut sc = Scratch::new();
+        *out = self.s;
+        rk4(&self.ctx, &mid, &end, &self.s, k1, &self.mode, h, out, &mut sc);
     }
 
     /// Look for a point inside the step where the event function is positive, nearest the
@@ -521,8 +622,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
     fn probe_positive(&self, k1: &State, h: f64, kind: Ev) -> Option<(f64, f64)> {
         let mut theta = 0.5;
         for _ in 0..40 {
-            let g = self.event_at(k1, h, kind, theta);
-            if g > 0.0 {
+            let (g, noise) = self.event_and_noise_at(k1, h, kind, theta);
+            if g > noise {
                 return Some((theta, g));
             }
             theta *= 0.25;
@@ -566,42 +667,26 @@ impl<'a, O: Observer> Integrator<'a, O> {
 
     /// Keep constrained coordinates exactly on their constraint after each step.
     #[inline]
-    fn snap(&mut self) {
+    fn snap(&mut self, aux: &Aux) {
         if self.ctx.k == 0 {
             return;
         }
-        let (x, y, vx, vy) = self.tray_state(self.t);
-        let _ = (x, y);
         if self.mode.rigid_contact {
-            self.s[w(0)] = y;
-            self.s[vw(0)] = vy;
+            self.s[w(0)] = aux.y;
+            self.s[vw(0)] = aux.vy;
         }
         if self.mode.friction == Friction::Stick {
-            self.s[VU] = vx;
+            self.s[VU] = aux.vx;
         }
     }
 
     /// Tray position and velocity at the current state.
     fn tray_state(&self, t: f64) -> (f64, f64, f64, f64) {
-        let s = &self.s;
-        match self.ctx.body {
-            Body::Kinematic { ax, ay, psi } => {
-                let om = self.ctx.omega;
-                let (sx, cx) = (om * t).sin_cos();
-                let (sy, cy) = (om * t + psi).sin_cos();
-                (ax * sx, ay * sy, ax * om * cx, ay * om * cy)
-            }
-            Body::OneMass => (s[MACH], s[MACH + 2], s[MACH + 1], s[MACH + 3]),
-            Body::TwoMass => {
-                let (cb, sb) = (self.ctx.cb, self.ctx.sb);
-                (
-                    s[MACH] * cb,
-                    s[MACH] * sb,
-                    s[MACH + 1] * cb,
-                    s[MACH + 1] * sb,
-                )
-            }
-        }
+        // Through the right-hand side's own tray kinematics, so that a snapped contact is exactly
+        // on the surface the event functions see.
+        let clk = Clock::at(self.ctx.inst.frequency, t);
+        let ([x, y, vx, vy, _, _], _) = self.ctx.tray(&clk, &self.s, 0.0);
+        (x, y, vx, vy)
     }
 
     /// Contact forces as if the mode were `mode`.
@@ -658,12 +743,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
             Ev::Slip => {
                 self.mode.friction = Friction::Slide(if aux.f_t_star > 0.0 { -1 } else { 1 });
             }
-            Ev::Reverse => {
-                self.resolve_friction(true);
-                if self.mode.friction == Friction::Stick {
-                    self.snap();
-                }
-            }
+            Ev::Reverse => self.resolve_friction(true),
             Ev::Press(j) => {
                 let (cc, dd) = self.ctx.contact_coeffs(j);
                 let (p, pd) = self.ctx.penetration(&self.s, j, aux.y, aux.vy);
