@@ -507,8 +507,17 @@ impl Ctx {
     }
 
     /// Right-hand side at a known drive phase (the hot path: no trigonometry).
+    #[inline]
     pub fn eval_at(&self, clk: &Clock, s: &State, mode: &Mode, d: &mut State) -> (Aux, bool) {
         let mut aux = Aux::default();
+        let painleve = self.eval_into(clk, s, mode, d, &mut aux);
+        (aux, painleve)
+    }
+
+    /// Right-hand side writing the forces into `aux` in place (the RK4 stages' form: no copy of
+    /// the aux block). Only the fields that apply are written (`n[j]` for j < K).
+    #[inline]
+    pub fn eval_into(&self, clk: &Clock, s: &State, mode: &Mode, d: &mut State, aux: &mut Aux) -> bool {
         let (force, gap, supply, dphi) = self.drive(clk, s, mode);
         let ([x, y, vx, vy, a0x, a0y], a2) = self.tray(clk, s, force);
         aux.force = force;
@@ -655,6 +664,6 @@ impl Ctx {
         aux.vy = vy;
         aux.ax = ax;
         aux.ay = ay;
-        (aux, painleve)
+        painleve
     }
 }

@@ -123,6 +123,7 @@ pub struct Integrator<'a, O: Observer> {
 
 /// Stage buffers of one RK4 step, allocated once per run.
 struct Scratch {
+    aux: Aux,
     tmp: State,
     k2: State,
     k3: State,
@@ -131,7 +132,7 @@ struct Scratch {
 
 impl Scratch {
     fn new() -> Scratch {
-        Scratch { tmp: [0.0; NS], k2: [0.0; NS], k3: [0.0; NS], k4: [0.0; NS] }
+        Scratch { aux: Aux::default(), tmp: [0.0; NS], k2: [0.0; NS], k3: [0.0; NS], k4: [0.0; NS] }
     }
 }
 
@@ -154,15 +155,15 @@ fn rk4(
     for i in 0..n {
         sc.tmp[i] = s[i] + 0.5 * h * k1[i];
     }
-    let (_, p2) = ctx.eval_at(mid, &sc.tmp, mode, &mut sc.k2);
+    let p2 = ctx.eval_into(mid, &sc.tmp, mode, &mut sc.k2, &mut sc.aux);
     for i in 0..n {
         sc.tmp[i] = s[i] + 0.5 * h * sc.k2[i];
     }
-    let (_, p3) = ctx.eval_at(mid, &sc.tmp, mode, &mut sc.k3);
+    let p3 = ctx.eval_into(mid, &sc.tmp, mode, &mut sc.k3, &mut sc.aux);
     for i in 0..n {
         sc.tmp[i] = s[i] + h * sc.k3[i];
     }
-    let (_, p4) = ctx.eval_at(end, &sc.tmp, mode, &mut sc.k4);
+    let p4 = ctx.eval_into(end, &sc.tmp, mode, &mut sc.k4, &mut sc.aux);
     for i in 0..n {
         out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * (sc.k2[i] + sc.k3[i]) + sc.k4[i]);
     }
@@ -358,7 +359,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let mut grid: u64 = 0; // index of the last grid point reached
         let mut next_cycle: u64 = 1;
         let mut k1 = [0.0; NS];
-        let mut aux0 = self.eval(0.0, &self.s, &self.mode, &mut k1);
+        // Boxed: handing the end forces to the next step is a pointer swap.
+        let mut aux0 = Box::new(self.eval(0.0, &self.s, &self.mode, &mut k1));
+        let mut aux1 = Box::new(Aux::default());
         self.obs.sample(&Sample {
             t: 0.0,
             s: &self.s,
@@ -370,8 +373,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
             self.window
                 .start(&self.ctx, 0.0, &self.s, &aux0, &self.mode);
         }
-        let mut ev0 = Events::new();
-        let mut ev1 = Events::new();
+        // Boxed so that handing the end values to the next step is a pointer swap.
+        let mut ev0 = Box::new(Events::new());
+        let mut ev1 = Box::new(Events::new());
         let mut ev_fresh = false;
         let mut suppressed: Option<Ev> = None;
         let mut last_event: Option<(Ev, f64)> = None;
@@ -413,7 +417,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     if self.stop.is_some() {
                         break;
                     }
-                    aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
+                    *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     ev_fresh = false;
                 }
             }
@@ -429,7 +433,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     self.stop = Some(Stop::Painleve);
                     break;
                 }
-                let (aux1, pl) = self.ctx.eval_at(&end, &s1, &self.mode, &mut k_end);
+                let pl = self.ctx.eval_into(&end, &s1, &self.mode, &mut k_end, &mut aux1);
                 if pl {
                     self.stop = Some(Stop::Painleve);
                     break;
@@ -500,7 +504,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         break;
                     }
                     clk0 = Clock::at(f, self.t);
-                    aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
+                    *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     self.obs.sample(&Sample {
                         t: self.t,
                         s: &self.s,
@@ -512,10 +516,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 }
                 self.window
                     .segment(&self.ctx, self.t, t_next, &s1, &aux1, &self.mode);
-                self.s = s1;
+                let n = self.ctx.len;
+                self.s[..n].copy_from_slice(&s1[..n]);
                 self.t = t_next;
-                k1 = k_end;
-                aux0 = aux1;
+                k1[..n].copy_from_slice(&k_end[..n]);
+                std::mem::swap(&mut aux0, &mut aux1);
                 clk0 = end;
                 self.snap(&aux0);
                 std::mem::swap(&mut ev0, &mut ev1);
@@ -549,7 +554,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     }
                 }
                 if changed {
-                    aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
+                    *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     ev_fresh = false;
                 }
                 if (t_end - t_next).abs() <= merge || t_next >= t_end {
