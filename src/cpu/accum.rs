@@ -418,7 +418,11 @@ impl Window {
         }
         // Scale: the larger of the net and the gross power flow, so that a state that only
         // exchanges energy with the tray (stick, no loss) is judged against what flows.
-        let scale = drive.abs().max(abs_terms).max(q(quad::DRIVE_ABS));
+        // Floor: rounding of the energy itself, for a window with no power flow at all (a
+        // long free flight), where the mismatch is 0/0.
+        let e_end = Self::energy(ctx, s, aux);
+        let floor = 1e-9 * (self.e_start.abs() + e_end.abs()) / tw;
+        let scale = drive.abs().max(abs_terms).max(q(quad::DRIVE_ABS)).max(floor);
         let mut residual = if scale > 0.0 {
             (drive - losses - d_e) / scale
         } else {

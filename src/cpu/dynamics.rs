@@ -337,7 +337,7 @@ impl Ctx {
 
     /// Tray kinematics that do not depend on contact forces: position, velocity, and the
     /// acceleration the machine would have without material (`a0`).
-    #[inline]
+    #[inline(always)]
     pub fn tray(&self, clk: &Clock, s: &State, force: f64) -> ([f64; 6], f64) {
         // Returns ([x, y, vx, vy, a0x, a0y], s2'' for two_mass).
         match self.body {

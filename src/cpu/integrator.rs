@@ -7,7 +7,7 @@ use nalgebra::Vector2;
 
 use super::accum::Window;
 use super::dynamics::{Clock, Rot, 
-    quad, vw, w, Aux, Ctx, Friction, Mode, Phase, State, MACH, NS, PHI, U, VU,
+    quad, vw, w, Aux, Body, Ctx, Friction, Mode, Phase, State, MACH, NS, PHI, U, VU,
 };
 use crate::metrics::Metrics;
 use crate::model::{Drive, Instance, Machine, Supply, MAX_LAYERS};
@@ -152,20 +152,24 @@ fn rk4(
     sc: &mut Scratch,
 ) -> bool {
     let n = ctx.len;
-    for i in 0..n {
-        sc.tmp[i] = s[i] + 0.5 * h * k1[i];
+    let (hh, h6) = (0.5 * h, h / 6.0);
+    // Slices of the active length: no bounds checks, vectorised loops.
+    let (s, k1) = (&s[..n], &k1[..n]);
+    for ((t, &a), &k) in sc.tmp[..n].iter_mut().zip(s).zip(k1) {
+        *t = a + hh * k;
     }
     let p2 = ctx.eval_into(mid, &sc.tmp, mode, &mut sc.k2, &mut sc.aux);
-    for i in 0..n {
-        sc.tmp[i] = s[i] + 0.5 * h * sc.k2[i];
+    for ((t, &a), &k) in sc.tmp[..n].iter_mut().zip(s).zip(&sc.k2[..n]) {
+        *t = a + hh * k;
     }
     let p3 = ctx.eval_into(mid, &sc.tmp, mode, &mut sc.k3, &mut sc.aux);
-    for i in 0..n {
-        sc.tmp[i] = s[i] + h * sc.k3[i];
+    for ((t, &a), &k) in sc.tmp[..n].iter_mut().zip(s).zip(&sc.k3[..n]) {
+        *t = a + h * k;
     }
     let p4 = ctx.eval_into(end, &sc.tmp, mode, &mut sc.k4, &mut sc.aux);
-    for i in 0..n {
-        out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * (sc.k2[i] + sc.k3[i]) + sc.k4[i]);
+    let ks = sc.k2[..n].iter().zip(&sc.k3[..n]).zip(&sc.k4[..n]);
+    for ((o, (&a, &q1)), ((&q2, &q3), &q4)) in out[..n].iter_mut().zip(s.iter().zip(k1)).zip(ks) {
+        *o = a + h6 * (q1 + 2.0 * (q2 + q3) + q4);
     }
     p2 || p3 || p4
 }
@@ -429,7 +433,18 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 } else {
                     (clk0.rotate(&Rot::by(f, 0.5 * h)), clk0.rotate(&Rot::by(f, h)))
                 };
-                if rk4(&self.ctx, &mid, &end, &self.s, &k1, &self.mode, h, &mut s1, &mut scratch) {
+                if self.ballistic() {
+                    // A lump in free flight over a prescribed tray: the parabola in closed form
+                    // (what RK4 would give up to rounding, for a quarter of the work); its
+                    // power integrands are all zero, so the quadratures stand still.
+                    let n = self.ctx.len;
+                    s1[..n].copy_from_slice(&self.s[..n]);
+                    let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
+                    s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
+                    s1[VU] = self.s[VU] + h * gu;
+                    s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
+                    s1[vw(0)] = self.s[vw(0)] + h * gw;
+                } else if rk4(&self.ctx, &mid, &end, &self.s, &k1, &self.mode, h, &mut s1, &mut scratch) {
                     self.stop = Some(Stop::Painleve);
                     break;
                 }
@@ -438,7 +453,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     self.stop = Some(Stop::Painleve);
                     break;
                 }
-                if !s1[..self.ctx.len].iter().all(|v| v.is_finite()) {
+                // One vectorised sum: NaN or an infinity anywhere makes it non-finite.
+                if !s1[..self.ctx.len].iter().sum::<f64>().is_finite() {
                     self.stop = Some(Stop::NonFinite);
                     break;
                 }
@@ -609,6 +625,16 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let aux = self.eval(self.t + theta * h, &se, &self.mode, &mut kd);
         self.events(&se, &aux, &self.mode, &mut ev);
         (0..ev.n).find(|&i| ev.kind[i] == kind).map(|i| (ev.val[i], ev.noise[i])).unwrap_or((0.0, 0.0))
+    }
+
+    /// True while a drag-free lump flies over a kinematic tray: its motion is a parabola.
+    #[inline]
+    fn ballistic(&self) -> bool {
+        let c = &self.ctx;
+        matches!(c.body, Body::Kinematic { .. })
+            && c.k == 1
+            && c.kappa_l == 0.0
+            && if c.rigid { !self.mode.rigid_contact } else { self.mode.phase[0] == Phase::Open }
     }
 
     /// One RK4 sub-step of length h from the current state (event location; phases computed
