@@ -1,0 +1,878 @@
+//! `check`: the GPU integrator against the f64 reference, on a sample of instances (issue 3,
+//! items 5 and 6).
+//!
+//! The reference runs each sampled instance as a small ensemble: the unperturbed run (the
+//! reference value) and `ensemble - 1` runs whose parameters and initial state are perturbed by
+//! about 2^-24 relative (the scale of f32 rounding; see [`perturb`]). Where every member agrees
+//! with the unperturbed run within tolerance the instance is *robust*, and the GPU must match the
+//! reference point by point. Elsewhere it is *sensitive* (coexisting attractors, long flights
+//! whose landing phase decides the speed), and it is compared statistically: the GPU value must
+//! lie inside the ensemble's range widened by the tolerance, and the mean transport speed of each
+//! regime must agree.
+//!
+//! Compared quantities, each with its tolerance ([`Tolerances`]):
+//! - `transport_speed`: within `max(2 % of the reference, 0.5 mm/s)`;
+//! - `amp_x`, `amp_y`, `amp_s`: within 1 % of the reference value, with a floor for a component
+//!   that is practically zero: the 1 % is taken of at least `1e-3 A_ref`,
+//!   `A_ref = max(amp_x, amp_y)` of the reference;
+//! - `regime`, `period` and the flags (`gap_closed`, `nonfinite`, `painleve`,
+//!   `unresolved_contact`): equal.
+//!
+//! NaN: both NaN is equal, one NaN is a mismatch (`amp_s` is NaN except on two_mass, every
+//! metric of an empty tray's material is NaN). A stopped instance (gap closed, nonfinite,
+//! Painleve) has NaN metrics: where either side stopped, only the flags are compared.
+//!
+//! Verdicts, per sweep (a call of [`check`]): the point-by-point rate on robust instances at
+//! least 97 %, the in-range rate on sensitive instances at least 90 %, and per reference regime of the
+//! sensitive instances the mean transport speed (GPU vs ensemble mean) within `max(2 %, 0.5 mm/s)` plus 3 standard errors of the sampling noise that one run per instance
+//! carries (measured from the ensembles; without it the reference fails against itself: see
+//! [`Tolerances::mean_noise_sigmas`]). A sample drawn with a seed that changes every run is held
+//! to the rates less the `margin_sigmas` binomial margin of its size ([`required_passes`]).
+
+#![expect(
+    clippy::result_large_err,
+    reason = "the crate's Error carries file, instance and point by value; boxing it is error.rs's call"
+)]
+
+mod perturb;
+pub mod ranges;
+mod report;
+
+use std::time::Instant;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::metrics::{Metrics, Regime};
+use crate::model::Instance;
+use crate::sweep::{Sweep, Timing};
+
+pub use perturb::{perturb, F32_EPS};
+pub use ranges::{random_candidates, RangeTable};
+
+/// Tolerances and required rates (issue 3, item 5).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tolerances {
+    /// Relative tolerance of transport_speed (0.02).
+    pub speed_rel: f64,
+    /// Absolute tolerance of transport_speed, m/s (5e-4).
+    pub speed_abs: f64,
+    /// Relative tolerance of the tray amplitudes (0.01).
+    pub amp_rel: f64,
+    /// The amplitude tolerance is `amp_rel` of at least `amp_floor * A_ref` (1e-3).
+    pub amp_floor: f64,
+    /// Required point-by-point rate on robust instances (0.97).
+    pub robust_rate: f64,
+    /// Required in-range rate on sensitive instances (0.90).
+    pub sensitive_rate: f64,
+    /// Standard errors of the sampling noise added to the per-regime mean tolerance (3): the
+    /// mean of one run per sensitive instance scatters by the ensembles' spread / sqrt(n),
+    /// which at CI sizes exceeds `max(2 %, 0.5 mm/s)` even for the reference against itself.
+    pub mean_noise_sigmas: f64,
+}
+
+impl Default for Tolerances {
+    fn default() -> Self {
+        Tolerances {
+            speed_rel: 0.02,
+            speed_abs: 5e-4,
+            amp_rel: 0.01,
+            amp_floor: 1e-3,
+            robust_rate: 0.97,
+            sensitive_rate: 0.90,
+            mean_noise_sigmas: 3.0,
+        }
+    }
+}
+
+impl Tolerances {
+    /// Allowed |difference| of transport_speed around a reference value.
+    pub fn speed(&self, reference: f64) -> f64 {
+        (self.speed_rel * reference.abs()).max(self.speed_abs)
+    }
+    /// Allowed |difference| of an amplitude around a reference value, `a_ref` = max(amp_x, amp_y).
+    pub fn amp(&self, reference: f64, a_ref: f64) -> f64 {
+        let a_ref = if a_ref.is_finite() { a_ref } else { 0.0 };
+        self.amp_rel * reference.abs().max(self.amp_floor * a_ref)
+    }
+}
+
+/// How `check` samples and judges.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CheckOptions {
+    /// Instances to sample from a sweep (all of them if the sweep is smaller).
+    pub sample: usize,
+    /// Seed of the sample and of the ensemble perturbations.
+    pub seed: u64,
+    /// Ensemble size, the unperturbed run included (>= 2; the issue asks for >= 8).
+    pub ensemble: usize,
+    /// Binomial standard deviations taken off the required rates: 0 for a fixed seed, 3 for
+    /// a seed that changes every run.
+    pub margin_sigmas: f64,
+    /// Relative size of the perturbations (2^-24).
+    pub perturbation: f64,
+    /// Tolerances and required rates.
+    pub tolerances: Tolerances,
+}
+
+impl Default for CheckOptions {
+    fn default() -> Self {
+        CheckOptions {
+            sample: 1000,
+            seed: 0,
+            ensemble: 8,
+            margin_sigmas: 0.0,
+            perturbation: F32_EPS,
+            tolerances: Tolerances::default(),
+        }
+    }
+}
+
+/// One instance to check.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Candidate {
+    /// Its parameters, e.g. `#17 drive.frequency=22 machine.amplitude=0.0013` from a sweep.
+    pub label: String,
+    /// The derived model.
+    pub instance: Instance,
+    /// Its timing.
+    pub timing: Timing,
+}
+
+/// `n` distinct instances of a sweep (all if it has no more), drawn without replacement with
+/// a seeded RNG, in index order; each labelled `#index` and its swept values.
+pub fn sample_sweep(sweep: &Sweep, n: usize, seed: u64) -> Result<Vec<Candidate>> {
+    let count = sweep.instance_count();
+    let indices: Vec<u64> = if (n as u64) >= count {
+        (0..count).collect()
+    } else {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let count = usize::try_from(count)
+            .map_err(|_| Error::Usage(format!("{count} instances are too many to sample")))?;
+        let mut v: Vec<u64> = rand::seq::index::sample(&mut rng, count, n)
+            .into_iter()
+            .map(|i| i as u64)
+            .collect();
+        v.sort_unstable();
+        v
+    };
+    indices
+        .into_iter()
+        .map(|i| {
+            let (instance, timing) = sweep.instance(i)?;
+            Ok(Candidate {
+                label: format!("#{i} {}", sweep.point(i)),
+                instance,
+                timing,
+            })
+        })
+        .collect()
+}
+
+/// The required rate for `n` trials in the normal approximation: `p0` less `sigmas` binomial
+/// standard deviations `sqrt(p0 (1 - p0) / n)` (`p0` itself for n = 0). For information; the
+/// verdicts use the exact [`required_passes`].
+pub fn rate_threshold(p0: f64, n: usize, sigmas: f64) -> f64 {
+    if n == 0 {
+        return p0;
+    }
+    p0 - sigmas * (p0 * (1.0 - p0) / n as f64).sqrt()
+}
+
+/// The complementary error function (the Chebyshev fit `erfcc` of Numerical Recipes;
+/// relative error < 1.2e-7).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    if x >= 0.0 {
+        r
+    } else {
+        2.0 - r
+    }
+}
+
+/// Passes required of `n` trials for a required rate `p0` less a margin of `sigmas`: with
+/// `sigmas = 0`, `ceil(p0 n)`; otherwise the largest `k` with `P(X < k) <= Phi(-sigmas)` for
+/// `X ~ Binomial(n, p0)`: the exact form of the `sigmas`-sigma binomial margin, so that a true
+/// rate `p0` fails with probability at most `Phi(-3) = 0.135 %` at any size (the normal
+/// approximation [`rate_threshold`] gives up to 0.46 % at n = 300, p0 = 0.97).
+pub fn required_passes(p0: f64, n: usize, sigmas: f64) -> usize {
+    if n == 0 {
+        return 0;
+    }
+    let plain = ((p0 * n as f64) - 1e-9).ceil().max(0.0) as usize;
+    if sigmas <= 0.0 || p0 <= 0.0 {
+        return plain.min(n);
+    }
+    if p0 >= 1.0 {
+        return n;
+    }
+    let alpha = 0.5 * erfc(sigmas / std::f64::consts::SQRT_2);
+    let mut lg = vec![0.0f64; n + 1];
+    for i in 1..=n {
+        lg[i] = lg[i - 1] + (i as f64).ln();
+    }
+    let pmf = |i: usize| {
+        (lg[n] - lg[i] - lg[n - i] + i as f64 * p0.ln() + (n - i) as f64 * (1.0 - p0).ln()).exp()
+    };
+    // P(X < k) grows with k: walk up while it stays within alpha.
+    let mut below = 0.0;
+    let mut k = 0;
+    while k < n && below + pmf(k) <= alpha {
+        below += pmf(k);
+        k += 1;
+    }
+    k.min(plain)
+}
+
+/// One compared quantity out of tolerance (or out of the ensemble's range).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mismatch {
+    /// Metric name (`flags` for the flag set).
+    pub metric: &'static str,
+    /// The GPU's value, as printed.
+    pub gpu: String,
+    /// The reference value or the ensemble's range, as printed.
+    pub reference: String,
+    /// What was allowed, as printed.
+    pub allowed: String,
+}
+
+/// What `check` found for one instance.
+#[derive(Clone, Debug)]
+pub struct InstanceResult {
+    /// The candidate's label.
+    pub label: String,
+    /// The whole reference ensemble agrees with its unperturbed run within tolerance.
+    pub robust: bool,
+    /// Robust: the GPU matches point by point; sensitive: the GPU is inside the range.
+    pub passed: bool,
+    /// The GPU's metrics.
+    pub gpu: Metrics,
+    /// The unperturbed reference run.
+    pub reference: Metrics,
+    /// Mean transport speed over the ensemble's finite members (NaN if none).
+    pub ensemble_speed_mean: f64,
+    /// Least and greatest transport speed of the ensemble's finite members.
+    pub ensemble_speed_range: (f64, f64),
+    /// Why it did not pass (empty if it did).
+    pub mismatches: Vec<Mismatch>,
+}
+
+/// The |gpu - reference| statistics of one metric column (reference = unperturbed run).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MetricDiff {
+    /// Column name.
+    pub name: &'static str,
+    /// Unit.
+    pub unit: &'static str,
+    /// Numeric column (else a count, flag or category, compared for equality).
+    pub real: bool,
+    /// Instances where both are finite (real) or compared (others).
+    pub n: usize,
+    /// Max |difference| over all instances (real) / number unequal (others).
+    pub max: f64,
+    /// Median |difference| over all instances (real).
+    pub median: f64,
+    /// Max |difference| over robust instances (real) / number unequal among robust (others).
+    pub robust_max: f64,
+    /// Median |difference| over robust instances (real).
+    pub robust_median: f64,
+    /// Instances where exactly one side is NaN.
+    pub nan_mismatch: usize,
+}
+
+/// One pass/fail judgement.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Verdict {
+    /// A rate over a set of instances.
+    Rate {
+        /// What is judged.
+        name: String,
+        /// Instances that passed.
+        passes: usize,
+        /// Instances judged.
+        n: usize,
+        /// The required rate before the margin.
+        required: f64,
+        /// Passes required after the margin ([`required_passes`]).
+        min_passes: usize,
+    },
+    /// A mean transport speed.
+    Mean {
+        /// What is judged.
+        name: String,
+        /// Instances averaged.
+        n: usize,
+        /// Mean over the GPU runs, m/s.
+        gpu: f64,
+        /// Mean over the reference ensembles, m/s.
+        reference: f64,
+        /// The stated tolerance `max(2 %, 0.5 mm/s)` of the reference mean, m/s.
+        tolerance: f64,
+        /// Standard error of `gpu - reference` expected from the ensembles' scatter alone
+        /// (each GPU run is one draw from its instance's spread), m/s.
+        std_error: f64,
+        /// Standard errors added to `tolerance` ([`Tolerances::mean_noise_sigmas`]).
+        noise_sigmas: f64,
+    },
+}
+
+impl Verdict {
+    /// Whether it passed (a rate over no instances passes).
+    pub fn passed(&self) -> bool {
+        match self {
+            Verdict::Rate {
+                passes, min_passes, ..
+            } => passes >= min_passes,
+            Verdict::Mean {
+                gpu,
+                reference,
+                tolerance,
+                std_error,
+                noise_sigmas,
+                ..
+            } => (gpu - reference).abs() <= tolerance + noise_sigmas * std_error,
+        }
+    }
+}
+
+/// Everything `check` found; [`std::fmt::Display`] prints the report.
+#[derive(Clone, Debug)]
+pub struct CheckReport {
+    /// The checked backend's device.
+    pub gpu_device: String,
+    /// The reference backend's device.
+    pub reference_device: String,
+    /// The options used.
+    pub options: CheckOptions,
+    /// Per instance, in candidate order.
+    pub instances: Vec<InstanceResult>,
+    /// Per metric column.
+    pub diffs: Vec<MetricDiff>,
+    /// The verdicts.
+    pub verdicts: Vec<Verdict>,
+    /// Wall time of the checked backend, s.
+    pub gpu_seconds: f64,
+    /// Wall time of the reference ensembles, s.
+    pub reference_seconds: f64,
+}
+
+impl CheckReport {
+    /// Every verdict passed.
+    pub fn passed(&self) -> bool {
+        self.verdicts.iter().all(Verdict::passed)
+    }
+    /// Number of robust instances.
+    pub fn robust_count(&self) -> usize {
+        self.instances.iter().filter(|r| r.robust).count()
+    }
+    /// Fraction of robust instances (NaN for none checked).
+    pub fn robust_fraction(&self) -> f64 {
+        self.robust_count() as f64 / self.instances.len() as f64
+    }
+    /// The verdicts that failed.
+    pub fn failed_verdicts(&self) -> Vec<&Verdict> {
+        self.verdicts.iter().filter(|v| !v.passed()).collect()
+    }
+}
+
+/// SplitMix64: decorrelates the per-member seeds.
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The reference ensemble of every candidate: member 0 unperturbed, then `ensemble - 1`
+/// perturbed ones; `out[c * ensemble + m]`.
+pub fn ensemble_inputs(cands: &[Candidate], opts: &CheckOptions) -> Vec<(Instance, Timing)> {
+    let e = opts.ensemble;
+    let mut v = Vec::with_capacity(cands.len() * e);
+    for (c, cand) in cands.iter().enumerate() {
+        v.push((cand.instance, cand.timing));
+        for m in 1..e {
+            let key = splitmix(opts.seed ^ splitmix(((c as u64) << 16) | m as u64));
+            let mut rng = ChaCha8Rng::seed_from_u64(key);
+            v.push((
+                perturb(&cand.instance, &mut rng, opts.perturbation),
+                cand.timing,
+            ));
+        }
+    }
+    v
+}
+
+/// Run `inputs` through a backend in chunks of its preferred batch size.
+fn run_chunked(backend: &mut dyn Backend, inputs: &[(Instance, Timing)]) -> Result<Vec<Metrics>> {
+    let chunk = backend.preferred_batch().max(1);
+    let mut out = Vec::with_capacity(inputs.len());
+    for part in inputs.chunks(chunk) {
+        let m = backend.run_batch(part)?;
+        if m.len() != part.len() {
+            return Err(Error::Run(format!(
+                "{} returned {} rows for a batch of {}",
+                backend.name(),
+                m.len(),
+                part.len()
+            )));
+        }
+        out.extend(m);
+    }
+    Ok(out)
+}
+
+/// Run the candidates on `gpu` and as ensembles on `reference`, and judge (see the module doc).
+pub fn check(
+    cands: &[Candidate],
+    gpu: &mut dyn Backend,
+    reference: &mut dyn Backend,
+    opts: &CheckOptions,
+) -> Result<CheckReport> {
+    if opts.ensemble < 2 {
+        return Err(Error::Usage(format!(
+            "check: an ensemble of {} cannot tell robust from sensitive instances; use >= 2 (8 by default)",
+            opts.ensemble
+        )));
+    }
+    let t0 = Instant::now();
+    let plain: Vec<(Instance, Timing)> = cands.iter().map(|c| (c.instance, c.timing)).collect();
+    let gpu_out = run_chunked(gpu, &plain)?;
+    let gpu_seconds = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let ens = run_chunked(reference, &ensemble_inputs(cands, opts))?;
+    let reference_seconds = t1.elapsed().as_secs_f64();
+    let mut report = judge(cands, &gpu_out, &ens, opts);
+    report.gpu_device = format!("{}: {}", gpu.name(), gpu.device());
+    report.reference_device = format!("{}: {}", reference.name(), reference.device());
+    report.gpu_seconds = gpu_seconds;
+    report.reference_seconds = reference_seconds;
+    Ok(report)
+}
+
+/// `check` on a sample of a sweep: [`sample_sweep`] then [`check`] (what `vibrosweep check`
+/// runs; exit code 1 when `!report.passed()`).
+pub fn check_sweep(
+    sweep: &Sweep,
+    gpu: &mut dyn Backend,
+    reference: &mut dyn Backend,
+    opts: &CheckOptions,
+) -> Result<CheckReport> {
+    let cands = sample_sweep(sweep, opts.sample, opts.seed)?;
+    check(&cands, gpu, reference, opts)
+}
+
+/// The four flags, in a fixed order.
+fn flags(m: &Metrics) -> [bool; 4] {
+    [m.gap_closed, m.nonfinite, m.painleve, m.unresolved_contact]
+}
+
+fn flags_str(m: &Metrics) -> String {
+    let names = ["gap_closed", "nonfinite", "painleve", "unresolved_contact"];
+    let set: Vec<&str> = names
+        .iter()
+        .zip(flags(m))
+        .filter(|(_, f)| *f)
+        .map(|(n, _)| *n)
+        .collect();
+    if set.is_empty() {
+        "none".to_string()
+    } else {
+        set.join("+")
+    }
+}
+
+fn regime_str(r: Option<Regime>) -> &'static str {
+    r.map_or("NaN", |r| r.as_str())
+}
+
+fn a_ref(m: &Metrics) -> f64 {
+    let a = m.amp_x.max(m.amp_y);
+    if a.is_finite() {
+        a
+    } else {
+        0.0
+    }
+}
+
+/// The continuous quantities: name, value, tolerance around a reference value.
+type Real = (&'static str, fn(&Metrics) -> f64, Kind);
+
+#[derive(Clone, Copy)]
+enum Kind {
+    Speed,
+    Amp,
+}
+
+const REALS: [Real; 4] = [
+    ("transport_speed", |m| m.transport_speed, Kind::Speed),
+    ("amp_x", |m| m.amp_x, Kind::Amp),
+    ("amp_y", |m| m.amp_y, Kind::Amp),
+    ("amp_s", |m| m.amp_s, Kind::Amp),
+];
+
+fn tol_of(kind: Kind, tol: &Tolerances, value: f64, reference: &Metrics) -> f64 {
+    match kind {
+        Kind::Speed => tol.speed(value),
+        Kind::Amp => tol.amp(value, a_ref(reference)),
+    }
+}
+
+fn g(x: f64) -> String {
+    format!("{x:.6e}")
+}
+
+/// Point-by-point mismatches of `a` against the reference `r`.
+pub fn point_mismatches(a: &Metrics, r: &Metrics, tol: &Tolerances) -> Vec<Mismatch> {
+    let mut out = Vec::new();
+    if flags(a) != flags(r) {
+        out.push(Mismatch {
+            metric: "flags",
+            gpu: flags_str(a),
+            reference: flags_str(r),
+            allowed: "equal".into(),
+        });
+    }
+    if a.stopped() || r.stopped() {
+        return out;
+    }
+    for (name, get, kind) in REALS {
+        let (x, y) = (get(a), get(r));
+        let t = tol_of(kind, tol, y, r);
+        let ok = match (x.is_nan(), y.is_nan()) {
+            (true, true) => true,
+            (false, false) => (x - y).abs() <= t,
+            _ => false,
+        };
+        if !ok {
+            out.push(Mismatch {
+                metric: name,
+                gpu: g(x),
+                reference: g(y),
+                allowed: format!("+-{}", g(t)),
+            });
+        }
+    }
+    if a.regime != r.regime {
+        out.push(Mismatch {
+            metric: "regime",
+            gpu: regime_str(a.regime).into(),
+            reference: regime_str(r.regime).into(),
+            allowed: "equal".into(),
+        });
+    }
+    if a.period != r.period {
+        out.push(Mismatch {
+            metric: "period",
+            gpu: a.period.to_string(),
+            reference: r.period.to_string(),
+            allowed: "equal".into(),
+        });
+    }
+    out
+}
+
+/// Mismatches of `a` against the range of an ensemble (the ensemble's values, each widened
+/// by its tolerance; discrete quantities must equal one member's).
+pub fn range_mismatches(a: &Metrics, members: &[Metrics], tol: &Tolerances) -> Vec<Mismatch> {
+    let mut out = Vec::new();
+    let joined = |v: Vec<String>| {
+        let mut v = v;
+        v.sort();
+        v.dedup();
+        v.join(" | ")
+    };
+    if !members.iter().any(|m| flags(m) == flags(a)) {
+        out.push(Mismatch {
+            metric: "flags",
+            gpu: flags_str(a),
+            reference: joined(members.iter().map(flags_str).collect()),
+            allowed: "one of the ensemble's".into(),
+        });
+    }
+    let running: Vec<&Metrics> = members.iter().filter(|m| !m.stopped()).collect();
+    if a.stopped() || running.is_empty() {
+        return out;
+    }
+    let r0 = running[0];
+    for (name, get, kind) in REALS {
+        let x = get(a);
+        let vals: Vec<f64> = running.iter().map(|m| get(m)).collect();
+        let finite: Vec<f64> = vals.iter().copied().filter(|v| !v.is_nan()).collect();
+        let any_nan = finite.len() < vals.len();
+        let (lo, hi) = finite
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
+        let (lo_w, hi_w) = if finite.is_empty() {
+            (f64::NAN, f64::NAN)
+        } else {
+            (
+                lo - tol_of(kind, tol, lo, r0),
+                hi + tol_of(kind, tol, hi, r0),
+            )
+        };
+        let ok = if x.is_nan() {
+            any_nan
+        } else {
+            !finite.is_empty() && lo_w <= x && x <= hi_w
+        };
+        if !ok {
+            out.push(Mismatch {
+                metric: name,
+                gpu: g(x),
+                reference: format!(
+                    "[{}, {}]{}",
+                    g(lo),
+                    g(hi),
+                    if any_nan { " and NaN" } else { "" }
+                ),
+                allowed: format!("[{}, {}]", g(lo_w), g(hi_w)),
+            });
+        }
+    }
+    if !running.iter().any(|m| m.regime == a.regime) {
+        out.push(Mismatch {
+            metric: "regime",
+            gpu: regime_str(a.regime).into(),
+            reference: joined(
+                running
+                    .iter()
+                    .map(|m| regime_str(m.regime).to_string())
+                    .collect(),
+            ),
+            allowed: "one of the ensemble's".into(),
+        });
+    }
+    if !running.iter().any(|m| m.period == a.period) {
+        out.push(Mismatch {
+            metric: "period",
+            gpu: a.period.to_string(),
+            reference: joined(running.iter().map(|m| m.period.to_string()).collect()),
+            allowed: "one of the ensemble's".into(),
+        });
+    }
+    out
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn metric_diffs(results: &[InstanceResult]) -> Vec<MetricDiff> {
+    use crate::metrics::{Cell, METRIC_COLUMNS};
+    let cells: Vec<(Vec<Cell>, Vec<Cell>, bool)> = results
+        .iter()
+        .map(|r| (r.gpu.cells(), r.reference.cells(), r.robust))
+        .collect();
+    METRIC_COLUMNS
+        .iter()
+        .enumerate()
+        .map(|(k, &(name, unit, _))| {
+            let real = cells
+                .first()
+                .is_none_or(|(a, _, _)| matches!(a[k], Cell::Real(_)));
+            let mut all = Vec::new();
+            let mut rob = Vec::new();
+            let (mut n, mut unequal, mut unequal_rob, mut nan_mismatch) = (0, 0, 0, 0);
+            for (a, b, robust) in &cells {
+                match (a[k], b[k]) {
+                    (Cell::Real(x), Cell::Real(y)) => {
+                        if x.is_finite() && y.is_finite() {
+                            all.push((x - y).abs());
+                            if *robust {
+                                rob.push((x - y).abs());
+                            }
+                        } else if x.is_nan() != y.is_nan() {
+                            nan_mismatch += 1;
+                        }
+                    }
+                    (x, y) => {
+                        n += 1;
+                        if x != y {
+                            unequal += 1;
+                            unequal_rob += usize::from(*robust);
+                        }
+                    }
+                }
+            }
+            if real {
+                MetricDiff {
+                    name,
+                    unit,
+                    real,
+                    n: all.len(),
+                    max: all.iter().copied().fold(f64::NAN, f64::max),
+                    median: median(&mut all),
+                    robust_max: rob.iter().copied().fold(f64::NAN, f64::max),
+                    robust_median: median(&mut rob),
+                    nan_mismatch,
+                }
+            } else {
+                MetricDiff {
+                    name,
+                    unit,
+                    real,
+                    n,
+                    max: unequal as f64,
+                    median: f64::NAN,
+                    robust_max: unequal_rob as f64,
+                    robust_median: f64::NAN,
+                    nan_mismatch: 0,
+                }
+            }
+        })
+        .collect()
+}
+
+/// Judge GPU rows against reference ensembles (`ens[c * ensemble + m]`, member 0 unperturbed).
+pub fn judge(
+    cands: &[Candidate],
+    gpu: &[Metrics],
+    ens: &[Metrics],
+    opts: &CheckOptions,
+) -> CheckReport {
+    let e = opts.ensemble;
+    let tol = &opts.tolerances;
+    assert_eq!(gpu.len(), cands.len());
+    assert_eq!(ens.len(), cands.len() * e);
+    let instances: Vec<InstanceResult> = cands
+        .iter()
+        .enumerate()
+        .map(|(c, cand)| {
+            let members = &ens[c * e..(c + 1) * e];
+            let r0 = &members[0];
+            let robust = members[1..]
+                .iter()
+                .all(|m| point_mismatches(m, r0, tol).is_empty());
+            let mismatches = if robust {
+                point_mismatches(&gpu[c], r0, tol)
+            } else {
+                range_mismatches(&gpu[c], members, tol)
+            };
+            let speeds: Vec<f64> = members
+                .iter()
+                .map(|m| m.transport_speed)
+                .filter(|v| v.is_finite())
+                .collect();
+            let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
+            let range = speeds
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                    (lo.min(v), hi.max(v))
+                });
+            InstanceResult {
+                label: cand.label.clone(),
+                robust,
+                passed: mismatches.is_empty(),
+                gpu: gpu[c].clone(),
+                reference: r0.clone(),
+                ensemble_speed_mean: mean,
+                ensemble_speed_range: range,
+                mismatches,
+            }
+        })
+        .collect();
+
+    let mut verdicts = Vec::new();
+    for (robust, required, name) in [
+        (
+            true,
+            tol.robust_rate,
+            "robust instances match point by point",
+        ),
+        (
+            false,
+            tol.sensitive_rate,
+            "sensitive instances inside the ensemble range",
+        ),
+    ] {
+        let set: Vec<&InstanceResult> = instances.iter().filter(|r| r.robust == robust).collect();
+        verdicts.push(Verdict::Rate {
+            name: name.to_string(),
+            passes: set.iter().filter(|r| r.passed).count(),
+            n: set.len(),
+            required,
+            min_passes: required_passes(required, set.len(), opts.margin_sigmas),
+        });
+    }
+    for regime in [Regime::Stick, Regime::Slide, Regime::Hop, Regime::Aperiodic] {
+        let mut n = 0usize;
+        let (mut sg, mut sr, mut var) = (0.0, 0.0, 0.0);
+        for (c, r) in instances.iter().enumerate() {
+            if r.robust || r.reference.regime != Some(regime) {
+                continue;
+            }
+            if !(r.gpu.transport_speed.is_finite() && r.ensemble_speed_mean.is_finite()) {
+                continue;
+            }
+            n += 1;
+            sg += r.gpu.transport_speed;
+            sr += r.ensemble_speed_mean;
+            // Scatter of one ensemble member around the ensemble mean.
+            let members = &ens[c * e..(c + 1) * e];
+            let v: Vec<f64> = members
+                .iter()
+                .map(|m| m.transport_speed)
+                .filter(|v| v.is_finite())
+                .collect();
+            if v.len() > 1 {
+                let mu = r.ensemble_speed_mean;
+                var += v.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (v.len() - 1) as f64;
+            }
+        }
+        if n == 0 {
+            continue;
+        }
+        let (gm, rm) = (sg / n as f64, sr / n as f64);
+        verdicts.push(Verdict::Mean {
+            name: format!(
+                "sensitive {} instances: mean transport speed",
+                regime.as_str()
+            ),
+            n,
+            gpu: gm,
+            reference: rm,
+            tolerance: tol.speed(rm),
+            // A GPU run scatters like one member, and the ensemble mean carries var / e:
+            // SE of the difference of the means = sqrt(sum var (1 + 1/e)) / n.
+            std_error: (var * (1.0 + 1.0 / e as f64)).sqrt() / n as f64,
+            noise_sigmas: tol.mean_noise_sigmas,
+        });
+    }
+    let diffs = metric_diffs(&instances);
+    CheckReport {
+        gpu_device: String::new(),
+        reference_device: String::new(),
+        options: *opts,
+        instances,
+        diffs,
+        verdicts,
+        gpu_seconds: 0.0,
+        reference_seconds: 0.0,
+    }
+}

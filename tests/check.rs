@@ -1,0 +1,494 @@
+//! The `check` machinery (issue 3, items 5 and 6) without a GPU: the reference against itself,
+//! deliberately biased backends, the binomial margin, sampling, and the random-parameter table.
+
+use std::path::{Path, PathBuf};
+
+use vibrosweep::backend::{Backend, CpuBackend};
+use vibrosweep::check::{
+    check, judge, point_mismatches, random_candidates, range_mismatches, rate_threshold,
+    required_passes, sample_sweep, Candidate, CheckOptions, RangeTable, Tolerances, Verdict,
+};
+use vibrosweep::metrics::{Metrics, Regime};
+use vibrosweep::model::{Contact, Drive, Machine, MachineKind, Supply};
+use vibrosweep::sweep::{Sweep, Timing};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn table() -> RangeTable {
+    RangeTable::load(&root().join("tests/data/parameter_ranges.toml"))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn bench() -> Sweep {
+    Sweep::load(&root().join("sweeps/bench.toml")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+const KINDS: [MachineKind; 3] = [
+    MachineKind::Kinematic,
+    MachineKind::OneMass,
+    MachineKind::TwoMass,
+];
+
+/// A backend that runs the CPU reference and then distorts its rows.
+struct Distorted {
+    inner: CpuBackend,
+    distort: fn(&mut Metrics),
+}
+
+impl Backend for Distorted {
+    fn name(&self) -> &'static str {
+        "distorted"
+    }
+    fn device(&self) -> String {
+        format!("distorted {}", self.inner.device())
+    }
+    fn run_batch(
+        &mut self,
+        batch: &[(vibrosweep::model::Instance, Timing)],
+    ) -> vibrosweep::Result<Vec<Metrics>> {
+        let mut out = self.inner.run_batch(batch)?;
+        out.iter_mut().for_each(self.distort);
+        Ok(out)
+    }
+    fn preferred_batch(&self) -> usize {
+        self.inner.preferred_batch()
+    }
+}
+
+fn cpu() -> CpuBackend {
+    CpuBackend::new(None).unwrap()
+}
+
+/// A small mixed set: bench instances and a few random ones of every kind.
+fn small_set() -> Vec<Candidate> {
+    let mut c = sample_sweep(&bench(), 24, 11).unwrap();
+    let t = table();
+    for kind in KINDS {
+        c.extend(random_candidates(&t, kind, 8, 11).unwrap());
+    }
+    c
+}
+
+fn rate(v: &Verdict) -> (usize, usize) {
+    match v {
+        Verdict::Rate { passes, n, .. } => (*passes, *n),
+        Verdict::Mean { .. } => panic!("not a rate"),
+    }
+}
+
+#[test]
+fn reference_checked_against_itself_passes_with_full_robust_agreement() {
+    let cands = small_set();
+    let opts = CheckOptions::default();
+    let report = check(&cands, &mut cpu(), &mut cpu(), &opts).unwrap();
+    println!("{report}");
+    assert!(report.passed(), "{report}");
+    let (passes, n) = rate(&report.verdicts[0]);
+    assert_eq!(passes, n, "robust agreement must be 100 %");
+    let (passes, n) = rate(&report.verdicts[1]);
+    assert_eq!(
+        passes, n,
+        "the unperturbed run is inside its own ensemble's range"
+    );
+    assert!(report.instances.iter().all(|r| r.mismatches.is_empty()));
+    for d in report.diffs.iter().filter(|d| d.real) {
+        assert!(d.n == 0 || d.max == 0.0, "{}: {}", d.name, d.max);
+    }
+    assert!(report.to_string().contains("check PASSED"));
+}
+
+#[test]
+fn biased_backends_fail_the_right_verdicts() {
+    let cands = sample_sweep(&bench(), 32, 3).unwrap();
+    let opts = CheckOptions::default();
+    // 5 % faster transport: robust instances fail on transport_speed only.
+    let mut fast = Distorted {
+        inner: cpu(),
+        distort: |m| m.transport_speed *= 1.05,
+    };
+    let report = check(&cands, &mut fast, &mut cpu(), &opts).unwrap();
+    println!("{report}");
+    assert!(!report.passed());
+    let robust_fails: Vec<_> = report
+        .instances
+        .iter()
+        .filter(|r| r.robust && !r.passed)
+        .collect();
+    assert!(!robust_fails.is_empty());
+    for r in &robust_fails {
+        assert!(
+            r.mismatches.iter().all(|m| m.metric == "transport_speed"),
+            "{:?}",
+            r.mismatches
+        );
+        // Only where 5 % exceeds the tolerance: |v| > 0.5 mm/s / 3 %.
+        assert!(r.reference.transport_speed.abs() * 0.05 > 5e-4);
+    }
+    assert!(!report.verdicts[0].passed(), "{}", report.verdicts[0]);
+    let text = report.to_string();
+    assert!(
+        text.contains("FAIL robust instances match point by point"),
+        "{text}"
+    );
+    assert!(
+        text.contains(&robust_fails[0].label),
+        "every failure is listed with its parameters"
+    );
+    assert!(text.contains("check FAILED"));
+
+    // Hopping reported as aperiodic: the regime verdicts fail, the speeds do not.
+    let mut flip = Distorted {
+        inner: cpu(),
+        distort: |m| {
+            if m.regime == Some(Regime::Hop) {
+                m.regime = Some(Regime::Aperiodic);
+            }
+        },
+    };
+    let report = check(&cands, &mut flip, &mut cpu(), &opts).unwrap();
+    let bad: Vec<_> = report.instances.iter().filter(|r| !r.passed).collect();
+    assert!(!bad.is_empty(), "the bench sample has hopping instances");
+    for r in bad {
+        assert!(
+            r.mismatches.iter().all(|m| m.metric == "regime"),
+            "{:?}",
+            r.mismatches
+        );
+    }
+    assert!(!report.passed());
+    for v in &report.verdicts {
+        if let Verdict::Mean { .. } = v {
+            assert!(v.passed(), "{v}");
+        }
+    }
+}
+
+#[test]
+fn sensitive_instances_are_judged_by_range_and_regime_means() {
+    // Hand-made ensembles: judge() without running anything.
+    let mut base = Metrics::nan();
+    base.transport_speed = 0.1;
+    base.amp_x = 1e-3;
+    base.amp_y = 0.5e-3;
+    base.period = 0;
+    base.regime = Some(Regime::Aperiodic);
+    let speeds = [0.1, 0.08, 0.12, 0.1, 0.09, 0.11, 0.1, 0.1];
+    let ens: Vec<Metrics> = speeds
+        .iter()
+        .map(|&v| Metrics {
+            transport_speed: v,
+            ..base.clone()
+        })
+        .collect();
+    let cands: Vec<Candidate> = sample_sweep(&bench(), 1, 0).unwrap();
+    let opts = CheckOptions::default();
+    let with = |gpu_speed: f64| {
+        let gpu = Metrics {
+            transport_speed: gpu_speed,
+            ..base.clone()
+        };
+        judge(&cands, &[gpu], &ens, &opts)
+    };
+    let r = with(0.121);
+    assert!(!r.instances[0].robust);
+    assert!(
+        r.instances[0].passed,
+        "inside [0.08, 0.12] widened by 2 %: {:?}",
+        r.instances[0].mismatches
+    );
+    assert!(r.verdicts[1].passed());
+    // The mean of the ensembles is 0.1; 0.121 is 21 % off, but one instance of this scatter
+    // (sd 0.0126) cannot tell: it passes within 3 standard errors, and fails without them.
+    let mean = r
+        .verdicts
+        .iter()
+        .find(|v| matches!(v, Verdict::Mean { .. }))
+        .unwrap();
+    assert!(mean.passed(), "{mean}");
+    assert!(
+        mean.to_string().contains("beyond max(2 %, 0.5 mm/s) alone"),
+        "{mean}"
+    );
+    let mut strict = opts;
+    strict.tolerances.mean_noise_sigmas = 0.0;
+    let gpu = Metrics {
+        transport_speed: 0.121,
+        ..base.clone()
+    };
+    let r = judge(&cands, &[gpu], &ens, &strict);
+    let mean = r
+        .verdicts
+        .iter()
+        .find(|v| matches!(v, Verdict::Mean { .. }))
+        .unwrap();
+    assert!(!mean.passed(), "{mean}");
+    let Verdict::Mean { std_error, .. } = mean else {
+        panic!()
+    };
+    // Sample sd of the speeds times sqrt(1 + 1/8).
+    let sd = (speeds.iter().map(|v| (v - 0.1f64).powi(2)).sum::<f64>() / 7.0).sqrt();
+    assert!((std_error - sd * (1.0f64 + 1.0 / 8.0).sqrt()).abs() < 1e-12);
+    let r = with(0.1223);
+    assert!(r.instances[0].passed, "0.12 + 2 % = 0.1224 > 0.1223");
+    let r = with(0.1225);
+    assert!(!r.instances[0].passed);
+    assert!(!r.verdicts[1].passed());
+    let r = with(0.1);
+    assert!(r.passed(), "{r}");
+}
+
+#[test]
+fn nan_and_stopped_instances_compare_as_documented() {
+    let tol = Tolerances::default();
+    let mut a = Metrics::nan();
+    a.transport_speed = 0.05;
+    a.amp_x = 1e-3;
+    a.amp_y = 1e-3;
+    a.regime = Some(Regime::Hop);
+    a.period = 1;
+    let b = a.clone();
+    // amp_s NaN on both: equal.
+    assert!(point_mismatches(&a, &b, &tol).is_empty());
+    let mut c = a.clone();
+    c.amp_s = 1e-3;
+    let mm = point_mismatches(&c, &b, &tol);
+    assert_eq!(mm.len(), 1);
+    assert_eq!(mm[0].metric, "amp_s");
+    // Within max(2 %, 0.5 mm/s).
+    let mut c = a.clone();
+    c.transport_speed = 0.05 + 0.99e-3;
+    assert!(point_mismatches(&c, &b, &tol).is_empty());
+    c.transport_speed = 0.05 + 1.01e-3;
+    assert_eq!(point_mismatches(&c, &b, &tol)[0].metric, "transport_speed");
+    let mut slow = a.clone();
+    slow.transport_speed = 1e-4;
+    let mut c = slow.clone();
+    c.transport_speed = 5.9e-4;
+    assert!(
+        point_mismatches(&c, &slow, &tol).is_empty(),
+        "the 0.5 mm/s floor"
+    );
+    // An amplitude that is practically zero: 1 % of 1e-3 A_ref.
+    let mut z = a.clone();
+    z.amp_x = 0.0;
+    let mut c = z.clone();
+    c.amp_x = 0.9e-8;
+    assert!(point_mismatches(&c, &z, &tol).is_empty());
+    c.amp_x = 1.1e-8;
+    assert_eq!(point_mismatches(&c, &z, &tol)[0].metric, "amp_x");
+    // Stopped: flags only.
+    let mut s1 = Metrics::nan();
+    s1.gap_closed = true;
+    let s2 = s1.clone();
+    assert!(point_mismatches(&s1, &s2, &tol).is_empty());
+    let mm = point_mismatches(&s1, &a, &tol);
+    assert_eq!(mm.len(), 1);
+    assert_eq!(mm[0].metric, "flags");
+    // Range: a stopped GPU run is in range when an ensemble member stopped the same way.
+    assert!(range_mismatches(&s1, &[a.clone(), s2.clone()], &tol).is_empty());
+    assert!(!range_mismatches(&s1, &[a.clone(), a.clone()], &tol).is_empty());
+    assert!(range_mismatches(&a, &[a.clone(), s2], &tol).is_empty());
+}
+
+/// P(X < k) for X ~ Binomial(n, p), by summing the pmf in logs.
+fn binomial_cdf_below(n: usize, p: f64, k: usize) -> f64 {
+    let mut lg = vec![0.0f64; n + 1];
+    for i in 1..=n {
+        lg[i] = lg[i - 1] + (i as f64).ln();
+    }
+    (0..k.min(n + 1))
+        .map(|i| {
+            (lg[n] - lg[i] - lg[n - i] + i as f64 * p.ln() + (n - i) as f64 * (1.0 - p).ln()).exp()
+        })
+        .sum()
+}
+
+#[test]
+fn binomial_margin_is_three_sigma_and_fails_a_true_rate_rarely() {
+    assert_eq!(rate_threshold(0.97, 2000, 0.0), 0.97);
+    assert_eq!(rate_threshold(0.97, 0, 3.0), 0.97);
+    let t = rate_threshold(0.97, 2000, 3.0);
+    assert!((t - (0.97 - 3.0 * (0.97f64 * 0.03 / 2000.0).sqrt())).abs() < 1e-15);
+    assert!((t - 0.958556).abs() < 1e-6, "{t}");
+    assert!((rate_threshold(0.90, 400, 3.0) - 0.855).abs() < 1e-12);
+    // No margin: the plain rate.
+    assert_eq!(required_passes(0.97, 2000, 0.0), 1940);
+    assert_eq!(required_passes(0.90, 7, 0.0), 7);
+    assert_eq!(required_passes(0.97, 0, 3.0), 0);
+    // The exact margin: a true rate at the threshold fails under 0.2 % of runs (at most
+    // Phi(-3) = 0.135 %) at every size, and it is the 3-sigma normal margin at large sizes.
+    for p in [0.97, 0.90] {
+        for n in [1usize, 5, 10, 30, 100, 300, 500, 1000, 2000, 3000] {
+            let k = required_passes(p, n, 3.0);
+            let fail = binomial_cdf_below(n, p, k);
+            let normal_k = (rate_threshold(p, n, 3.0) * n as f64 - 1e-9).ceil() as usize;
+            let normal_fail = binomial_cdf_below(n, p, normal_k);
+            println!(
+                "p0 {p}, n {n}: exact {k} passes ({:.4} % false failures), normal {normal_k} ({:.4} %)",
+                100.0 * fail,
+                100.0 * normal_fail
+            );
+            assert!(fail <= 0.00135 * (1.0 + 1e-6), "p0 {p} n {n}: {fail}");
+            // The largest such k: one more would fail too often.
+            if k < (p * n as f64).ceil() as usize {
+                assert!(binomial_cdf_below(n, p, k + 1) > 0.00135);
+            }
+            if n >= 1000 {
+                assert!(
+                    k.abs_diff(normal_k) <= 3,
+                    "n {n}: exact {k}, normal {normal_k}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn sampling_is_deterministic_and_without_replacement() {
+    let s = bench();
+    let a = sample_sweep(&s, 200, 42).unwrap();
+    let b = sample_sweep(&s, 200, 42).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.len(), 200);
+    let mut labels: Vec<&str> = a.iter().map(|c| c.label.as_str()).collect();
+    let idx: Vec<u64> = labels
+        .iter()
+        .map(|l| l[1..].split(' ').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        idx.windows(2).all(|w| w[0] < w[1]),
+        "distinct, in index order"
+    );
+    labels.dedup();
+    assert_eq!(labels.len(), 200);
+    let c = sample_sweep(&s, 200, 43).unwrap();
+    assert_ne!(a, c);
+    // The label is the sweep's point: it rebuilds the instance.
+    let (inst, t) = s.instance(idx[7]).unwrap();
+    assert_eq!((a[7].instance, a[7].timing), (inst, t));
+    assert!(a[7].label.contains("drive.frequency="), "{}", a[7].label);
+    // More than the sweep has: all of it.
+    let one = Sweep::from_toml(
+        &std::fs::read_to_string(root().join("sweeps/bench.toml"))
+            .unwrap()
+            .replace("linspace = [10.0, 60.0, 8]", "values = [30.0]"),
+        Path::new("b.toml"),
+    )
+    .unwrap();
+    assert_eq!(
+        sample_sweep(&one, 5000, 1).unwrap().len(),
+        one.instance_count() as usize
+    );
+    // Random candidates are reproducible and independent of how many are drawn.
+    let t = table();
+    let r1 = random_candidates(&t, MachineKind::OneMass, 50, 9).unwrap();
+    let r2 = random_candidates(&t, MachineKind::OneMass, 20, 9).unwrap();
+    assert_eq!(&r1[..20], &r2[..]);
+}
+
+#[test]
+fn every_drawn_random_candidate_validates_and_the_table_covers_every_option() {
+    let t = table();
+    let (mut max_steps, mut total_steps, mut n) = (0.0f64, 0.0f64, 0usize);
+    let mut seen = std::collections::BTreeMap::<&str, usize>::new();
+    let mut see = |k: &'static str, b: bool| *seen.entry(k).or_default() += usize::from(b);
+    for seed in [0u64, 1, 0xC0FFEE] {
+        for kind in KINDS {
+            let cands = random_candidates(&t, kind, 2000, seed).unwrap_or_else(|e| panic!("{e}"));
+            for c in &cands {
+                let i = &c.instance;
+                let steps = c.timing.t_end / c.timing.dt;
+                max_steps = max_steps.max(steps);
+                total_steps += steps;
+                n += 1;
+                if let Some(h) = i.max_contact_step() {
+                    assert!(c.timing.dt <= h * (1.0 + 1e-12), "{}", c.label);
+                }
+                assert!(!c.timing.unresolved);
+                see("kinematic", matches!(i.machine, Machine::Kinematic { .. }));
+                see("one_mass", matches!(i.machine, Machine::OneMass { .. }));
+                see("two_mass", matches!(i.machine, Machine::TwoMass { .. }));
+                see(
+                    "phase lead",
+                    matches!(i.machine, Machine::Kinematic { psi, .. } if psi != 0.0),
+                );
+                see("negative vibration angle", i.beta < 0.0);
+                see(
+                    "bilinear",
+                    matches!(i.machine, Machine::OneMass { x, y, .. } if x.is_bilinear() || y.is_bilinear()),
+                );
+                see("force drive", matches!(i.drive, Drive::Force { .. }));
+                see(
+                    "ac",
+                    matches!(
+                        i.drive,
+                        Drive::Electromagnetic {
+                            supply: Supply::Ac,
+                            ..
+                        }
+                    ),
+                );
+                see(
+                    "half_wave",
+                    matches!(
+                        i.drive,
+                        Drive::Electromagnetic {
+                            supply: Supply::HalfWave,
+                            ..
+                        }
+                    ),
+                );
+                see("impulse", i.impulse.is_some());
+                see("uphill", i.theta > 0.0);
+                see("downhill", i.theta < 0.0);
+                see("horizontal", i.theta == 0.0);
+                see("empty tray", i.material.is_none());
+                see("drop height", i.initial.drop_height.is_some());
+                see("initial velocity_w", i.initial.velocity_w.is_some());
+                see("initial velocity_u", i.initial.velocity_u.is_some());
+                if let Some(m) = i.material {
+                    see("lump", m.layers == 1);
+                    see("bulk", m.layers > 1);
+                    see("8 layers", m.layers == 8);
+                    see("rigid", matches!(m.contact, Contact::Rigid { .. }));
+                    see(
+                        "plastic rigid",
+                        matches!(m.contact, Contact::Rigid { e } if e == 0.0),
+                    );
+                    see("compliant", matches!(m.contact, Contact::Compliant { .. }));
+                    see(
+                        "own layer stiffness",
+                        matches!(m.contact, Contact::Compliant { c_tray, c_layer, .. } if c_tray != c_layer),
+                    );
+                    see("sliding < static", m.f_sliding < m.f_static);
+                    see("drag", m.kappa > 0.0);
+                }
+                let l = &c.label;
+                see("throw_number key", l.contains("machine.throw_number="));
+                see("natural_frequency keys", l.contains("natural_frequency"));
+                see("stiffness keys", l.contains(".stiffness="));
+                see("paper-form electromagnet", l.contains("drive.b="));
+                see("physical electromagnet", l.contains("drive.turns="));
+                see(
+                    "compliant by damping_ratio",
+                    l.contains("material.damping_ratio="),
+                );
+                see(
+                    "compliant by restitution",
+                    l.contains("contact=compliant") && l.contains("material.restitution="),
+                );
+            }
+        }
+    }
+    println!(
+        "{n} random candidates: max {max_steps:.0} steps, mean {:.0}",
+        total_steps / n as f64
+    );
+    for (k, v) in &seen {
+        println!("  {k:<28} {v}");
+        assert!(*v > 0, "the table never draws {k}");
+    }
+    assert!(max_steps <= t.run.max_steps);
+}
