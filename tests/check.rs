@@ -492,3 +492,67 @@ fn every_drawn_random_candidate_validates_and_the_table_covers_every_option() {
     }
     assert!(max_steps <= t.run.max_steps);
 }
+
+/// Figures for the record (not run by default): robust fractions, what breaks robustness,
+/// and the reference's cost, on random candidates of every kind and on the bench sweep.
+/// `VIBROSWEEP_MEASURE_N` candidates per kind (default 200).
+#[test]
+#[ignore = "measurement; run with --ignored --nocapture"]
+fn measure_reference_ensembles() {
+    let n: usize = std::env::var("VIBROSWEEP_MEASURE_N")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200);
+    let t = table();
+    let opts = CheckOptions::default();
+    let mut sets: Vec<(String, Vec<Candidate>)> = KINDS
+        .iter()
+        .map(|&k| (format!("{k:?}"), random_candidates(&t, k, n, 1).unwrap()))
+        .collect();
+    sets.push(("bench".into(), sample_sweep(&bench(), n, 1).unwrap()));
+    for (name, cands) in sets {
+        let steps: f64 = cands.iter().map(|c| c.timing.t_end / c.timing.dt).sum();
+        let report = check(&cands, &mut cpu(), &mut cpu(), &opts).unwrap();
+        let rate = steps * opts.ensemble as f64 / report.reference_seconds;
+        println!(
+            "{name}: {} instances, robust {:.1} %, ensemble {:.1} s, {:.3e} steps/s ({:.0} steps/instance), passed {}",
+            cands.len(),
+            100.0 * report.robust_fraction(),
+            report.reference_seconds,
+            rate,
+            steps / cands.len() as f64,
+            report.passed()
+        );
+        // Why the sensitive ones are sensitive: the first member's mismatches against member 0.
+        let ens = vibrosweep::check::ensemble_inputs(&cands, &opts);
+        let mut why = std::collections::BTreeMap::<String, usize>::new();
+        let mut by_regime = std::collections::BTreeMap::<String, (usize, usize)>::new();
+        let rows = cpu().run_batch(&ens).unwrap();
+        for (c, r) in report.instances.iter().enumerate() {
+            let reg = r
+                .reference
+                .regime
+                .map_or("NaN".to_string(), |g| g.as_str().to_string());
+            let e = by_regime.entry(reg).or_default();
+            e.0 += 1;
+            e.1 += usize::from(r.robust);
+            if r.robust {
+                continue;
+            }
+            let members = &rows[c * opts.ensemble..(c + 1) * opts.ensemble];
+            let mut keys: Vec<&str> = members[1..]
+                .iter()
+                .flat_map(|m| point_mismatches(m, &members[0], &opts.tolerances))
+                .map(|m| m.metric)
+                .collect();
+            keys.sort();
+            keys.dedup();
+            *why.entry(keys.join("+")).or_default() += 1;
+        }
+        println!("  by reference regime (instances, robust): {by_regime:?}");
+        println!("  what breaks robustness: {why:?}");
+        for v in &report.verdicts {
+            println!("  {v}");
+        }
+    }
+}
