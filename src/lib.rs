@@ -2,13 +2,14 @@
 //!
 //! Data flows one way: sweep file -> grid -> backend -> metrics -> sink -> plots.
 
+pub mod backend;
+pub mod check;
+pub mod cpu;
 pub mod error;
+pub mod metrics;
 pub mod model;
+pub mod output;
+pub mod runner;
 pub mod sweep;
 
 pub use error::{Error, Result};
-pub mod cpu;
-pub mod metrics;
-pub mod backend;
-pub mod output;
-pub mod runner;
