@@ -73,6 +73,24 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Run a sample of a sweep on a backend and on the f64 reference (as an ensemble of
+    /// perturbed runs per instance) and judge their agreement; exit code 1 when a verdict fails.
+    Check {
+        /// The sweep file (TOML).
+        sweep: PathBuf,
+        /// Instances to sample (all when the sweep is smaller).
+        #[arg(long, default_value_t = 200)]
+        sample: usize,
+        /// Seed of the sample and of the perturbations.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The backend checked against the reference (cpu checks the reference against itself).
+        #[arg(long, value_enum, default_value = "gpu")]
+        backend: BackendChoice,
+        /// Worker threads of the reference ensembles (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// List the metric columns with their units.
     Metrics,
 }
@@ -250,6 +268,24 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 m.regime.map(|r| r.as_str()).unwrap_or("NaN")
             );
             Ok(ExitCode::SUCCESS)
+        }
+        Command::Check { sweep, sample, seed, backend, threads } => {
+            let sw = load(&sweep)?;
+            let mut checked = make_backend(backend, threads)?;
+            let mut reference = CpuBackend::new(threads)?;
+            let opts = vibrosweep::check::CheckOptions { sample, seed, ..Default::default() };
+            eprintln!(
+                "vibrosweep: checking {} of {} instances of {} on {} against {} (ensembles of {})",
+                sample.min(sw.instance_count() as usize),
+                sw.instance_count(),
+                sweep.display(),
+                checked.device(),
+                reference.device(),
+                opts.ensemble
+            );
+            let report = vibrosweep::check::check_sweep(&sw, checked.as_mut(), &mut reference, &opts)?;
+            println!("{report}");
+            Ok(if report.passed() { ExitCode::SUCCESS } else { ExitCode::from(1) })
         }
         Command::Metrics => {
             println!("{:<20} {:<8} meaning", "column", "unit");
