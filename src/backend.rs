@@ -32,7 +32,9 @@ impl CpuBackend {
         if let Some(n) = threads {
             b = b.num_threads(n);
         }
-        let pool = b.build().map_err(|e| crate::Error::Run(format!("thread pool: {e}")))?;
+        let pool = b
+            .build()
+            .map_err(|e| crate::Error::Run(format!("thread pool: {e}")))?;
         let threads = pool.current_num_threads();
         Ok(CpuBackend { pool, threads })
     }
@@ -43,12 +45,20 @@ impl Backend for CpuBackend {
         "cpu"
     }
     fn device(&self) -> String {
-        format!("f64 reference, {} thread{}", self.threads, if self.threads == 1 { "" } else { "s" })
+        format!(
+            "f64 reference, {} thread{}",
+            self.threads,
+            if self.threads == 1 { "" } else { "s" }
+        )
     }
     fn run_batch(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<Metrics>> {
         use rayon::prelude::*;
         Ok(self.pool.install(|| {
-            batch.par_iter().with_min_len(1).map(|(inst, timing)| crate::cpu::simulate(inst, timing)).collect()
+            batch
+                .par_iter()
+                .with_min_len(1)
+                .map(|(inst, timing)| crate::cpu::simulate(inst, timing))
+                .collect()
         }))
     }
     fn preferred_batch(&self) -> usize {

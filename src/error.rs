@@ -54,7 +54,10 @@ pub enum Error {
 impl Error {
     /// True for errors caused by the user's input (exit code 2); false for run failures (1).
     pub fn is_bad_input(&self) -> bool {
-        matches!(self, Error::Sweep { .. } | Error::Instance { .. } | Error::Usage(_))
+        matches!(
+            self,
+            Error::Sweep { .. } | Error::Instance { .. } | Error::Usage(_)
+        )
     }
 }
 

@@ -100,7 +100,9 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(code) => code,
         Err(err) => {
-            let bad_input = err.downcast_ref::<Error>().is_some_and(|e| e.is_bad_input());
+            let bad_input = err
+                .downcast_ref::<Error>()
+                .is_some_and(|e| e.is_bad_input());
             eprintln!("vibrosweep: error: {err:#}");
             ExitCode::from(if bad_input { 2 } else { 1 })
         }
@@ -116,7 +118,11 @@ fn load(path: &Path) -> Result<Sweep, Error> {
 fn default_output(sweep: &Sweep) -> PathBuf {
     sweep.output.clone().unwrap_or_else(|| {
         let stem = sweep.name.clone().unwrap_or_else(|| {
-            sweep.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "sweep".into())
+            sweep
+                .path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "sweep".into())
         });
         PathBuf::from("results").join(format!("{stem}.csv"))
     })
@@ -125,13 +131,21 @@ fn default_output(sweep: &Sweep) -> PathBuf {
 fn make_backend(choice: BackendChoice, threads: Option<usize>) -> anyhow::Result<Box<dyn Backend>> {
     match choice {
         BackendChoice::Cpu | BackendChoice::Auto => Ok(Box::new(CpuBackend::new(threads)?)),
-        BackendChoice::Gpu => Err(Error::Usage("--backend gpu: this build has no GPU backend yet".into()).into()),
+        BackendChoice::Gpu => {
+            Err(Error::Usage("--backend gpu: this build has no GPU backend yet".into()).into())
+        }
     }
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Command::Run { sweep, backend, out, threads, force } => {
+        Command::Run {
+            sweep,
+            backend,
+            out,
+            threads,
+            force,
+        } => {
             let sw = load(&sweep)?;
             let out = out.unwrap_or_else(|| default_output(&sw));
             csv_sink::prepare_output(&out, force)?;
@@ -166,7 +180,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let bar = progress_bar(sw.instance_count());
             let started = Instant::now();
             let result = vibrosweep::runner::run_sweep(&sw, be.as_mut(), &mut sink, |done, _| {
-                if started.elapsed() > Duration::from_secs(1) && bar.is_hidden() && std::io::stderr().is_terminal() {
+                if started.elapsed() > Duration::from_secs(1)
+                    && bar.is_hidden()
+                    && std::io::stderr().is_terminal()
+                {
                     bar.set_draw_target(ProgressDrawTarget::stderr());
                 }
                 bar.set_position(done);
@@ -197,8 +214,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Err(e) => {
                     meta.status = format!("failed: {e}");
                     let _ = meta.write(&out);
-                    Err(anyhow::Error::new(e)
-                        .context(format!("after {} rows (kept in {})", sink.rows(), out.display())))
+                    Err(anyhow::Error::new(e).context(format!(
+                        "after {} rows (kept in {})",
+                        sink.rows(),
+                        out.display()
+                    )))
                 }
             }
         }
@@ -217,7 +237,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 summary.max_steps, summary.total_steps
             );
             if summary.refined > 0 {
-                println!("  refined:        {} instances got a finer step for their contact", summary.refined);
+                println!(
+                    "  refined:        {} instances got a finer step for their contact",
+                    summary.refined
+                );
             }
             if summary.unresolved > 0 {
                 println!("  unresolved:     {} instances run with a step too coarse for their contact (flagged)", summary.unresolved);
@@ -238,7 +261,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             println!("  to:             {}", default_output(&sw).display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Trace { sweep, instance, out, every, force } => {
+        Command::Trace {
+            sweep,
+            instance,
+            out,
+            every,
+            force,
+        } => {
             let sw = Sweep::load(&sweep)?;
             let n = sw.instance_count();
             if instance >= n {
@@ -249,16 +278,32 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .into());
             }
             let (inst, timing) = sw.instance(instance)?;
-            let label = out.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "stdout".into());
+            let label = out
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| "stdout".into());
             let m = match &out {
                 Some(path) => {
                     csv_sink::prepare_output(path, force)?;
-                    let f = std::fs::File::create(path).with_context(|| format!("{}", path.display()))?;
-                    vibrosweep::output::trace::write_trace(&inst, &timing, std::io::BufWriter::new(f), every, &label)?
+                    let f = std::fs::File::create(path)
+                        .with_context(|| format!("{}", path.display()))?;
+                    vibrosweep::output::trace::write_trace(
+                        &inst,
+                        &timing,
+                        std::io::BufWriter::new(f),
+                        every,
+                        &label,
+                    )?
                 }
                 None => {
                     let stdout = std::io::stdout().lock();
-                    vibrosweep::output::trace::write_trace(&inst, &timing, std::io::BufWriter::new(stdout), every, &label)?
+                    vibrosweep::output::trace::write_trace(
+                        &inst,
+                        &timing,
+                        std::io::BufWriter::new(stdout),
+                        every,
+                        &label,
+                    )?
                 }
             };
             eprintln!(
@@ -269,11 +314,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Check { sweep, sample, seed, backend, threads } => {
+        Command::Check {
+            sweep,
+            sample,
+            seed,
+            backend,
+            threads,
+        } => {
             let sw = load(&sweep)?;
             let mut checked = make_backend(backend, threads)?;
             let mut reference = CpuBackend::new(threads)?;
-            let opts = vibrosweep::check::CheckOptions { sample, seed, ..Default::default() };
+            let opts = vibrosweep::check::CheckOptions {
+                sample,
+                seed,
+                ..Default::default()
+            };
             eprintln!(
                 "vibrosweep: checking {} of {} instances of {} on {} against {} (ensembles of {})",
                 sample.min(sw.instance_count() as usize),
@@ -283,9 +338,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 reference.device(),
                 opts.ensemble
             );
-            let report = vibrosweep::check::check_sweep(&sw, checked.as_mut(), &mut reference, &opts)?;
+            let report =
+                vibrosweep::check::check_sweep(&sw, checked.as_mut(), &mut reference, &opts)?;
             println!("{report}");
-            Ok(if report.passed() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            Ok(if report.passed() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
         }
         Command::Metrics => {
             println!("{:<20} {:<8} meaning", "column", "unit");
@@ -300,8 +360,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
 fn progress_bar(total: u64) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden());
     bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} instances  {elapsed_precise} elapsed, ETA {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} instances  {elapsed_precise} elapsed, ETA {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar
 }

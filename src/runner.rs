@@ -40,7 +40,12 @@ pub fn run_sweep(
     let total = sweep.instance_count();
     let batch_len = backend.preferred_batch().max(1) as u64;
     let start = Instant::now();
-    let mut report = RunReport { instances: 0, stopped: 0, wall: Duration::ZERO, instance_steps: 0.0 };
+    let mut report = RunReport {
+        instances: 0,
+        stopped: 0,
+        wall: Duration::ZERO,
+        instance_steps: 0.0,
+    };
     let mut first = 0u64;
     let mut batch = Vec::with_capacity(batch_len as usize);
     while first < total {
@@ -94,11 +99,24 @@ pub fn probe(sweep: &Sweep) -> Result<Probe> {
         let m = crate::cpu::simulate(&inst, &timing);
         secs += t0.elapsed().as_secs_f64();
         steps += timing.t_end / timing.dt;
-        let row: usize = m.cells().iter().map(|c| crate::output::csv_sink::cell_text(c).len() + 1).sum::<usize>()
-            + sweep.column_values(i).iter().map(|v| crate::output::csv_sink::format_real(*v).len() + 1).sum::<usize>()
+        let row: usize = m
+            .cells()
+            .iter()
+            .map(|c| crate::output::csv_sink::cell_text(c).len() + 1)
+            .sum::<usize>()
+            + sweep
+                .column_values(i)
+                .iter()
+                .map(|v| crate::output::csv_sink::format_real(*v).len() + 1)
+                .sum::<usize>()
             + i.to_string().len()
             + 1;
         bytes += row as f64;
     }
-    Ok(Probe { instances: k as usize, steps_per_s: steps / secs.max(1e-9), row_bytes: bytes / k.max(1) as f64, columns })
+    Ok(Probe {
+        instances: k as usize,
+        steps_per_s: steps / secs.max(1e-9),
+        row_bytes: bytes / k.max(1) as f64,
+        columns,
+    })
 }

@@ -8,7 +8,11 @@ fn bin() -> Command {
 }
 
 fn run_in(dir: &Path, args: &[&str]) -> Output {
-    bin().current_dir(dir).args(args).output().expect("the binary runs")
+    bin()
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("the binary runs")
 }
 
 fn stderr(o: &Output) -> String {
@@ -53,11 +57,23 @@ fn run_writes_rows_in_instance_order_with_metadata_and_refuses_to_overwrite() {
     let (dir, _) = temp_with("small.toml", SMALL);
     let o = run_in(dir.path(), &["run", "small.toml"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("instance-steps/s"), "summary line: {}", stderr(&o));
+    assert!(
+        stderr(&o).contains("instance-steps/s"),
+        "summary line: {}",
+        stderr(&o)
+    );
     let csv = std::fs::read_to_string(dir.path().join("out/small.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(&header[..4], &["instance", "machine.amplitude", "drive.frequency", "transport_speed"]);
+    assert_eq!(
+        &header[..4],
+        &[
+            "instance",
+            "machine.amplitude",
+            "drive.frequency",
+            "transport_speed"
+        ]
+    );
     for (name, _, _) in vibrosweep::metrics::METRIC_COLUMNS {
         assert!(header.contains(name), "column {name} missing");
     }
@@ -71,15 +87,29 @@ fn run_writes_rows_in_instance_order_with_metadata_and_refuses_to_overwrite() {
     assert_eq!(rows[0][1], rows[1][1]);
     assert_ne!(rows[0][2], rows[1][2]);
     let meta = std::fs::read_to_string(dir.path().join("out/small.csv.meta.toml")).unwrap();
-    for key in ["version", "sweep_sha256", "backend = \"cpu\"", "device", "command_line", "status = \"complete\""] {
+    for key in [
+        "version",
+        "sweep_sha256",
+        "backend = \"cpu\"",
+        "device",
+        "command_line",
+        "status = \"complete\"",
+    ] {
         assert!(meta.contains(key), "metadata lacks {key}: {meta}");
     }
     let again = run_in(dir.path(), &["run", "small.toml"]);
     assert_eq!(again.status.code(), Some(2), "{}", stderr(&again));
     assert!(stderr(&again).contains("--force"), "{}", stderr(&again));
-    let forced = run_in(dir.path(), &["run", "small.toml", "--force", "--threads", "1"]);
+    let forced = run_in(
+        dir.path(),
+        &["run", "small.toml", "--force", "--threads", "1"],
+    );
     assert!(forced.status.success(), "{}", stderr(&forced));
-    assert_eq!(std::fs::read_to_string(dir.path().join("out/small.csv")).unwrap(), csv, "one thread, same rows");
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("out/small.csv")).unwrap(),
+        csv,
+        "one thread, same rows"
+    );
     let other = run_in(dir.path(), &["run", "small.toml", "--out", "elsewhere.csv"]);
     assert!(other.status.success() && dir.path().join("elsewhere.csv").exists());
 }
@@ -98,11 +128,17 @@ fn validate_prints_size_work_and_output_estimates() {
 #[test]
 fn trace_writes_the_time_series_of_one_instance() {
     let (dir, _) = temp_with("small.toml", SMALL);
-    let o = run_in(dir.path(), &["trace", "small.toml", "--instance", "5", "--out", "t.csv"]);
+    let o = run_in(
+        dir.path(),
+        &["trace", "small.toml", "--instance", "5", "--out", "t.csv"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(dir.path().join("t.csv")).unwrap();
     let header = text.lines().next().unwrap();
-    assert!(header.starts_with("t,x,y,vx,vy,ax,ay,force,u,vu,v_r,f_t,w1,vw1,n1,contact"), "{header}");
+    assert!(
+        header.starts_with("t,x,y,vx,vy,ax,ay,force,u,vu,v_r,f_t,w1,vw1,n1,contact"),
+        "{header}"
+    );
     // 10 cycles at 100 steps plus events.
     assert!(text.lines().count() > 1000);
     let bad = run_in(dir.path(), &["trace", "small.toml", "--instance", "6"]);
@@ -134,12 +170,19 @@ fn bad_input_is_refused_with_one_line_and_exit_code_2() {
             let o = run_in(dir.path(), &[cmd, "bad.toml"]);
             let err = stderr(&o);
             assert_eq!(o.status.code(), Some(2), "{cmd} {to}: {err}");
-            assert_eq!(err.trim_end().lines().count(), 1, "{cmd} {to}: not one line: {err}");
+            assert_eq!(
+                err.trim_end().lines().count(),
+                1,
+                "{cmd} {to}: not one line: {err}"
+            );
             assert!(err.contains("bad.toml"), "{to}: no file name in {err}");
             for n in *needles {
                 assert!(err.contains(n), "{to}: {n} missing in {err}");
             }
-            assert!(!dir.path().join("out/small.csv").exists(), "nothing written for bad input");
+            assert!(
+                !dir.path().join("out/small.csv").exists(),
+                "nothing written for bad input"
+            );
         }
     }
     let dir = tempfile::tempdir().unwrap();
@@ -168,7 +211,10 @@ fn metrics_command_lists_every_column_with_its_unit() {
     let o = bin().arg("metrics").output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
     for (name, unit, _) in vibrosweep::metrics::METRIC_COLUMNS {
-        assert!(out.lines().any(|l| l.starts_with(name) && l.contains(unit)), "{name}");
+        assert!(
+            out.lines().any(|l| l.starts_with(name) && l.contains(unit)),
+            "{name}"
+        );
     }
 }
 
@@ -182,8 +228,14 @@ fn readme_documents_every_metric_and_bundled_sweep() {
     }
     for entry in std::fs::read_dir(root.join("sweeps")).unwrap() {
         let name = entry.unwrap().file_name().to_string_lossy().into_owned();
-        assert!(readme.contains(&format!("`sweeps/{name}`")), "README lacks sweeps/{name}");
+        assert!(
+            readme.contains(&format!("`sweeps/{name}`")),
+            "README lacks sweeps/{name}"
+        );
     }
     let ci = std::fs::read_to_string(root.join(".ci/run")).unwrap();
-    assert!(readme.contains("cargo test ") && ci.lines().any(|l| l.trim() == "cargo test"), "README and CI share the test command");
+    assert!(
+        readme.contains("cargo test ") && ci.lines().any(|l| l.trim() == "cargo test"),
+        "README and CI share the test command"
+    );
 }

@@ -101,7 +101,12 @@ values = [10.0, 30.0, 50.0, 70.0, 100.0]
 #[test]
 fn one_mass_forced_amplitude_matches_the_linear_response() {
     let s = sweep(ONE_MASS_EMPTY);
-    let (m, c, zeta, f0) = (1.0f64, (2.0 * std::f64::consts::PI * 50.0f64).powi(2), 0.05, 10.0);
+    let (m, c, zeta, f0) = (
+        1.0f64,
+        (2.0 * std::f64::consts::PI * 50.0f64).powi(2),
+        0.05,
+        10.0,
+    );
     let w0 = (c / m).sqrt();
     let h = zeta * w0; // n / (2m)
     for (i, f) in [10.0f64, 30.0, 50.0, 70.0, 100.0].iter().enumerate() {
@@ -109,10 +114,26 @@ fn one_mass_forced_amplitude_matches_the_linear_response() {
         let expect = f0 / (m * ((w0 * w0 - w * w).powi(2) + (2.0 * h * w).powi(2)).sqrt());
         let got = metrics(&s, i as u64);
         let rel = (got.amp_y - expect).abs() / expect;
-        assert!(rel < 0.005, "f = {f} Hz: amp_y {} vs {expect} ({:.3} %)", got.amp_y, rel * 100.0);
-        assert!(got.amp_x < 1e-12 * got.amp_y, "beta = 90 deg moves x: {}", got.amp_x);
-        assert_eq!(got.period, 1, "a linear forced oscillator is period-1 at {f} Hz");
-        assert!(got.energy_residual.abs() < 1e-3, "energy residual {} at {f} Hz", got.energy_residual);
+        assert!(
+            rel < 0.005,
+            "f = {f} Hz: amp_y {} vs {expect} ({:.3} %)",
+            got.amp_y,
+            rel * 100.0
+        );
+        assert!(
+            got.amp_x < 1e-12 * got.amp_y,
+            "beta = 90 deg moves x: {}",
+            got.amp_x
+        );
+        assert_eq!(
+            got.period, 1,
+            "a linear forced oscillator is period-1 at {f} Hz"
+        );
+        assert!(
+            got.energy_residual.abs() < 1e-3,
+            "energy residual {} at {f} Hz",
+            got.energy_residual
+        );
     }
 }
 
@@ -167,10 +188,24 @@ fn lift_off_starts_at_throw_number_one() {
         let s = sweep(&vertical_kinematic(contact));
         let below = metrics(&s, 0);
         let above = metrics(&s, 1);
-        assert_eq!(below.flight, 0.0, "{contact}: flight at throw 0.98: {below:?}");
-        assert!(above.flight > 0.01, "{contact}: no flight at throw 1.02: {above:?}");
-        assert!((below.throw_number - 0.98).abs() < 1e-3, "throw {}", below.throw_number);
-        assert!(above.impacts_per_cycle > 0.5, "{contact}: impacts {}", above.impacts_per_cycle);
+        assert_eq!(
+            below.flight, 0.0,
+            "{contact}: flight at throw 0.98: {below:?}"
+        );
+        assert!(
+            above.flight > 0.01,
+            "{contact}: no flight at throw 1.02: {above:?}"
+        );
+        assert!(
+            (below.throw_number - 0.98).abs() < 1e-3,
+            "throw {}",
+            below.throw_number
+        );
+        assert!(
+            above.impacts_per_cycle > 0.5,
+            "{contact}: impacts {}",
+            above.impacts_per_cycle
+        );
     }
 }
 
@@ -220,7 +255,11 @@ fn dropped_lump_rebounds_by_e_squared() {
         assert!(apex.len() >= 3, "e = {e}: apexes {apex:?}");
         for k in 0..3 {
             let ratio = apex[k + 1] / apex[k];
-            assert!((ratio / (e * e) - 1.0).abs() < 0.01, "e = {e}: bounce {k} ratio {ratio} vs {}", e * e);
+            assert!(
+                (ratio / (e * e) - 1.0).abs() < 0.01,
+                "e = {e}: bounce {k} ratio {ratio} vs {}",
+                e * e
+            );
         }
     }
     let s = sweep(&drop_sweep(1.0));
@@ -269,10 +308,21 @@ phase = 0.0
     }
     assert!(ups.len() > 10, "crossings {}", ups.len());
     let period = (ups[ups.len() - 1] - ups[0]) / (ups.len() - 1) as f64;
-    let (f1, f2) = (98596.0f64.sqrt() / (2.0 * std::f64::consts::PI), 24548.0f64.sqrt() / (2.0 * std::f64::consts::PI));
+    let (f1, f2) = (
+        98596.0f64.sqrt() / (2.0 * std::f64::consts::PI),
+        24548.0f64.sqrt() / (2.0 * std::f64::consts::PI),
+    );
     let fb = 2.0 * f1 * f2 / (f1 + f2);
-    assert!(((1.0 / period) / fb - 1.0).abs() < 0.005, "free frequency {} vs {fb}", 1.0 / period);
-    assert!(m.energy_residual.abs() < 1e-6, "undamped free vibration keeps its energy: {}", m.energy_residual);
+    assert!(
+        ((1.0 / period) / fb - 1.0).abs() < 0.005,
+        "free frequency {} vs {fb}",
+        1.0 / period
+    );
+    assert!(
+        m.energy_residual.abs() < 1e-6,
+        "undamped free vibration keeps its energy: {}",
+        m.energy_residual
+    );
 }
 
 #[test]
@@ -310,11 +360,16 @@ linspace = [43.5, 46.0, 51]
     let amps: Vec<(f64, f64)> = (0..s.instance_count())
         .map(|i| {
             let m = metrics(&s, i);
-            assert!(m.flight == 0.0 && m.throw_number < 1.0, "the lump must stay in contact: {m:?}");
+            assert!(
+                m.flight == 0.0 && m.throw_number < 1.0,
+                "the lump must stay in contact: {m:?}"
+            );
             (s.column_values(i)[0], m.amp_y)
         })
         .collect();
-    let k = (1..amps.len() - 1).max_by(|&a, &b| amps[a].1.total_cmp(&amps[b].1)).unwrap();
+    let k = (1..amps.len() - 1)
+        .max_by(|&a, &b| amps[a].1.total_cmp(&amps[b].1))
+        .unwrap();
     // Parabola through the peak and its neighbours.
     let (f0, a0) = amps[k - 1];
     let (f1, a1) = amps[k];
@@ -322,7 +377,10 @@ linspace = [43.5, 46.0, 51]
     let df = f1 - f0;
     let peak = f1 + 0.5 * df * (a0 - a2) / (a0 - 2.0 * a1 + a2);
     let expect = 50.0 / 1.25f64.sqrt();
-    assert!((peak - expect).abs() < 0.3, "resonance at {peak} Hz, expected {expect}");
+    assert!(
+        (peak - expect).abs() < 0.3,
+        "resonance at {peak} Hz, expected {expect}"
+    );
 }
 
 #[test]
@@ -348,7 +406,10 @@ sliding = 0.3
 key = "material.restitution"
 values = [0.0, 0.5]
 "#
-        .replace("[material]\nmass = 1.0", "[material]\nmass = 1.0\ncontact = \"rigid\"")
+        .replace(
+            "[material]\nmass = 1.0",
+            "[material]\nmass = 1.0\ncontact = \"rigid\"",
+        )
         .as_str(),
     );
     // The mean slip relaxes slowly from the start-up; 150 settling cycles leave < 1e-6 A w.
@@ -356,7 +417,11 @@ values = [0.0, 0.5]
         let m = metrics(&s, i);
         let scale = 1.0e-3 * 2.0 * std::f64::consts::PI * 50.0;
         assert!(m.slide > 0.1, "the lump must slide: {m:?}");
-        assert!(m.transport_speed.abs() < 1e-4 * scale, "transport {} vs A w {scale}", m.transport_speed);
+        assert!(
+            m.transport_speed.abs() < 1e-4 * scale,
+            "transport {} vs A w {scale}",
+            m.transport_speed
+        );
     }
 }
 
@@ -390,12 +455,18 @@ sliding = 0.0
     let last = rows.last().unwrap();
     let accel = (last.vu - first.vu) / (last.t - first.t);
     let expect = -9.81 * 10.0f64.to_radians().sin();
-    assert!((accel / expect - 1.0).abs() < 1e-3, "accel {accel} vs {expect}");
+    assert!(
+        (accel / expect - 1.0).abs() < 1e-3,
+        "accel {accel} vs {expect}"
+    );
     // And the distance agrees with constant acceleration.
     let du = last.u - first.u;
     let t = last.t - first.t;
     let expect_du = first.vu * t + 0.5 * expect * t * t;
-    assert!((du / expect_du - 1.0).abs() < 1e-3, "distance {du} vs {expect_du}");
+    assert!(
+        (du / expect_du - 1.0).abs() < 1e-3,
+        "distance {du} vs {expect_du}"
+    );
     let _ = (first.vw0, first.w0);
 }
 
@@ -450,11 +521,21 @@ fn energy_balance_closes_for_force_and_electromagnetic_drives_with_sliding_mater
     ] {
         let s = sweep(&energy_sweep(&drive, contact));
         let m = metrics(&s, 0);
-        assert!(m.slide > 0.5, "{drive} / {contact}: the material must slide: {m:?}");
+        assert!(
+            m.slide > 0.5,
+            "{drive} / {contact}: the material must slide: {m:?}"
+        );
         assert!(m.friction_loss > 0.0 && m.drive_power > 0.0);
-        assert!(m.energy_residual.abs() < 1e-6, "{drive} / {contact}: energy residual {}", m.energy_residual);
+        assert!(
+            m.energy_residual.abs() < 1e-6,
+            "{drive} / {contact}: energy residual {}",
+            m.energy_residual
+        );
         if drive.contains("electromagnetic") {
-            assert!(m.electrical_power > m.copper_loss && m.copper_loss > 0.0, "{m:?}");
+            assert!(
+                m.electrical_power > m.copper_loss && m.copper_loss > 0.0,
+                "{m:?}"
+            );
         } else {
             assert!(m.electrical_power.is_nan());
         }
@@ -487,14 +568,27 @@ key = "machine.amplitude"
 linspace = [0.2e-3, 3e-3, 24]
 "#,
     );
-    let batch: Vec<_> = (0..s.instance_count()).map(|i| s.instance(i).unwrap()).collect();
+    let batch: Vec<_> = (0..s.instance_count())
+        .map(|i| s.instance(i).unwrap())
+        .collect();
     let one = CpuBackend::new(Some(1)).unwrap().run_batch(&batch).unwrap();
     let two = CpuBackend::new(Some(2)).unwrap().run_batch(&batch).unwrap();
-    let three = CpuBackend::new(Some(3)).unwrap().run_batch(&batch[5..]).unwrap();
+    let three = CpuBackend::new(Some(3))
+        .unwrap()
+        .run_batch(&batch[5..])
+        .unwrap();
     for i in 0..batch.len() {
-        assert_eq!(format!("{:?}", one[i]), format!("{:?}", two[i]), "instance {i}");
+        assert_eq!(
+            format!("{:?}", one[i]),
+            format!("{:?}", two[i]),
+            "instance {i}"
+        );
     }
     for i in 5..batch.len() {
-        assert_eq!(format!("{:?}", one[i]), format!("{:?}", three[i - 5]), "instance {i}");
+        assert_eq!(
+            format!("{:?}", one[i]),
+            format!("{:?}", three[i - 5]),
+            "instance {i}"
+        );
     }
 }

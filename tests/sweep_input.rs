@@ -103,7 +103,10 @@ fn missing_file_is_bad_input_naming_the_file() {
     let e = Sweep::load(Path::new("no/such/bad_sweep.toml")).unwrap_err();
     assert!(matches!(e, Error::Sweep { .. }), "{e}");
     assert!(e.is_bad_input());
-    assert!(e.to_string().contains(FILE) && e.to_string().contains("cannot read"), "{e}");
+    assert!(
+        e.to_string().contains(FILE) && e.to_string().contains("cannot read"),
+        "{e}"
+    );
 }
 
 #[test]

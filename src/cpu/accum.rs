@@ -422,7 +422,11 @@ impl Window {
         // long free flight), where the mismatch is 0/0.
         let e_end = Self::energy(ctx, s, aux);
         let floor = 1e-9 * (self.e_start.abs() + e_end.abs()) / tw;
-        let scale = drive.abs().max(abs_terms).max(q(quad::DRIVE_ABS)).max(floor);
+        let scale = drive
+            .abs()
+            .max(abs_terms)
+            .max(q(quad::DRIVE_ABS))
+            .max(floor);
         let mut residual = if scale > 0.0 {
             (drive - losses - d_e) / scale
         } else {

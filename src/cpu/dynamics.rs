@@ -114,7 +114,12 @@ impl Clock {
         let x = t * frequency;
         let two = x - 2.0 * (0.5 * x).floor(); // in [0, 2): cycles modulo 2
         let (sh, ch) = (std::f64::consts::PI * two).sin_cos();
-        Clock { s: 2.0 * sh * ch, c: ch * ch - sh * sh, sh, ch }
+        Clock {
+            s: 2.0 * sh * ch,
+            c: ch * ch - sh * sh,
+            sh,
+            ch,
+        }
     }
 
     /// Advance by a rotation.
@@ -134,7 +139,12 @@ impl Rot {
     /// The rotation by a step h.
     pub fn by(frequency: f64, h: f64) -> Rot {
         let (sh, ch) = (std::f64::consts::PI * frequency * h).sin_cos();
-        Rot(Clock { s: 2.0 * sh * ch, c: ch * ch - sh * sh, sh, ch })
+        Rot(Clock {
+            s: 2.0 * sh * ch,
+            c: ch * ch - sh * sh,
+            sh,
+            ch,
+        })
     }
 }
 
@@ -517,7 +527,14 @@ impl Ctx {
     /// Right-hand side writing the forces into `aux` in place (the RK4 stages' form: no copy of
     /// the aux block). Only the fields that apply are written (`n[j]` for j < K).
     #[inline]
-    pub fn eval_into(&self, clk: &Clock, s: &State, mode: &Mode, d: &mut State, aux: &mut Aux) -> bool {
+    pub fn eval_into(
+        &self,
+        clk: &Clock,
+        s: &State,
+        mode: &Mode,
+        d: &mut State,
+        aux: &mut Aux,
+    ) -> bool {
         let (force, gap, supply, dphi) = self.drive(clk, s, mode);
         let ([x, y, vx, vy, a0x, a0y], a2) = self.tray(clk, s, force);
         aux.force = force;

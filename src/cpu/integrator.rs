@@ -6,8 +6,8 @@
 use nalgebra::Vector2;
 
 use super::accum::Window;
-use super::dynamics::{Clock, Rot, 
-    quad, vw, w, Aux, Body, Ctx, Friction, Mode, Phase, State, MACH, NS, PHI, U, VU,
+use super::dynamics::{
+    quad, vw, w, Aux, Body, Clock, Ctx, Friction, Mode, Phase, Rot, State, MACH, NS, PHI, U, VU,
 };
 use crate::metrics::Metrics;
 use crate::model::{Drive, Instance, Machine, Supply, MAX_LAYERS};
@@ -132,7 +132,13 @@ struct Scratch {
 
 impl Scratch {
     fn new() -> Scratch {
-        Scratch { aux: Aux::default(), tmp: [0.0; NS], k2: [0.0; NS], k3: [0.0; NS], k4: [0.0; NS] }
+        Scratch {
+            aux: Aux::default(),
+            tmp: [0.0; NS],
+            k2: [0.0; NS],
+            k3: [0.0; NS],
+            k4: [0.0; NS],
+        }
     }
 }
 
@@ -303,7 +309,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
         if c.k > 0 {
             if c.rigid {
                 if mode.rigid_contact {
-                    ev.push(Ev::Lift, aux.n[0], aux.n[0].abs() + c.m_t * (c.g_w.abs() + aux.ay.abs()));
+                    ev.push(
+                        Ev::Lift,
+                        aux.n[0],
+                        aux.n[0].abs() + c.m_t * (c.g_w.abs() + aux.ay.abs()),
+                    );
                 } else {
                     ev.push(Ev::Touch, s[w(0)] - aux.y, s[w(0)].abs() + aux.y.abs());
                 }
@@ -312,7 +322,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     let (cc, dd) = c.contact_coeffs(j);
                     let (p, pd) = c.penetration(s, j, aux.y, aux.vy);
                     // Magnitudes behind p and c p + d p', for the rounding noise.
-                    let (lo, vlo) = if j == 0 { (aux.y, aux.vy) } else { (s[w(j - 1)], s[vw(j - 1)]) };
+                    let (lo, vlo) = if j == 0 {
+                        (aux.y, aux.vy)
+                    } else {
+                        (s[w(j - 1)], s[vw(j - 1)])
+                    };
                     let ps = lo.abs() + s[w(j)].abs();
                     let fs = cc * ps + dd * (vlo.abs() + s[vw(j)].abs());
                     match mode.phase[j] {
@@ -329,14 +343,22 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 Friction::Stick => ev.push(
                     Ev::Slip,
                     c.f_k * aux.n[0] - aux.f_t_star.abs(),
-                    c.f_k * aux.n[0].abs() + aux.f_t_star.abs() + c.m_t * (c.g_w.abs() + aux.ax.abs() + aux.ay.abs()),
+                    c.f_k * aux.n[0].abs()
+                        + aux.f_t_star.abs()
+                        + c.m_t * (c.g_w.abs() + aux.ax.abs() + aux.ay.abs()),
                 ),
-                Friction::Slide(sg) => ev.push(Ev::Reverse, sg as f64 * aux.v_r, s[VU].abs() + aux.vx.abs()),
+                Friction::Slide(sg) => {
+                    ev.push(Ev::Reverse, sg as f64 * aux.v_r, s[VU].abs() + aux.vx.abs())
+                }
                 Friction::Free => {}
             }
         }
         if let Drive::Electromagnetic { supply, .. } = c.inst.drive {
-            ev.push(Ev::Gap, aux.gap, aux.gap.abs() + (aux.x.abs() + aux.y.abs()));
+            ev.push(
+                Ev::Gap,
+                aux.gap,
+                aux.gap.abs() + (aux.x.abs() + aux.y.abs()),
+            );
             if supply == Supply::HalfWave {
                 if mode.flux_blocked {
                     ev.push(Ev::FluxUnblock, -aux.supply, 1.0);
@@ -431,7 +453,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 let (mid, end) = if (h - dt).abs() <= merge {
                     (clk0.rotate(&rot_half), clk0.rotate(&rot_full))
                 } else {
-                    (clk0.rotate(&Rot::by(f, 0.5 * h)), clk0.rotate(&Rot::by(f, h)))
+                    (
+                        clk0.rotate(&Rot::by(f, 0.5 * h)),
+                        clk0.rotate(&Rot::by(f, h)),
+                    )
                 };
                 if self.ballistic() {
                     // A lump in free flight over a prescribed tray: the parabola in closed form
@@ -444,11 +469,23 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     s1[VU] = self.s[VU] + h * gu;
                     s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
                     s1[vw(0)] = self.s[vw(0)] + h * gw;
-                } else if rk4(&self.ctx, &mid, &end, &self.s, &k1, &self.mode, h, &mut s1, &mut scratch) {
+                } else if rk4(
+                    &self.ctx,
+                    &mid,
+                    &end,
+                    &self.s,
+                    &k1,
+                    &self.mode,
+                    h,
+                    &mut s1,
+                    &mut scratch,
+                ) {
                     self.stop = Some(Stop::Painleve);
                     break;
                 }
-                let pl = self.ctx.eval_into(&end, &s1, &self.mode, &mut k_end, &mut aux1);
+                let pl = self
+                    .ctx
+                    .eval_into(&end, &s1, &self.mode, &mut k_end, &mut aux1);
                 if pl {
                     self.stop = Some(Stop::Painleve);
                     break;
@@ -624,7 +661,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
         self.substep(k1, theta * h, &mut se);
         let aux = self.eval(self.t + theta * h, &se, &self.mode, &mut kd);
         self.events(&se, &aux, &self.mode, &mut ev);
-        (0..ev.n).find(|&i| ev.kind[i] == kind).map(|i| (ev.val[i], ev.noise[i])).unwrap_or((0.0, 0.0))
+        (0..ev.n)
+            .find(|&i| ev.kind[i] == kind)
+            .map(|i| (ev.val[i], ev.noise[i]))
+            .unwrap_or((0.0, 0.0))
     }
 
     /// True while a drag-free lump flies over a kinematic tray: its motion is a parabola.
@@ -634,7 +674,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
         matches!(c.body, Body::Kinematic { .. })
             && c.k == 1
             && c.kappa_l == 0.0
-            && if c.rigid { !self.mode.rigid_contact } else { self.mode.phase[0] == Phase::Open }
+            && if c.rigid {
+                !self.mode.rigid_contact
+            } else {
+                self.mode.phase[0] == Phase::Open
+            }
     }
 
     /// One RK4 sub-step of length h from the current state (event location; phases computed
@@ -645,7 +689,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let end = Clock::at(f, self.t + h);
         let mut sc = Scratch::new();
         *out = self.s;
-        rk4(&self.ctx, &mid, &end, &self.s, k1, &self.mode, h, out, &mut sc);
+        rk4(
+            &self.ctx, &mid, &end, &self.s, k1, &self.mode, h, out, &mut sc,
+        );
     }
 
     /// Look for a point inside the step where the event function is positive, nearest the

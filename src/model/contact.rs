@@ -57,7 +57,10 @@ mod tests {
             assert!(e < last, "not monotone at zeta {z}");
             last = e;
             let back = damping_ratio_for_restitution(e);
-            assert!((back - z).abs() < 1e-9 * z.max(1.0), "zeta {z} -> e {e} -> {back}");
+            assert!(
+                (back - z).abs() < 1e-9 * z.max(1.0),
+                "zeta {z} -> e {e} -> {back}"
+            );
         }
         // Continuity at zeta = 1.
         let a = restitution_for_damping_ratio(1.0 - 1e-7);

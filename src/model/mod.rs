@@ -5,9 +5,7 @@
 pub mod contact;
 pub mod params;
 
-pub use params::{
-    ContactKind, DriveKind, MachineKind, Params, ScalarKey, Supply, SCALAR_KEYS,
-};
+pub use params::{ContactKind, DriveKind, MachineKind, Params, ScalarKey, Supply, SCALAR_KEYS};
 
 /// Standard gravity, m/s^2 (MODEL.md section 0).
 pub const G: f64 = 9.81;
@@ -34,7 +32,11 @@ impl std::fmt::Display for ParamError {
 impl std::error::Error for ParamError {}
 
 fn err(key: &str, value: impl std::fmt::Display, allowed: impl Into<String>) -> ParamError {
-    ParamError { key: key.to_string(), value: value.to_string(), allowed: allowed.into() }
+    ParamError {
+        key: key.to_string(),
+        value: value.to_string(),
+        allowed: allowed.into(),
+    }
 }
 
 fn missing(key: &str, allowed: impl Into<String>) -> ParamError {
@@ -70,7 +72,11 @@ impl Suspension {
     /// Inverse of k: the displacement where the spring carries `force`.
     pub fn displacement(&self, force: f64) -> f64 {
         if force >= 0.0 {
-            if self.c_pos > 0.0 { force / self.c_pos } else { 0.0 }
+            if self.c_pos > 0.0 {
+                force / self.c_pos
+            } else {
+                0.0
+            }
         } else if self.c_neg > 0.0 {
             force / self.c_neg
         } else {
@@ -335,16 +341,29 @@ impl Checker {
     ) -> Result<Suspension, ParamError> {
         let k = |f: &str| format!("{prefix}.{f}");
         let given_lin = s.stiffness.is_some() as u8 + s.natural_frequency.is_some() as u8;
-        let given_bi = [s.stiffness_pos, s.stiffness_neg, s.natural_frequency_pos, s.natural_frequency_neg]
-            .iter()
-            .filter(|v| v.is_some())
-            .count() as u8;
+        let given_bi = [
+            s.stiffness_pos,
+            s.stiffness_neg,
+            s.natural_frequency_pos,
+            s.natural_frequency_neg,
+        ]
+        .iter()
+        .filter(|v| v.is_some())
+        .count() as u8;
         if !allow_bilinear && given_bi > 0 {
-            return Err(err(&k("stiffness_pos"), "(given)", "a bilinear law is allowed on one_mass axes only"));
+            return Err(err(
+                &k("stiffness_pos"),
+                "(given)",
+                "a bilinear law is allowed on one_mass axes only",
+            ));
         }
         let (c_pos, c_neg) = if given_bi > 0 {
             if given_lin > 0 {
-                return Err(err(&k("stiffness"), "(given)", "give a linear or a bilinear law, not both"));
+                return Err(err(
+                    &k("stiffness"),
+                    "(given)",
+                    "give a linear or a bilinear law, not both",
+                ));
             }
             let side = |st: Option<f64>, nf: Option<f64>, sfx: &str| -> Result<f64, ParamError> {
                 match (st, nf) {
@@ -364,9 +383,15 @@ impl Checker {
                     )),
                 }
             };
-            (side(s.stiffness_pos, s.natural_frequency_pos, "pos")?, side(s.stiffness_neg, s.natural_frequency_neg, "neg")?)
+            (
+                side(s.stiffness_pos, s.natural_frequency_pos, "pos")?,
+                side(s.stiffness_neg, s.natural_frequency_neg, "neg")?,
+            )
         } else {
-            let (which, v) = self.one_of((&k("stiffness"), s.stiffness), (&k("natural_frequency"), s.natural_frequency))?;
+            let (which, v) = self.one_of(
+                (&k("stiffness"), s.stiffness),
+                (&k("natural_frequency"), s.natural_frequency),
+            )?;
             let c = if which == 0 {
                 pos(&k("stiffness"), v)?
             } else {
@@ -376,7 +401,11 @@ impl Checker {
         };
         let n = match (s.damping, s.damping_ratio) {
             (Some(_), Some(_)) => {
-                return Err(err(&k("damping"), "(given)", "give damping or damping_ratio, not both"))
+                return Err(err(
+                    &k("damping"),
+                    "(given)",
+                    "give damping or damping_ratio, not both",
+                ))
             }
             (Some(n), None) => nonneg(&k("damping"), n)?,
             (None, Some(z)) => {
@@ -391,12 +420,24 @@ impl Checker {
         Ok(Suspension { c_pos, c_neg, n })
     }
 
-    fn ground_spring(&self, prefix: &str, s: &params::SpringParams) -> Result<(f64, f64), ParamError> {
+    fn ground_spring(
+        &self,
+        prefix: &str,
+        s: &params::SpringParams,
+    ) -> Result<(f64, f64), ParamError> {
         let k = |f: &str| format!("{prefix}.{f}");
-        if s.natural_frequency.is_some() || s.damping_ratio.is_some() || s.stiffness_pos.is_some()
-            || s.stiffness_neg.is_some() || s.natural_frequency_pos.is_some() || s.natural_frequency_neg.is_some()
+        if s.natural_frequency.is_some()
+            || s.damping_ratio.is_some()
+            || s.stiffness_pos.is_some()
+            || s.stiffness_neg.is_some()
+            || s.natural_frequency_pos.is_some()
+            || s.natural_frequency_neg.is_some()
         {
-            return Err(err(prefix, "(shortcut given)", "a two_mass suspension takes stiffness and damping only"));
+            return Err(err(
+                prefix,
+                "(shortcut given)",
+                "a two_mass suspension takes stiffness and damping only",
+            ));
         }
         Ok((
             nonneg(&k("stiffness"), s.stiffness.unwrap_or(0.0))?,
@@ -417,18 +458,35 @@ impl Instance {
     pub fn from_params(p: &Params) -> Result<Instance, ParamError> {
         let ck = Checker;
         let mp = &p.machine;
-        let kind = mp.kind.ok_or_else(|| missing("machine.kind", "one of kinematic, one_mass, two_mass"))?;
-        let frequency = req_pos("drive.frequency", p.drive.frequency, "the excitation frequency")?;
+        let kind = mp
+            .kind
+            .ok_or_else(|| missing("machine.kind", "one of kinematic, one_mass, two_mass"))?;
+        let frequency = req_pos(
+            "drive.frequency",
+            p.drive.frequency,
+            "the excitation frequency",
+        )?;
         let omega = 2.0 * std::f64::consts::PI * frequency;
         let beta_deg = mp.vibration_angle.ok_or_else(|| {
-            missing("machine.vibration_angle", "the vibration angle in degrees, in [-180, 180]")
+            missing(
+                "machine.vibration_angle",
+                "the vibration angle in degrees, in [-180, 180]",
+            )
         })?;
         if !(beta_deg.is_finite() && (-180.0..=180.0).contains(&beta_deg)) {
-            return Err(err("machine.vibration_angle", beta_deg, "must be in [-180, 180] deg"));
+            return Err(err(
+                "machine.vibration_angle",
+                beta_deg,
+                "must be in [-180, 180] deg",
+            ));
         }
         let theta_deg = finite("tray.inclination", p.tray.inclination.unwrap_or(0.0))?;
         if theta_deg.abs() >= 90.0 {
-            return Err(err("tray.inclination", theta_deg, "must satisfy |inclination| < 90 deg"));
+            return Err(err(
+                "tray.inclination",
+                theta_deg,
+                "must satisfy |inclination| < 90 deg",
+            ));
         }
         let (sb, cb) = sin_cos_deg(beta_deg);
         let (st, ct) = sin_cos_deg(theta_deg);
@@ -442,9 +500,16 @@ impl Instance {
                     ("machine.active_mass", mp.active_mass),
                     ("machine.reactive_mass", mp.reactive_mass),
                 ] {
-                    forbid(key, v, "not used by a kinematic machine (its tray follows a prescribed path)")?;
+                    forbid(
+                        key,
+                        v,
+                        "not used by a kinematic machine (its tray follows a prescribed path)",
+                    )?;
                 }
-                let (which, v) = ck.one_of(("machine.amplitude", mp.amplitude), ("machine.throw_number", mp.throw_number))?;
+                let (which, v) = ck.one_of(
+                    ("machine.amplitude", mp.amplitude),
+                    ("machine.throw_number", mp.throw_number),
+                )?;
                 let a = if which == 0 {
                     nonneg("machine.amplitude", v)?
                 } else {
@@ -459,34 +524,85 @@ impl Instance {
                     gamma * G * ct / (sb.abs() * omega * omega)
                 };
                 let psi = finite("machine.phase_lead", mp.phase_lead.unwrap_or(0.0))?.to_radians();
-                Machine::Kinematic { ax: a * cb, ay: a * sb, psi }
+                Machine::Kinematic {
+                    ax: a * cb,
+                    ay: a * sb,
+                    psi,
+                }
             }
             MachineKind::OneMass => {
-                forbid("machine.amplitude", mp.amplitude, "only a kinematic machine takes an amplitude; drive this one")?;
-                forbid("machine.throw_number", mp.throw_number, "only a kinematic machine takes a throw number")?;
-                forbid("machine.active_mass", mp.active_mass, "one_mass takes machine.mass")?;
+                forbid(
+                    "machine.amplitude",
+                    mp.amplitude,
+                    "only a kinematic machine takes an amplitude; drive this one",
+                )?;
+                forbid(
+                    "machine.throw_number",
+                    mp.throw_number,
+                    "only a kinematic machine takes a throw number",
+                )?;
+                forbid(
+                    "machine.active_mass",
+                    mp.active_mass,
+                    "one_mass takes machine.mass",
+                )?;
                 let m = req_pos("machine.mass", mp.mass, "the active mass in kg")?;
                 let x = ck.spring("machine.x", &mp.x, m, true)?;
                 let y = ck.spring("machine.y", &mp.y, m, true)?;
                 Machine::OneMass { m, x, y }
             }
             MachineKind::TwoMass => {
-                forbid("machine.amplitude", mp.amplitude, "only a kinematic machine takes an amplitude; drive this one")?;
-                forbid("machine.throw_number", mp.throw_number, "only a kinematic machine takes a throw number")?;
-                forbid("machine.mass", mp.mass, "two_mass takes machine.active_mass and machine.reactive_mass")?;
-                let m1 = req_pos("machine.active_mass", mp.active_mass, "the active mass m1 in kg")?;
-                let m2 = req_pos("machine.reactive_mass", mp.reactive_mass, "the reactive mass m2 in kg")?;
+                forbid(
+                    "machine.amplitude",
+                    mp.amplitude,
+                    "only a kinematic machine takes an amplitude; drive this one",
+                )?;
+                forbid(
+                    "machine.throw_number",
+                    mp.throw_number,
+                    "only a kinematic machine takes a throw number",
+                )?;
+                forbid(
+                    "machine.mass",
+                    mp.mass,
+                    "two_mass takes machine.active_mass and machine.reactive_mass",
+                )?;
+                let m1 = req_pos(
+                    "machine.active_mass",
+                    mp.active_mass,
+                    "the active mass m1 in kg",
+                )?;
+                let m2 = req_pos(
+                    "machine.reactive_mass",
+                    mp.reactive_mass,
+                    "the reactive mass m2 in kg",
+                )?;
                 let mr = m1 * m2 / (m1 + m2);
                 let s = ck.spring("machine.spring", &mp.spring, mr, false)?;
-                let (c1, n1) = ck.ground_spring("machine.active_suspension", &mp.active_suspension)?;
-                let (c2, n2) = ck.ground_spring("machine.reactive_suspension", &mp.reactive_suspension)?;
-                Machine::TwoMass { m1, m2, c: s.c_pos, n: s.n, c1, n1, c2, n2 }
+                let (c1, n1) =
+                    ck.ground_spring("machine.active_suspension", &mp.active_suspension)?;
+                let (c2, n2) =
+                    ck.ground_spring("machine.reactive_suspension", &mp.reactive_suspension)?;
+                Machine::TwoMass {
+                    m1,
+                    m2,
+                    c: s.c_pos,
+                    n: s.n,
+                    c1,
+                    n1,
+                    c2,
+                    n2,
+                }
             }
         };
         if kind == MachineKind::Kinematic || kind == MachineKind::TwoMass {
             for (ax, s) in [("machine.x", &mp.x), ("machine.y", &mp.y)] {
                 if *s != params::SpringParams::default() {
-                    return Err(err(ax, "(given)", "x/y suspensions belong to a one_mass machine"));
+                    return Err(err(
+                        ax,
+                        "(given)",
+                        "x/y suspensions belong to a one_mass machine",
+                    ));
                 }
             }
         }
@@ -497,7 +613,11 @@ impl Instance {
                 ("machine.reactive_suspension", &mp.reactive_suspension),
             ] {
                 if *s != params::SpringParams::default() {
-                    return Err(err(ax, "(given)", "main spring and ground suspensions belong to a two_mass machine"));
+                    return Err(err(
+                        ax,
+                        "(given)",
+                        "main spring and ground suspensions belong to a two_mass machine",
+                    ));
                 }
             }
         }
@@ -523,7 +643,11 @@ impl Instance {
                 if kind != MachineKind::Kinematic {
                     return Err(err("drive.kind", "\"kinematic\"", "a kinematic drive needs machine.kind = \"kinematic\"; use force or electromagnetic"));
                 }
-                forbid("drive.force", dp.force, "a kinematic machine is not driven by a force")?;
+                forbid(
+                    "drive.force",
+                    dp.force,
+                    "a kinematic machine is not driven by a force",
+                )?;
                 for (key, v) in em_keys {
                     forbid(key, v, "a kinematic machine has no electromagnet")?;
                 }
@@ -531,7 +655,11 @@ impl Instance {
             }
             DriveKind::Force => {
                 if kind == MachineKind::Kinematic {
-                    return Err(err("drive.kind", "\"force\"", "a kinematic machine takes drive.kind = \"kinematic\" (or none)"));
+                    return Err(err(
+                        "drive.kind",
+                        "\"force\"",
+                        "a kinematic machine takes drive.kind = \"kinematic\" (or none)",
+                    ));
                 }
                 for (key, v) in em_keys {
                     forbid(key, v, "belongs to drive.kind = \"electromagnetic\"")?;
@@ -541,33 +669,74 @@ impl Instance {
             }
             DriveKind::Electromagnetic => {
                 if kind == MachineKind::Kinematic {
-                    return Err(err("drive.kind", "\"electromagnetic\"", "a kinematic machine takes drive.kind = \"kinematic\" (or none)"));
+                    return Err(err(
+                        "drive.kind",
+                        "\"electromagnetic\"",
+                        "a kinematic machine takes drive.kind = \"kinematic\" (or none)",
+                    ));
                 }
                 forbid("drive.force", dp.force, "belongs to drive.kind = \"force\"")?;
                 let supply = dp.supply.unwrap_or(Supply::Ac);
                 let delta = req_pos("drive.gap", dp.gap, "the nominal air gap in m")?;
-                let physical = dp.voltage.is_some() || dp.turns.is_some() || dp.resistance.is_some() || dp.pole_area.is_some();
+                let physical = dp.voltage.is_some()
+                    || dp.turns.is_some()
+                    || dp.resistance.is_some()
+                    || dp.pole_area.is_some();
                 let paper = dp.b.is_some() || dp.c0.is_some() || dp.k.is_some();
                 let (b, c0, k) = if physical && paper {
                     return Err(err("drive.b", "(given)", "give voltage, turns, resistance, pole_area or the paper's b, c0, k, not both"));
                 } else if paper {
                     (
-                        nonneg("drive.b", dp.b.ok_or_else(|| missing("drive.b", "b = U0/turns in V"))?)?,
-                        nonneg("drive.c0", dp.c0.ok_or_else(|| missing("drive.c0", "c0 = 2R/(mu0 S turns^2)"))?)?,
+                        nonneg(
+                            "drive.b",
+                            dp.b.ok_or_else(|| missing("drive.b", "b = U0/turns in V"))?,
+                        )?,
+                        nonneg(
+                            "drive.c0",
+                            dp.c0
+                                .ok_or_else(|| missing("drive.c0", "c0 = 2R/(mu0 S turns^2)"))?,
+                        )?,
                         req_pos("drive.k", dp.k, "k = 1/(mu0 S)")?,
                     )
                 } else {
-                    let u0 = nonneg("drive.voltage", dp.voltage.ok_or_else(|| missing("drive.voltage", "the supply amplitude U0 in V (or give b, c0, k)"))?)?;
+                    let u0 = nonneg(
+                        "drive.voltage",
+                        dp.voltage.ok_or_else(|| {
+                            missing(
+                                "drive.voltage",
+                                "the supply amplitude U0 in V (or give b, c0, k)",
+                            )
+                        })?,
+                    )?;
                     let turns = req_pos("drive.turns", dp.turns, "the coil's turns")?;
-                    let r = nonneg("drive.resistance", dp.resistance.ok_or_else(|| missing("drive.resistance", "the coil resistance in ohm"))?)?;
+                    let r = nonneg(
+                        "drive.resistance",
+                        dp.resistance.ok_or_else(|| {
+                            missing("drive.resistance", "the coil resistance in ohm")
+                        })?,
+                    )?;
                     let s = req_pos("drive.pole_area", dp.pole_area, "the pole-face area in m^2")?;
-                    (u0 / turns, 2.0 * r / (MU0 * s * turns * turns), 1.0 / (MU0 * s))
+                    (
+                        u0 / turns,
+                        2.0 * r / (MU0 * s * turns * turns),
+                        1.0 / (MU0 * s),
+                    )
                 };
-                Drive::Electromagnetic { supply, b, c0, k, delta }
+                Drive::Electromagnetic {
+                    supply,
+                    b,
+                    c0,
+                    k,
+                    delta,
+                }
             }
         };
         if drive_kind != DriveKind::Electromagnetic && dp.supply.is_some() {
-            return Err(err("drive.supply", "(given)", "belongs to drive.kind = \"electromagnetic\""));
+            return Err(err(
+                "drive.supply",
+                "(given)",
+                "belongs to drive.kind = \"electromagnetic\"",
+            ));
         }
 
         let ip = &p.impulse;
@@ -580,17 +749,28 @@ impl Instance {
             Some(j) => {
                 let j = finite("impulse.impulse", j)?;
                 if kind == MachineKind::Kinematic {
-                    return Err(err("impulse.impulse", j, "an impulse needs a dynamic machine (one_mass or two_mass)"));
+                    return Err(err(
+                        "impulse.impulse",
+                        j,
+                        "an impulse needs a dynamic machine (one_mass or two_mass)",
+                    ));
                 }
                 let n = nonneg("impulse.cycle", ip.cycle.unwrap_or(0.0))?;
                 if n.fract() != 0.0 {
-                    return Err(err("impulse.cycle", n, "must be a whole number of cycles >= 0"));
+                    return Err(err(
+                        "impulse.cycle",
+                        n,
+                        "must be a whole number of cycles >= 0",
+                    ));
                 }
                 let ph = ip.phase.unwrap_or(0.0);
                 if !(ph.is_finite() && (0.0..360.0).contains(&ph)) {
                     return Err(err("impulse.phase", ph, "must be in [0, 360) deg"));
                 }
-                Some(Impulse { j, time: (n + ph / 360.0) / frequency })
+                Some(Impulse {
+                    j,
+                    time: (n + ph / 360.0) / frequency,
+                })
             }
         };
 
@@ -616,19 +796,37 @@ impl Instance {
                 ("material.friction.static", mtp.friction.static_),
                 ("material.friction.sliding", mtp.friction.sliding),
             ] {
-                forbid(key, v, "no material on the tray (material.mass is 0 or absent)")?;
+                forbid(
+                    key,
+                    v,
+                    "no material on the tray (material.mass is 0 or absent)",
+                )?;
             }
             None
         } else {
             let layers_f = mtp.layers.unwrap_or(1.0);
             if !(layers_f.fract() == 0.0 && layers_f >= 1.0 && layers_f <= MAX_LAYERS as f64) {
-                return Err(err("material.layers", layers_f, format!("must be a whole number in 1..={MAX_LAYERS}")));
+                return Err(err(
+                    "material.layers",
+                    layers_f,
+                    format!("must be a whole number in 1..={MAX_LAYERS}"),
+                ));
             }
             let layers = layers_f as usize;
-            let contact_kind = mtp.contact.ok_or_else(|| missing("material.contact", "compliant or rigid"))?;
-            let f_static = mtp.friction.static_.ok_or_else(|| missing("material.friction.static", "the static coefficient f_k >= 0"))?;
+            let contact_kind = mtp
+                .contact
+                .ok_or_else(|| missing("material.contact", "compliant or rigid"))?;
+            let f_static = mtp.friction.static_.ok_or_else(|| {
+                missing(
+                    "material.friction.static",
+                    "the static coefficient f_k >= 0",
+                )
+            })?;
             let f_static = nonneg("material.friction.static", f_static)?;
-            let f_sliding = nonneg("material.friction.sliding", mtp.friction.sliding.unwrap_or(f_static))?;
+            let f_sliding = nonneg(
+                "material.friction.sliding",
+                mtp.friction.sliding.unwrap_or(f_static),
+            )?;
             if f_sliding > f_static {
                 return Err(err(
                     "material.friction.sliding",
@@ -640,33 +838,73 @@ impl Instance {
             let contact = match contact_kind {
                 ContactKind::Rigid => {
                     if layers != 1 {
-                        return Err(err("material.layers", layers, "rigid contact is for a lump (layers = 1); use compliant for bulk"));
+                        return Err(err(
+                            "material.layers",
+                            layers,
+                            "rigid contact is for a lump (layers = 1); use compliant for bulk",
+                        ));
                     }
-                    forbid("material.stiffness", mtp.stiffness, "a rigid contact has no stiffness")?;
-                    forbid("material.layer_stiffness", mtp.layer_stiffness, "a rigid contact has no stiffness")?;
-                    forbid("material.damping_ratio", mtp.damping_ratio, "a rigid contact takes restitution")?;
-                    let e = mtp.restitution.ok_or_else(|| missing("material.restitution", "restitution e in [0, 1]"))?;
+                    forbid(
+                        "material.stiffness",
+                        mtp.stiffness,
+                        "a rigid contact has no stiffness",
+                    )?;
+                    forbid(
+                        "material.layer_stiffness",
+                        mtp.layer_stiffness,
+                        "a rigid contact has no stiffness",
+                    )?;
+                    forbid(
+                        "material.damping_ratio",
+                        mtp.damping_ratio,
+                        "a rigid contact takes restitution",
+                    )?;
+                    let e = mtp.restitution.ok_or_else(|| {
+                        missing("material.restitution", "restitution e in [0, 1]")
+                    })?;
                     if !(e.is_finite() && (0.0..=1.0).contains(&e)) {
-                        return Err(err("material.restitution", e, "must be in [0, 1] for rigid contact"));
+                        return Err(err(
+                            "material.restitution",
+                            e,
+                            "must be in [0, 1] for rigid contact",
+                        ));
                     }
                     Contact::Rigid { e }
                 }
                 ContactKind::Compliant => {
-                    let c_tray = req_pos("material.stiffness", mtp.stiffness, "the contact stiffness c_c in N/m")?;
-                    let c_layer = pos("material.layer_stiffness", mtp.layer_stiffness.unwrap_or(c_tray))?;
+                    let c_tray = req_pos(
+                        "material.stiffness",
+                        mtp.stiffness,
+                        "the contact stiffness c_c in N/m",
+                    )?;
+                    let c_layer = pos(
+                        "material.layer_stiffness",
+                        mtp.layer_stiffness.unwrap_or(c_tray),
+                    )?;
                     let zeta = match (mtp.restitution, mtp.damping_ratio) {
                         (Some(_), Some(_)) => {
-                            return Err(err("material.restitution", "(given)", "give restitution or damping_ratio, not both"))
+                            return Err(err(
+                                "material.restitution",
+                                "(given)",
+                                "give restitution or damping_ratio, not both",
+                            ))
                         }
                         (Some(e), None) => {
                             if !(e.is_finite() && e > 0.0 && e <= 1.0) {
-                                return Err(err("material.restitution", e, "must be in (0, 1] for compliant contact"));
+                                return Err(err(
+                                    "material.restitution",
+                                    e,
+                                    "must be in (0, 1] for compliant contact",
+                                ));
                             }
                             contact::damping_ratio_for_restitution(e)
                         }
                         (None, Some(z)) => nonneg("material.damping_ratio", z)?,
                         (None, None) => {
-                            return Err(missing("material.restitution", "give restitution (0, 1] or damping_ratio >= 0"))
+                            return Err(missing(
+                                "material.restitution",
+                                "give restitution (0, 1] or damping_ratio >= 0",
+                            ))
                         }
                     };
                     let m_l = m_t / layers as f64;
@@ -682,21 +920,45 @@ impl Instance {
                     }
                 }
             };
-            Some(Material { m_t, layers, contact, f_static, f_sliding, kappa })
+            Some(Material {
+                m_t,
+                layers,
+                contact,
+                f_static,
+                f_sliding,
+                kappa,
+            })
         };
 
         let ini = &p.initial;
         let initial = Initial {
-            drop_height: ini.drop_height.map(|h| nonneg("initial.drop_height", h)).transpose()?,
-            velocity_u: ini.velocity_u.map(|v| finite("initial.velocity_u", v)).transpose()?,
-            velocity_w: ini.velocity_w.map(|v| finite("initial.velocity_w", v)).transpose()?,
+            drop_height: ini
+                .drop_height
+                .map(|h| nonneg("initial.drop_height", h))
+                .transpose()?,
+            velocity_u: ini
+                .velocity_u
+                .map(|v| finite("initial.velocity_u", v))
+                .transpose()?,
+            velocity_w: ini
+                .velocity_w
+                .map(|v| finite("initial.velocity_w", v))
+                .transpose()?,
             nudge: Nudge::default(),
         };
         if initial.velocity_w.is_some() && initial.drop_height.is_none() {
-            return Err(err("initial.velocity_w", initial.velocity_w.unwrap(), "needs initial.drop_height (material resting on the tray moves with it)"));
+            return Err(err(
+                "initial.velocity_w",
+                initial.velocity_w.unwrap(),
+                "needs initial.drop_height (material resting on the tray moves with it)",
+            ));
         }
         if material.is_none() && *ini != params::InitialParams::default() {
-            return Err(err("initial", "(given)", "there is no material to place (material.mass is 0 or absent)"));
+            return Err(err(
+                "initial",
+                "(given)",
+                "there is no material to place (material.mass is 0 or absent)",
+            ));
         }
 
         Ok(Instance {
@@ -722,7 +984,12 @@ impl Instance {
     /// The smallest undamped contact period over the material's contacts, s (None: no compliant contact).
     pub fn min_contact_period(&self) -> Option<f64> {
         let mat = self.material?;
-        let Contact::Compliant { c_tray, c_layer, .. } = mat.contact else { return None };
+        let Contact::Compliant {
+            c_tray, c_layer, ..
+        } = mat.contact
+        else {
+            return None;
+        };
         let m_l = mat.m_layer();
         let (sb, _) = self.sin_cos_beta();
         let inv_tray = match self.machine {

@@ -26,7 +26,10 @@ pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
     }
     if let Some(dir) = path.parent() {
         if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(|cause| Error::Io { path: dir.to_path_buf(), cause })?;
+            std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
+                path: dir.to_path_buf(),
+                cause,
+            })?;
         }
     }
     Ok(())
@@ -57,13 +60,24 @@ pub fn format_real(v: f64) -> String {
 impl CsvSink {
     /// Create the file and write the header: `instance`, the swept columns, the metrics.
     pub fn create(path: &Path, swept: &[String]) -> Result<CsvSink> {
-        let file = File::create(path).map_err(|cause| Error::Io { path: path.to_path_buf(), cause })?;
+        let file = File::create(path).map_err(|cause| Error::Io {
+            path: path.to_path_buf(),
+            cause,
+        })?;
         let mut writer = csv::Writer::from_writer(BufWriter::new(file));
         let mut header = vec!["instance".to_string()];
         header.extend(swept.iter().cloned());
         header.extend(METRIC_COLUMNS.iter().map(|c| c.0.to_string()));
-        writer.write_record(&header).map_err(|cause| Error::Csv { path: path.to_path_buf(), cause })?;
-        Ok(CsvSink { path: path.to_path_buf(), writer, record: Vec::with_capacity(header.len()), rows: 0 })
+        writer.write_record(&header).map_err(|cause| Error::Csv {
+            path: path.to_path_buf(),
+            cause,
+        })?;
+        Ok(CsvSink {
+            path: path.to_path_buf(),
+            writer,
+            record: Vec::with_capacity(header.len()),
+            rows: 0,
+        })
     }
 
     /// Append one instance's row.
@@ -74,14 +88,20 @@ impl CsvSink {
         self.record.extend(m.cells().iter().map(cell_text));
         self.writer
             .write_record(&self.record)
-            .map_err(|cause| Error::Csv { path: self.path.clone(), cause })?;
+            .map_err(|cause| Error::Csv {
+                path: self.path.clone(),
+                cause,
+            })?;
         self.rows += 1;
         Ok(())
     }
 
     /// Push everything written so far to the file.
     pub fn flush(&mut self) -> Result<()> {
-        self.writer.flush().map_err(|cause| Error::Io { path: self.path.clone(), cause })
+        self.writer.flush().map_err(|cause| Error::Io {
+            path: self.path.clone(),
+            cause,
+        })
     }
 
     /// Rows written.

@@ -20,7 +20,10 @@ struct Columns {
 
 impl Columns {
     fn header(&self) -> Vec<String> {
-        let mut h: Vec<String> = ["t", "x", "y", "vx", "vy", "ax", "ay", "force"].iter().map(|s| s.to_string()).collect();
+        let mut h: Vec<String> = ["t", "x", "y", "vx", "vy", "ax", "ay", "force"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
         if self.two_mass {
             h.extend(["s1", "v1", "s2", "v2"].iter().map(|s| s.to_string()));
         }
@@ -86,7 +89,11 @@ impl<W: Write> Observer for TraceWriter<W> {
                 self.row.push(format_real(s[vw(j)]));
                 self.row.push(format_real(a.n[j]));
             }
-            let loaded = if p.ctx.rigid { p.mode.rigid_contact } else { p.mode.phase[0] == Phase::Pressing };
+            let loaded = if p.ctx.rigid {
+                p.mode.rigid_contact
+            } else {
+                p.mode.phase[0] == Phase::Pressing
+            };
             let state = match (loaded, p.mode.friction) {
                 (false, _) | (true, Friction::Free) => "flight",
                 (true, Friction::Stick) => "stick",
@@ -102,21 +109,41 @@ impl<W: Write> Observer for TraceWriter<W> {
 
 /// Integrate one instance with the f64 reference and write its trace as CSV to `out`.
 /// `every`: keep every n-th step (events are always kept). `label` names `out` in errors.
-pub fn write_trace<W: Write>(inst: &Instance, timing: &Timing, out: W, every: u64, label: &str) -> Result<Metrics> {
+pub fn write_trace<W: Write>(
+    inst: &Instance,
+    timing: &Timing,
+    out: W,
+    every: u64,
+    label: &str,
+) -> Result<Metrics> {
     let body = crate::cpu::dynamics::Ctx::new(inst).body;
     let cols = Columns {
         two_mass: matches!(body, Body::TwoMass),
         magnet: matches!(inst.drive, Drive::Electromagnetic { .. }),
         layers: inst.material.map(|m| m.layers).unwrap_or(0),
     };
-    let csv_err = |cause| Error::Csv { path: label.into(), cause };
+    let csv_err = |cause| Error::Csv {
+        path: label.into(),
+        cause,
+    };
     let mut out = csv::Writer::from_writer(out);
     out.write_record(cols.header()).map_err(csv_err)?;
-    let mut tw = TraceWriter { out, cols, every: every.max(1), seen: 0, last_mode: None, error: None, row: Vec::new() };
+    let mut tw = TraceWriter {
+        out,
+        cols,
+        every: every.max(1),
+        seen: 0,
+        last_mode: None,
+        error: None,
+        row: Vec::new(),
+    };
     let m = simulate_observed(inst, timing, &mut tw);
     if let Some(e) = tw.error.take() {
         return Err(csv_err(e));
     }
-    tw.out.flush().map_err(|cause| Error::Io { path: label.into(), cause })?;
+    tw.out.flush().map_err(|cause| Error::Io {
+        path: label.into(),
+        cause,
+    })?;
     Ok(m)
 }
