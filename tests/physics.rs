@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use vibrosweep::cpu::dynamics::{vw, w, U, VU};
+use vibrosweep::cpu::dynamics::{vw, w, PHI, U, VU};
 use vibrosweep::cpu::{simulate, simulate_observed, Observer, Sample};
 use vibrosweep::metrics::Metrics;
 use vibrosweep::sweep::Sweep;
@@ -27,6 +27,7 @@ struct Row {
     vu: f64,
     w0: f64,
     vw0: f64,
+    phi: f64,
 }
 
 #[derive(Default)]
@@ -43,6 +44,7 @@ impl Observer for Recorder {
             vu: if k > 0 { p.s[VU] } else { f64::NAN },
             w0: if k > 0 { p.s[w(0)] } else { f64::NAN },
             vw0: if k > 0 { p.s[vw(0)] } else { f64::NAN },
+            phi: p.s[PHI],
         });
     }
 }
@@ -591,4 +593,181 @@ linspace = [0.2e-3, 3e-3, 24]
             "instance {i}"
         );
     }
+}
+
+#[test]
+fn two_mass_forced_response_matches_the_two_degree_of_freedom_solution() {
+    let (m1, m2, f0) = (10.0f64, 30.0f64, 50.0f64);
+    let (c, n, c1, n1, c2, n2) = (8.0e5f64, 300.0f64, 2.0e4f64, 20.0f64, 3.0e4f64, 40.0f64);
+    let beta = 20.0f64.to_radians();
+    let s = sweep(&format!(
+        r#"
+[run]
+settle_time = 3.0
+measure_time = 0.5
+steps_per_cycle = 400
+[machine]
+kind = "two_mass"
+vibration_angle = 20.0
+active_mass = {m1}
+reactive_mass = {m2}
+[machine.spring]
+stiffness = {c}
+damping = {n}
+[machine.active_suspension]
+stiffness = {c1}
+damping = {n1}
+[machine.reactive_suspension]
+stiffness = {c2}
+damping = {n2}
+[drive]
+kind = "force"
+force = {f0}
+[[axis]]
+key = "drive.frequency"
+values = [20.0, 45.0, 52.0, 80.0]
+"#
+    ));
+    for (i, f) in [20.0f64, 45.0, 52.0, 80.0].iter().enumerate() {
+        let w = 2.0 * std::f64::consts::PI * f;
+        // Complex amplitudes: [[a, b], [b, d]] [S1, S2] = [F0, -F0].
+        let (ar, ai) = (c + c1 - w * w * m1, w * (n + n1));
+        let (br, bi) = (-c, -w * n);
+        let (dr, di) = (c + c2 - w * w * m2, w * (n + n2));
+        let mul =
+            |(pr, pi): (f64, f64), (qr, qi): (f64, f64)| (pr * qr - pi * qi, pr * qi + pi * qr);
+        let div = |(pr, pi): (f64, f64), (qr, qi): (f64, f64)| {
+            let d = qr * qr + qi * qi;
+            ((pr * qr + pi * qi) / d, (pi * qr - pr * qi) / d)
+        };
+        let ad = mul((ar, ai), (dr, di));
+        let bb = mul((br, bi), (br, bi));
+        let det = (ad.0 - bb.0, ad.1 - bb.1);
+        // Cramer: S1 = (F0 d + F0 b) / det, S2 = (-F0 a - F0 b) / det.
+        let s1 = div((f0 * (dr + br), f0 * (di + bi)), det);
+        let s2 = div((-f0 * (ar + br), -f0 * (ai + bi)), det);
+        let amp_s1 = (s1.0 * s1.0 + s1.1 * s1.1).sqrt();
+        let rel = ((s1.0 - s2.0).powi(2) + (s1.1 - s2.1).powi(2)).sqrt();
+        let m = metrics(&s, i as u64);
+        assert!(
+            (m.amp_s / rel - 1.0).abs() < 0.005,
+            "{f} Hz: stroke {} vs {rel}",
+            m.amp_s
+        );
+        assert!(
+            (m.amp_y / (amp_s1 * beta.sin()) - 1.0).abs() < 0.005,
+            "{f} Hz: amp_y {} vs {}",
+            m.amp_y,
+            amp_s1 * beta.sin()
+        );
+        assert!(
+            (m.amp_x / (amp_s1 * beta.cos()) - 1.0).abs() < 0.005,
+            "{f} Hz: amp_x"
+        );
+        assert!(
+            m.energy_residual.abs() < 1e-6,
+            "{f} Hz: residual {}",
+            m.energy_residual
+        );
+    }
+}
+
+#[test]
+fn air_drag_limits_the_downhill_speed_to_the_terminal_velocity() {
+    let (kappa, theta) = (0.5f64, 20.0f64);
+    let s = sweep(&format!(
+        r#"
+[run]
+settle_time = 5.0
+measure_time = 0.5
+steps_per_cycle = 100
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+amplitude = 0.0
+[drive]
+frequency = 10.0
+[tray]
+inclination = {theta}
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.0
+drag = {kappa}
+[material.friction]
+static = 0.0
+"#
+    ));
+    let m = metrics(&s, 0);
+    let v_t = (9.81 * theta.to_radians().sin() / kappa).sqrt();
+    assert!(
+        (m.transport_speed / -v_t - 1.0).abs() < 1e-4,
+        "speed {} vs terminal {}",
+        m.transport_speed,
+        -v_t
+    );
+    // Gravity's power along the tray is what the drag dissipates.
+    assert!(
+        (m.drag_loss / -m.lift_power - 1.0).abs() < 1e-3,
+        "{} vs {}",
+        m.drag_loss,
+        m.lift_power
+    );
+    assert_eq!(
+        m.direction,
+        Some(vibrosweep::metrics::Direction::InPlace),
+        "a still tray has no velocity scale"
+    );
+}
+
+#[test]
+fn an_armature_strike_stops_its_instance_and_the_sweep_goes_on() {
+    let s = sweep(
+        r#"
+[run]
+settle_time = 0.3
+measure_time = 0.2
+steps_per_cycle = 400
+[machine]
+kind = "one_mass"
+vibration_angle = 90.0
+mass = 1.0
+[machine.x]
+natural_frequency = 55.0
+[machine.y]
+natural_frequency = 55.0
+damping_ratio = 0.05
+[drive]
+kind = "electromagnetic"
+frequency = 50.0
+supply = "half_wave"
+turns = 500
+resistance = 1.0
+pole_area = 4.0e-4
+gap = 1.0e-3
+[[axis]]
+key = "drive.voltage"
+values = [1.0, 200.0]
+"#,
+    );
+    let weak = metrics(&s, 0);
+    let strong = metrics(&s, 1);
+    assert!(
+        !weak.gap_closed && weak.amp_y > 0.0 && weak.electrical_power > 0.0,
+        "{weak:?}"
+    );
+    assert!(strong.gap_closed && strong.stopped(), "{strong:?}");
+    assert!(strong.transport_speed.is_nan() && strong.amp_y.is_nan() && strong.regime.is_none());
+    // Half-wave: the diode never lets the flux reverse, and it blocks part of each cycle.
+    let (_, rows) = trace(&s, 0);
+    let phi_max = rows.iter().map(|r| r.phi).fold(0.0, f64::max);
+    assert!(
+        rows.iter().all(|r| r.phi >= -1e-12 * phi_max),
+        "flux reversed"
+    );
+    let blocked = rows.iter().filter(|r| r.t > 0.3 && r.phi == 0.0).count();
+    assert!(
+        blocked > 100,
+        "the diode never blocked ({blocked} samples at zero flux)"
+    );
 }
