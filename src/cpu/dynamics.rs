@@ -211,6 +211,14 @@ pub struct Ctx {
     pub w_mat: Matrix2<f64>,
     /// Length of the active part of the state.
     pub len: usize,
+    /// Inverse of the bottom contact's W (constant: the sticking solve is a product).
+    pub w_inv: Matrix2<f64>,
+    /// 1 / m_t and 1 / m_l (0 without material).
+    pub inv_mt: f64,
+    /// See `inv_mt`.
+    pub inv_ml: f64,
+    /// 1 / W_tt.
+    pub inv_w_tt: f64,
     /// cos and sin of the kinematic phase lead psi.
     pub cos_psi: f64,
     /// See `cos_psi`.
@@ -313,6 +321,10 @@ impl Ctx {
             f_s,
             kappa_l,
             w_mat,
+            w_inv: w_mat.try_inverse().unwrap_or(Matrix2::zeros()),
+            inv_mt,
+            inv_ml: if m_l > 0.0 { 1.0 / m_l } else { 0.0 },
+            inv_w_tt: if w_mat[(0, 0)] > 0.0 { 1.0 / w_mat[(0, 0)] } else { 0.0 },
             len: w(k),
             cos_psi: match inst.machine {
                 Machine::Kinematic { psi, .. } => psi.cos(),
@@ -476,7 +488,7 @@ impl Ctx {
         match n1_known {
             // Compliant: N_1 comes from the contact law.
             Some(n1) => {
-                let star = -(b[0] + wm[(0, 1)] * n1) / wm[(0, 0)];
+                let star = -(b[0] + wm[(0, 1)] * n1) * self.inv_w_tt;
                 let ft = match mode.friction {
                     Friction::Free => 0.0,
                     Friction::Stick => star,
@@ -491,7 +503,7 @@ impl Ctx {
                 }
                 match mode.friction {
                     Friction::Stick | Friction::Free => {
-                        let f = wm.lu().solve(&(-b)).unwrap_or(Vector2::zeros());
+                        let f = -(self.w_inv * b);
                         (f[0], f[1], f[0], false)
                     }
                     Friction::Slide(sg) => {
@@ -502,8 +514,8 @@ impl Ctx {
                         }
                         let n = -b[1] / den;
                         // F_t* for this state (used when v_r reaches 0).
-                        let f = wm.lu().solve(&(-b)).unwrap_or(Vector2::zeros());
-                        (-self.f_s * sg * n, n, f[0], false)
+                        let star = -(self.w_inv * b)[0];
+                        (-self.f_s * sg * n, n, star, false)
                     }
                 }
             }
@@ -548,16 +560,19 @@ impl Ctx {
         if self.k > 0 {
             let vu = s[VU];
             d[U] = vu;
-            // Drag on each layer, from its absolute velocity.
+            // Drag on each layer, from its absolute velocity: -kappa_l |v_j| v_j.
+            let drag = self.kappa_l > 0.0;
+            let drag_w = |j: usize| {
+                let vwj = s[vw(j)];
+                -self.kappa_l * (vu * vu + vwj * vwj).sqrt() * vwj
+            };
             let mut d_u = 0.0;
-            let mut d_w = [0.0; MAX_LAYERS];
-            if self.kappa_l > 0.0 {
+            if drag {
                 let mut p_drag = 0.0;
                 for j in 0..self.k {
                     let vwj = s[vw(j)];
                     let sp = (vu * vu + vwj * vwj).sqrt();
                     d_u -= self.kappa_l * sp * vu;
-                    d_w[j] = -self.kappa_l * sp * vwj;
                     p_drag += self.kappa_l * sp * sp * sp;
                 }
                 d[quad::DRAG] = p_drag;
@@ -566,8 +581,8 @@ impl Ctx {
             }
             let g_ut = self.m_t * self.g_u + d_u;
             if self.rigid {
-                let g_wt = self.m_t * self.g_w + d_w[0];
-                let b = Vector2::new(g_ut / self.m_t - a0x, g_wt / self.m_t - a0y);
+                let g_wt = self.m_t * self.g_w + if drag { drag_w(0) } else { 0.0 };
+                let b = Vector2::new(g_ut * self.inv_mt - a0x, g_wt * self.inv_mt - a0y);
                 let (f_t, n, star, pl) = self.bottom_forces(b, None, mode);
                 painleve |= pl;
                 ft = f_t;
@@ -575,7 +590,7 @@ impl Ctx {
                 aux.f_t_star = star;
                 aux.n[0] = n1;
                 d[w(0)] = s[vw(0)];
-                d[vw(0)] = (n1 + g_wt) / self.m_t;
+                d[vw(0)] = (n1 + g_wt) * self.inv_mt;
                 d[quad::CONTACT] = 0.0;
             } else {
                 // Compliant contacts from the mode's phases.
@@ -597,17 +612,18 @@ impl Ctx {
                 }
                 d[quad::CONTACT] = p_contact;
                 n1 = aux.n[0];
-                let b = Vector2::new(g_ut / self.m_t - a0x, 0.0);
+                let b = Vector2::new(g_ut * self.inv_mt - a0x, 0.0);
                 let (f_t, _, star, _) = self.bottom_forces(b, Some(n1), mode);
                 ft = f_t;
                 aux.f_t_star = star;
                 for j in 0..self.k {
                     let above = if j + 1 < self.k { aux.n[j + 1] } else { 0.0 };
                     d[w(j)] = s[vw(j)];
-                    d[vw(j)] = (aux.n[j] - above + self.m_l * self.g_w + d_w[j]) / self.m_l;
+                    let dw = if drag { drag_w(j) } else { 0.0 };
+                    d[vw(j)] = (aux.n[j] - above + dw) * self.inv_ml + self.g_w;
                 }
             }
-            d[VU] = (ft + g_ut) / self.m_t;
+            d[VU] = (ft + g_ut) * self.inv_mt;
             aux.v_r = vu - vx;
             d[quad::FRICTION] = match mode.friction {
                 Friction::Slide(_) => -ft * aux.v_r,
