@@ -239,3 +239,37 @@ fn readme_documents_every_metric_and_bundled_sweep() {
         "README and CI share the test command"
     );
 }
+
+/// The streaming path of a large sweep at a size CI affords: many batches, rows in order.
+#[test]
+fn a_sweep_of_many_batches_streams_every_row_in_order() {
+    let text = r#"
+[run]
+settle_cycles = 1
+measure_cycles = 1
+steps_per_cycle = 8
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.3
+[material.friction]
+static = 0.5
+[[axis]]
+key = "machine.amplitude"
+linspace = [0.1e-3, 3e-3, 100]
+[[axis]]
+key = "drive.frequency"
+linspace = [10.0, 100.0, 60]
+"#;
+    let (dir, _) = temp_with("many.toml", text);
+    let o = run_in(dir.path(), &["run", "many.toml", "--out", "many.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.path().join("many.csv")).unwrap();
+    let ids: Vec<u64> = csv.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+    assert_eq!(ids, (0..6000).collect::<Vec<u64>>());
+}
