@@ -10,3 +10,4 @@ pub use error::{Error, Result};
 pub mod cpu;
 pub mod metrics;
 pub mod backend;
+pub mod gpu;

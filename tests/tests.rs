@@ -1,2 +1,3 @@
 mod sweep_input;
 mod physics;
+mod gpu;

@@ -1,0 +1,1615 @@
+// The f32 integrator of MODEL.md: one invocation integrates one instance of a sweep.
+//
+// Written from MODEL.md (sections 1-5), independently of the f64 reference in src/cpu.
+// A generated header (src/gpu/shaders.rs, `Variant::header`) precedes this text: the option
+// set (MACHINE, DRIVE, CONTACT, KMAX, DRAG, IMPULSE, BILINEAR, EM, CF), the packed offsets of
+// the private state (I_*, Q_*, NS) and the index tables of src/gpu/layout.rs (A_*, F_*, S_*).
+//
+// Host-shared structs (layout checked by tests/gpu.rs against src/gpu/layout.rs):
+//   `Params`   <-> `GpuParams`,   `State` <-> `GpuState`,   `Dispatch` <-> `GpuDispatch`.
+//
+// f32 hazards handled here:
+// - time is never accumulated: the clock is (cycle index, time into the cycle); grid points
+//   are (offset + i) dt from the cycle start, the offset advanced per cycle in two floats;
+// - phases are reduced to [-1/2, 1/2] cycle before sin/cos;
+// - u is kept relative to the cycle start and the cycles are summed in two floats;
+// - layer positions and velocities are integrated relative to the tray (w_j - y, w_j' - y');
+// - a lump without drag flies in closed form from its lift-off state;
+// - every event (touchdown, lift-off, clamp/open, stick/slip, gap, diode, bilinear kink) is
+//   located inside the step, so no step integrates across a kink.
+
+/// Mirror of src/gpu/layout.rs `GpuParams`.
+struct Params {
+    dt: f32,
+    freq: f32,
+    period: f32,
+    cyc_int: u32,
+    cyc_frac_hi: f32,
+    cyc_frac_lo: f32,
+    layers: u32,
+    period_max: u32,
+    settle_k: u32,
+    settle_tau: f32,
+    end_k: u32,
+    end_tau: f32,
+    imp_k: u32,
+    imp_tau: f32,
+    imp_j: f32,
+    has_imp: u32,
+    sb: f32,
+    cb: f32,
+    g_u: f32,
+    g_w: f32,
+    mach0: vec4<f32>,
+    mach1: vec4<f32>,
+    drv: vec4<f32>,
+    m_t: f32,
+    m_l: f32,
+    c_tray: f32,
+    d_tray: f32,
+    c_layer: f32,
+    d_layer: f32,
+    e: f32,
+    f_k: f32,
+    f_s: f32,
+    kappa_l: f32,
+    w00: f32,
+    w01: f32,
+    w11: f32,
+    chatter_t: f32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+/// Mirror of src/gpu/layout.rs `GpuState`.
+struct State {
+    y: array<f32, 48>,
+    phase: array<u32, 16>,
+    acc: array<f32, 48>,
+    cyc: u32,
+    i_next: u32,
+    tau: f32,
+    a_hi: f32,
+    a_lo: f32,
+    flags: u32,
+    status: u32,
+    fric: u32,
+    sigma: f32,
+    kink_x: f32,
+    kink_y: f32,
+    u_hi: f32,
+    u_lo: f32,
+    fl_k: u32,
+    fl_tau: f32,
+    fl_w0: f32,
+    fl_vw0: f32,
+    fl_u0: f32,
+    fl_vu0: f32,
+    impacts: u32,
+    n_cycles: u32,
+    n_points: u32,
+}
+
+/// Mirror of src/gpu/layout.rs `GpuDispatch`.
+struct Dispatch {
+    n: u32,
+    budget: u32,
+    ring_stride: u32,
+    ring_lags: u32,
+    work_limit: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+@group(0) @binding(0) var<uniform> disp: Dispatch;
+@group(0) @binding(1) var<storage, read> params: array<Params>;
+@group(0) @binding(2) var<storage, read_write> states: array<State>;
+@group(0) @binding(3) var<storage, read_write> ring: array<f32>;
+
+const PI: f32 = 3.14159265358979;
+const TWO_PI: f32 = 6.28318530717959;
+/// Grid points, marks and cycle ends closer than this (in steps) are one point.
+const MERGE: f32 = 1e-4;
+/// Friction states.
+const FREE: u32 = 0u;
+const STICK: u32 = 1u;
+const SLIDE: u32 = 2u;
+/// Compliant contact phases.
+const OPEN: u32 = 0u;
+const PRESSING: u32 = 1u;
+const CLAMPED: u32 = 2u;
+/// Event slots after the per-layer ones.
+const EV_FR: u32 = 2u * KARR;
+const EV_GAP: u32 = EV_FR + 1u;
+const EV_FLUX: u32 = EV_FR + 2u;
+const EV_KX: u32 = EV_FR + 3u;
+const EV_KY: u32 = EV_FR + 4u;
+
+var<private> P: Params;
+var<private> idx: u32;
+
+// Integrated state: s0 at the current time, s1 a trial end, st the argument of rhs, dv its result.
+var<private> s0: array<f32, NSARR>;
+var<private> s1: array<f32, NSARR>;
+var<private> st: array<f32, NSARR>;
+var<private> dv: array<f32, NSARR>;
+var<private> k1: array<f32, NSARR>;
+var<private> kacc: array<f32, NSARR>;
+// Event functions at s0, at the trial end, and scratch.
+var<private> g0: array<f32, NEV>;
+var<private> g1: array<f32, NEV>;
+var<private> gev: array<f32, NEV>;
+
+// Mode.
+var<private> fric: u32;
+var<private> sigma: f32;
+var<private> phase: array<u32, KARR>;
+var<private> flags: u32;
+var<private> status: u32;
+var<private> kink_x: f32;
+var<private> kink_y: f32;
+
+// Clock: cycle, index of the next grid point, time into the cycle, grid offset (steps).
+var<private> cyc: u32;
+var<private> i_next: u32;
+var<private> tau: f32;
+var<private> a_hi: f32;
+var<private> a_lo: f32;
+
+// Material bookkeeping.
+var<private> u_hi: f32;
+var<private> u_lo: f32;
+var<private> fl_k: u32;
+var<private> fl_tau: f32;
+var<private> fl_w0: f32;
+var<private> fl_vw0: f32;
+var<private> fl_u0: f32;
+var<private> fl_vu0: f32;
+var<private> impacts: u32;
+var<private> n_cycles: u32;
+var<private> n_points: u32;
+var<private> acc: array<f32, ACC_SLOTS>;
+var<private> last_stuck: bool;
+var<private> locate_work: u32;
+
+// Forces and tray kinematics of the last rhs call.
+var<private> ax_x: f32;
+var<private> ax_y: f32;
+var<private> ax_vx: f32;
+var<private> ax_vy: f32;
+var<private> ax_ay: f32;
+var<private> ax_gap: f32;
+var<private> ax_u: f32;
+var<private> ax_ft: f32;
+var<private> ax_star: f32;
+var<private> ax_vr: f32;
+var<private> ax_n: array<f32, KARR>;
+var<private> ax_pl: bool;
+
+fn two_sum(a: f32, b: f32) -> vec2<f32> {
+    let s = a + b;
+    let bb = s - a;
+    return vec2<f32>(s, (a - (s - bb)) + (b - bb));
+}
+
+/// (hi, lo) + x, renormalised.
+fn df_add(hi: f32, lo: f32, x: f32) -> vec2<f32> {
+    let s = two_sum(hi, x);
+    return two_sum(s.x, s.y + lo);
+}
+
+fn nonfinite(x: f32) -> bool {
+    return (bitcast<u32>(x) & 0x7f800000u) == 0x7f800000u;
+}
+
+fn sgn(x: f32) -> f32 {
+    return select(-1.0, 1.0, x > 0.0);
+}
+
+fn contact_c(j: u32) -> f32 {
+    return select(P.c_layer, P.c_tray, j == 0u);
+}
+
+fn contact_d(j: u32) -> f32 {
+    return select(P.d_layer, P.d_tray, j == 0u);
+}
+
+/// Penetration p_j and its rate from the relative coordinates in st.
+fn pen(j: u32) -> vec2<f32> {
+    if (j == 0u) {
+        return vec2<f32>(-st[I_R], -st[I_RV]);
+    }
+    return vec2<f32>(st[I_R + j - 1u] - st[I_R + j], st[I_RV + j - 1u] - st[I_RV + j]);
+}
+
+fn rigid_contact() -> bool {
+    return (flags & F_RIGID_CONTACT) != 0u;
+}
+
+fn flux_blocked() -> bool {
+    return (flags & F_FLUX_BLOCKED) != 0u;
+}
+
+fn started() -> bool {
+    return (flags & F_STARTED) != 0u;
+}
+
+/// Right-hand side at time `t` into the cycle for the state in st: writes dv and the aux.
+fn rhs(t: f32) {
+    ax_pl = false;
+    let ph = P.freq * t;
+    let ang = TWO_PI * (ph - round(ph));
+    let sn = sin(ang);
+    let cs = cos(ang);
+    let om = TWO_PI * P.freq;
+    var force = 0.0;
+    var uu = 0.0;
+    var gap = 0.0;
+    if (DRIVE == 1u) {
+        force = P.drv.x * sn;
+    }
+    var x = 0.0;
+    var vx = 0.0;
+    var y = 0.0;
+    var vy = 0.0;
+    var a0x = 0.0;
+    var a0y = 0.0;
+    var a2 = 0.0;
+    if (MACHINE == 0u) {
+        let sy = sn * P.mach0.w + cs * P.mach0.z;
+        let cy = cs * P.mach0.w - sn * P.mach0.z;
+        x = P.mach0.x * sn;
+        vx = P.mach0.x * om * cs;
+        a0x = -P.mach0.x * om * om * sn;
+        y = P.mach0.y * sy;
+        vy = P.mach0.y * om * cy;
+        a0y = -P.mach0.y * om * om * sy;
+    } else {
+        let q0 = st[I_M];
+        let q1 = st[I_M + 1u];
+        let q2 = st[I_M + 2u];
+        let q3 = st[I_M + 3u];
+        if (EM) {
+            let stroke = select(q0 * P.cb + q2 * P.sb, q0 - q2, MACHINE == 2u);
+            gap = P.drv.w - stroke;
+            let phi = st[I_PHI];
+            if (DRIVE == 2u) {
+                // ac: U0 cos(omega t / 2) = (-1)^k cos(pi * phase) in cycle k.
+                let hc = cos(PI * ph);
+                uu = select(hc, -hc, (cyc & 1u) == 1u);
+            } else {
+                uu = cs;
+            }
+            force = P.drv.z * phi * phi;
+            if (flux_blocked()) {
+                dv[I_PHI] = 0.0;
+            } else {
+                dv[I_PHI] = P.drv.x * uu - P.drv.y * gap * phi;
+            }
+        }
+        if (MACHINE == 1u) {
+            x = q0;
+            vx = q1;
+            y = q2;
+            vy = q3;
+            let kx = select(P.mach0.z, P.mach0.y, q0 >= 0.0) * q0;
+            let ky = select(P.mach1.y, P.mach1.x, q2 >= 0.0) * q2;
+            a0x = (force * P.cb - P.mach0.w * q1 - kx) / P.mach0.x;
+            a0y = (force * P.sb - P.mach1.z * q3 - ky) / P.mach0.x;
+        } else {
+            let spring = P.mach0.w * (q1 - q3) + P.mach0.z * (q0 - q2);
+            let p1 = force - spring - P.mach1.y * q1 - P.mach1.x * q0;
+            a2 = (-force + spring - P.mach1.w * q3 - P.mach1.z * q2) / P.mach0.y;
+            let a1 = p1 / P.mach0.x;
+            x = q0 * P.cb;
+            y = q0 * P.sb;
+            vx = q1 * P.cb;
+            vy = q1 * P.sb;
+            a0x = a1 * P.cb;
+            a0y = a1 * P.sb;
+        }
+    }
+
+    var ft = 0.0;
+    var n1 = 0.0;
+    var wacc: array<f32, KARR>;
+    if (KMAX > 0u) {
+        let k = P.layers;
+        // Constrained coordinates are taken from their constraint, so a snapped and an
+        // unsnapped state give the same derivatives (and a resumed run the same steps).
+        var vu = st[I_VU];
+        if (fric == STICK) {
+            vu = vx;
+        }
+        if (CONTACT == 2u && rigid_contact()) {
+            st[I_R] = 0.0;
+            st[I_RV] = 0.0;
+        }
+        dv[I_U] = vu;
+        var du = 0.0;
+        var dw: array<f32, KARR>;
+        if (DRAG) {
+            var pdrag = 0.0;
+            for (var j = 0u; j < KMAX; j++) {
+                if (j >= k) {
+                    break;
+                }
+                let vwj = st[I_RV + j] + vy;
+                let sp = sqrt(vu * vu + vwj * vwj);
+                du -= P.kappa_l * sp * vu;
+                dw[j] = -P.kappa_l * sp * vwj;
+                pdrag += P.kappa_l * sp * sp * sp;
+            }
+            dv[Q_DRAG] = pdrag;
+        }
+        let gut = P.m_t * P.g_u + du;
+        let b0 = gut / P.m_t - a0x;
+        if (CONTACT == 2u) {
+            let gwt = P.m_t * P.g_w + dw[0];
+            let b1 = gwt / P.m_t - a0y;
+            ax_star = 0.0;
+            if (rigid_contact()) {
+                let det = P.w00 * P.w11 - P.w01 * P.w01;
+                let fst = (-P.w11 * b0 + P.w01 * b1) / det;
+                let nst = (P.w01 * b0 - P.w00 * b1) / det;
+                ax_star = fst;
+                if (fric == SLIDE) {
+                    let den = P.w11 - P.f_s * sigma * P.w01;
+                    if (den <= 0.0) {
+                        ax_pl = true;
+                    } else {
+                        n1 = -b1 / den;
+                        ft = -P.f_s * sigma * n1;
+                    }
+                } else {
+                    ft = fst;
+                    n1 = nst;
+                }
+            }
+            ax_n[0] = n1;
+            wacc[0] = (n1 + gwt) / P.m_t;
+        } else {
+            var pc = 0.0;
+            for (var j = 0u; j < KMAX; j++) {
+                if (j >= k) {
+                    break;
+                }
+                let c = contact_c(j);
+                let d = contact_d(j);
+                let p = pen(j);
+                var nj = 0.0;
+                if (phase[j] == PRESSING) {
+                    nj = c * p.x + d * p.y;
+                    pc += d * p.y * p.y;
+                } else if (phase[j] == CLAMPED) {
+                    pc -= c * p.x * p.y;
+                }
+                ax_n[j] = nj;
+            }
+            dv[Q_CONTACT] = pc;
+            n1 = ax_n[0];
+            ax_star = -(b0 + P.w01 * n1) / P.w00;
+            if (fric == STICK) {
+                ft = ax_star;
+            } else if (fric == SLIDE) {
+                ft = -P.f_s * sigma * n1;
+            }
+            for (var j = 0u; j < KMAX; j++) {
+                if (j >= k) {
+                    break;
+                }
+                var above = 0.0;
+                if (j + 1u < k) {
+                    above = ax_n[j + 1u];
+                }
+                wacc[j] = (ax_n[j] - above + P.m_l * P.g_w + dw[j]) / P.m_l;
+            }
+        }
+        dv[I_VU] = (ft + gut) / P.m_t;
+        ax_vr = vu - vx;
+        if (fric == SLIDE) {
+            dv[Q_FRICTION] = -ft * ax_vr;
+        } else {
+            dv[Q_FRICTION] = 0.0;
+        }
+    }
+    ax_ft = ft;
+
+    // The machine, loaded by minus the contact force.
+    var ay = a0y;
+    if (MACHINE == 0u) {
+        dv[Q_DRIVE] = ft * vx + n1 * vy;
+    } else if (MACHINE == 1u) {
+        let m = P.mach0.x;
+        let axx = a0x - ft / m;
+        ay = a0y - n1 / m;
+        dv[I_M] = vx;
+        dv[I_M + 1u] = axx;
+        dv[I_M + 2u] = vy;
+        dv[I_M + 3u] = ay;
+        dv[Q_DRIVE] = force * (vx * P.cb + vy * P.sb);
+        dv[Q_DAMPING] = P.mach0.w * vx * vx + P.mach1.z * vy * vy;
+    } else {
+        let a1 = (a0x * P.cb + a0y * P.sb) - (ft * P.cb + n1 * P.sb) / P.mach0.x;
+        ay = a1 * P.sb;
+        let v1 = st[I_M + 1u];
+        let v2 = st[I_M + 3u];
+        dv[I_M] = v1;
+        dv[I_M + 1u] = a1;
+        dv[I_M + 2u] = v2;
+        dv[I_M + 3u] = a2;
+        dv[Q_DRIVE] = force * (v1 - v2);
+        dv[Q_DAMPING] = P.mach0.w * (v1 - v2) * (v1 - v2) + P.mach1.y * v1 * v1 + P.mach1.w * v2 * v2;
+    }
+    if (KMAX > 0u) {
+        for (var j = 0u; j < KMAX; j++) {
+            if (j >= P.layers) {
+                break;
+            }
+            dv[I_R + j] = st[I_RV + j];
+            dv[I_RV + j] = wacc[j] - ay;
+        }
+    }
+    if (EM) {
+        let phi = st[I_PHI];
+        if (flux_blocked()) {
+            dv[Q_ELECTRICAL] = 0.0;
+        } else {
+            dv[Q_ELECTRICAL] = P.drv.x * uu * 2.0 * P.drv.z * gap * phi;
+        }
+        dv[Q_COPPER] = 2.0 * P.drv.y * P.drv.z * gap * gap * phi * phi;
+    }
+    ax_x = x;
+    ax_y = y;
+    ax_vx = vx;
+    ax_vy = vy;
+    ax_ay = ay;
+    ax_gap = gap;
+    ax_u = uu;
+}
+
+/// Event functions of the mode for the state in st (after rhs on it) into gev; an event
+/// fires when its value goes from > 0 to <= 0. Unused slots stay at 1.
+fn events() {
+    for (var i = 0u; i < NEV; i++) {
+        gev[i] = 1.0;
+    }
+    if (KMAX > 0u) {
+        if (CONTACT == 2u) {
+            gev[0] = select(st[I_R], ax_n[0], rigid_contact());
+        } else {
+            for (var j = 0u; j < KMAX; j++) {
+                if (j >= P.layers) {
+                    break;
+                }
+                let p = pen(j);
+                let f = contact_c(j) * p.x + contact_d(j) * p.y;
+                if (phase[j] == OPEN) {
+                    gev[2u * j] = -p.x;
+                } else if (phase[j] == PRESSING) {
+                    gev[2u * j] = f;
+                } else {
+                    gev[2u * j] = p.x;
+                    gev[2u * j + 1u] = -f;
+                }
+            }
+        }
+        if (fric == STICK) {
+            gev[EV_FR] = P.f_k * ax_n[0] - abs(ax_star);
+        } else if (fric == SLIDE) {
+            gev[EV_FR] = sigma * ax_vr;
+        }
+    }
+    if (EM) {
+        gev[EV_GAP] = ax_gap;
+        if (DRIVE == 3u) {
+            gev[EV_FLUX] = select(st[I_PHI], -ax_u, flux_blocked());
+        }
+    }
+    if (BILINEAR) {
+        gev[EV_KX] = kink_x * st[I_M];
+        gev[EV_KY] = kink_y * st[I_M + 2u];
+    }
+}
+
+/// rhs and events at s0: refreshes k1, g0 and the aux.
+fn eval_s0() {
+    for (var i = 0u; i < NS; i++) {
+        st[i] = s0[i];
+    }
+    rhs(tau);
+    for (var i = 0u; i < NS; i++) {
+        k1[i] = dv[i];
+    }
+    events();
+    for (var i = 0u; i < NEV; i++) {
+        g0[i] = gev[i];
+    }
+}
+
+/// Classic RK4 from (tau, s0) with the first stage k1, over h, into s1.
+fn rk4(h: f32) -> bool {
+    var pl = false;
+    for (var i = 0u; i < NS; i++) {
+        st[i] = s0[i] + 0.5 * h * k1[i];
+    }
+    rhs(tau + 0.5 * h);
+    pl = pl || ax_pl;
+    for (var i = 0u; i < NS; i++) {
+        kacc[i] = k1[i] + 2.0 * dv[i];
+        st[i] = s0[i] + 0.5 * h * dv[i];
+    }
+    rhs(tau + 0.5 * h);
+    pl = pl || ax_pl;
+    for (var i = 0u; i < NS; i++) {
+        kacc[i] += 2.0 * dv[i];
+        st[i] = s0[i] + h * dv[i];
+    }
+    rhs(tau + h);
+    pl = pl || ax_pl;
+    for (var i = 0u; i < NS; i++) {
+        s1[i] = s0[i] + h / 6.0 * (kacc[i] + dv[i]);
+    }
+    return pl;
+}
+
+fn ballistic() -> bool {
+    if (CONTACT == 2u) {
+        return !rigid_contact();
+    }
+    return phase[0] == OPEN;
+}
+
+/// Remember the lift-off state of a lump (s0 and the aux at s0) for closed-form flight.
+fn record_flight() {
+    fl_k = cyc;
+    fl_tau = tau;
+    fl_w0 = s0[I_R] + ax_y;
+    fl_vw0 = s0[I_RV] + ax_vy;
+    fl_u0 = s0[I_U];
+    fl_vu0 = s0[I_VU];
+    flags |= F_FLIGHT;
+}
+
+/// After any change of mode: start or end the closed-form flight (aux must be at s0).
+fn sync_flight() {
+    if (!CF) {
+        return;
+    }
+    let b = ballistic();
+    if (b && (flags & F_FLIGHT) == 0u) {
+        record_flight();
+    }
+    if (!b) {
+        flags &= ~F_FLIGHT;
+    }
+}
+
+/// Advance from (tau, s0) over h into s1; returns true on a Painleve case.
+fn advance(h: f32) -> bool {
+    if (CF && (flags & F_FLIGHT) != 0u) {
+        var pl = false;
+        var y = 0.0;
+        var vy = 0.0;
+        let t1 = tau + h;
+        if (MACHINE == 0u) {
+            for (var i = 0u; i < NS; i++) {
+                s1[i] = s0[i];
+            }
+            let ph = P.freq * t1;
+            let ang = TWO_PI * (ph - round(ph));
+            let sn = sin(ang);
+            let cs = cos(ang);
+            y = P.mach0.y * (sn * P.mach0.w + cs * P.mach0.z);
+            vy = P.mach0.y * TWO_PI * P.freq * (cs * P.mach0.w - sn * P.mach0.z);
+        } else {
+            pl = rk4(h);
+            if (MACHINE == 1u) {
+                y = s1[I_M + 2u];
+                vy = s1[I_M + 3u];
+            } else {
+                y = s1[I_M] * P.sb;
+                vy = s1[I_M + 1u] * P.sb;
+            }
+        }
+        let tf = f32(cyc - fl_k) * P.period + (t1 - fl_tau);
+        s1[I_R] = fl_w0 + tf * (fl_vw0 + 0.5 * P.g_w * tf) - y;
+        s1[I_RV] = fl_vw0 + P.g_w * tf - vy;
+        s1[I_U] = fl_u0 + tf * (fl_vu0 + 0.5 * P.g_u * tf);
+        s1[I_VU] = fl_vu0 + P.g_u * tf;
+        return pl;
+    }
+    return rk4(h);
+}
+
+fn halt(bits: u32) {
+    status |= bits | S_DONE;
+}
+
+/// Time fractions and samples of the piece that ends at s0 (aux at s0, mode of the piece).
+fn segment(h: f32) {
+    if (!started()) {
+        return;
+    }
+    if (KMAX > 0u) {
+        var loaded = phase[0] == PRESSING;
+        if (CONTACT == 2u) {
+            loaded = rigid_contact();
+        }
+        if (!loaded || fric == FREE) {
+            acc[A_FL_C] += h;
+        } else if (fric == SLIDE) {
+            acc[A_SL_C] += h;
+        } else {
+            acc[A_ST_C] += h;
+        }
+    }
+    take_sample();
+}
+
+fn along() -> f32 {
+    if (MACHINE == 2u) {
+        return s0[I_M];
+    }
+    return ax_x * P.cb + ax_y * P.sb;
+}
+
+fn take_sample() {
+    acc[A_X_LO] = min(acc[A_X_LO], ax_x);
+    acc[A_X_HI] = max(acc[A_X_HI], ax_x);
+    acc[A_Y_LO] = min(acc[A_Y_LO], ax_y);
+    acc[A_Y_HI] = max(acc[A_Y_HI], ax_y);
+    if (MACHINE == 2u) {
+        let s = s0[I_M] - s0[I_M + 2u];
+        acc[A_S_LO] = min(acc[A_S_LO], s);
+        acc[A_S_HI] = max(acc[A_S_HI], s);
+    }
+    if ((flags & F_IN_CYCLE) != 0u) {
+        acc[A_CX_LO] = min(acc[A_CX_LO], ax_x);
+        acc[A_CX_HI] = max(acc[A_CX_HI], ax_x);
+        acc[A_CY_LO] = min(acc[A_CY_LO], ax_y);
+        acc[A_CY_HI] = max(acc[A_CY_HI], ax_y);
+        let d = along();
+        acc[A_CD_LO] = min(acc[A_CD_LO], d);
+        acc[A_CD_HI] = max(acc[A_CD_HI], d);
+    }
+    acc[A_MAX_NEG_AY] = max(acc[A_MAX_NEG_AY], -ax_ay);
+    if (EM) {
+        acc[A_PHI_MAX] = max(acc[A_PHI_MAX], abs(s0[I_PHI]));
+    }
+    if (KMAX > 0u) {
+        acc[A_MAX_LIFT] = max(acc[A_MAX_LIFT], s0[I_R]);
+        acc[A_PEAK_N] = max(acc[A_PEAK_N], ax_n[0]);
+    }
+}
+
+/// Mechanical energy at s0 (aux at s0): machine, material, contact springs, normal gravity.
+fn energy() -> f32 {
+    var e = 0.0;
+    if (MACHINE == 1u) {
+        let q0 = s0[I_M];
+        let q2 = s0[I_M + 2u];
+        let kx = select(P.mach0.z, P.mach0.y, q0 >= 0.0);
+        let ky = select(P.mach1.y, P.mach1.x, q2 >= 0.0);
+        e = 0.5 * P.mach0.x * (s0[I_M + 1u] * s0[I_M + 1u] + s0[I_M + 3u] * s0[I_M + 3u])
+            + 0.5 * kx * q0 * q0 + 0.5 * ky * q2 * q2;
+    } else if (MACHINE == 2u) {
+        let s1_ = s0[I_M];
+        let v1 = s0[I_M + 1u];
+        let s2 = s0[I_M + 2u];
+        let v2 = s0[I_M + 3u];
+        e = 0.5 * (P.mach0.x * v1 * v1 + P.mach0.y * v2 * v2 + P.mach0.z * (s1_ - s2) * (s1_ - s2)
+            + P.mach1.x * s1_ * s1_ + P.mach1.z * s2 * s2);
+    }
+    if (KMAX > 0u) {
+        e += 0.5 * P.m_t * s0[I_VU] * s0[I_VU];
+        for (var i = 0u; i < NS; i++) {
+            st[i] = s0[i];
+        }
+        for (var j = 0u; j < KMAX; j++) {
+            if (j >= P.layers) {
+                break;
+            }
+            let vw = s0[I_RV + j] + ax_vy;
+            let w = s0[I_R + j] + ax_y;
+            e += 0.5 * P.m_l * vw * vw - P.m_l * P.g_w * w;
+            if (CONTACT == 1u) {
+                let p = pen(j);
+                if (p.x > 0.0) {
+                    e += 0.5 * contact_c(j) * p.x * p.x;
+                }
+            }
+        }
+    }
+    return e;
+}
+
+fn magnetic_energy() -> f32 {
+    if (EM) {
+        return P.drv.z * ax_gap * s0[I_PHI] * s0[I_PHI];
+    }
+    return 0.0;
+}
+
+fn window_start() {
+    flags |= F_STARTED | F_SETTLE_DONE;
+    var u = 0.0;
+    if (KMAX > 0u) {
+        u = s0[I_U];
+    }
+    let u0 = df_add(u_hi, u_lo, u);
+    acc[A_U0_HI] = u0.x;
+    acc[A_U0_LO] = u0.y;
+    acc[A_E_START] = energy();
+    acc[A_WM_START] = magnetic_energy();
+    // Discard what the quadratures and time fractions gathered before the window.
+    for (var q = 0u; q < NQ; q++) {
+        acc[A_QW + q] = 0.0;
+    }
+    zero_cycle_quads();
+    acc[A_FL_C] = 0.0;
+    acc[A_SL_C] = 0.0;
+    acc[A_ST_C] = 0.0;
+    take_sample();
+}
+
+fn zero_cycle_quads() {
+    s0[Q_DRIVE] = 0.0;
+    if (HAS_Q_DAMPING) {
+        s0[Q_DAMPING] = 0.0;
+    }
+    if (HAS_Q_FRICTION) {
+        s0[Q_FRICTION] = 0.0;
+    }
+    if (HAS_Q_CONTACT) {
+        s0[Q_CONTACT] = 0.0;
+    }
+    if (HAS_Q_DRAG) {
+        s0[Q_DRAG] = 0.0;
+    }
+    if (HAS_Q_ELECTRICAL) {
+        s0[Q_ELECTRICAL] = 0.0;
+    }
+    if (HAS_Q_COPPER) {
+        s0[Q_COPPER] = 0.0;
+    }
+}
+
+/// Move the quadratures and time fractions of the running cycle into the window totals.
+fn fold_cycle() {
+    acc[A_QW + QQ_DRIVE] += s0[Q_DRIVE];
+    if (HAS_Q_DAMPING) {
+        acc[A_QW + QQ_DAMPING] += s0[Q_DAMPING];
+    }
+    if (HAS_Q_FRICTION) {
+        acc[A_QW + QQ_FRICTION] += s0[Q_FRICTION];
+    }
+    if (HAS_Q_CONTACT) {
+        acc[A_QW + QQ_CONTACT] += s0[Q_CONTACT];
+    }
+    if (HAS_Q_DRAG) {
+        acc[A_QW + QQ_DRAG] += s0[Q_DRAG];
+    }
+    if (HAS_Q_ELECTRICAL) {
+        acc[A_QW + QQ_ELECTRICAL] += s0[Q_ELECTRICAL];
+    }
+    if (HAS_Q_COPPER) {
+        acc[A_QW + QQ_COPPER] += s0[Q_COPPER];
+    }
+    zero_cycle_quads();
+    acc[A_FL_W] += acc[A_FL_C];
+    acc[A_SL_W] += acc[A_SL_C];
+    acc[A_ST_W] += acc[A_ST_C];
+    acc[A_FL_C] = 0.0;
+    acc[A_SL_C] = 0.0;
+    acc[A_ST_C] = 0.0;
+}
+
+fn finish_window() {
+    fold_cycle();
+    acc[A_E_END] = energy();
+    acc[A_WM_END] = magnetic_energy();
+    var u = 0.0;
+    if (KMAX > 0u) {
+        u = s0[I_U];
+    }
+    let ue = df_add(u_hi, u_lo, u);
+    acc[A_UE_HI] = ue.x;
+    acc[A_UE_LO] = ue.y;
+    status |= S_DONE;
+}
+
+/// Class of Poincare component c: 0 position, 1 velocity, 2 flux.
+fn pclass(c: u32) -> u32 {
+    var i = c;
+    if (MACHINE != 0u) {
+        if (i < 4u) {
+            return i & 1u;
+        }
+        i -= 4u;
+    }
+    if (EM) {
+        if (i == 0u) {
+            return 2u;
+        }
+        i -= 1u;
+    }
+    if (i == 0u) {
+        return 1u;
+    }
+    return (i - 1u) & 1u;
+}
+
+fn poincare() {
+    var p: array<f32, PDARR>;
+    var n = 0u;
+    if (MACHINE != 0u) {
+        for (var i = 0u; i < 4u; i++) {
+            p[i] = s0[I_M + i];
+        }
+        n = 4u;
+    }
+    if (EM) {
+        p[n] = abs(s0[I_PHI]);
+        n += 1u;
+    }
+    if (KMAX > 0u) {
+        p[n] = s0[I_VU] - ax_vx;
+        n += 1u;
+        for (var j = 0u; j < KMAX; j++) {
+            if (j < P.layers) {
+                p[n + 2u * j] = s0[I_R + j];
+                p[n + 2u * j + 1u] = s0[I_RV + j];
+            }
+        }
+    }
+    let lags = disp.ring_lags;
+    let base = idx * disp.ring_stride;
+    let slots = lags + 1u;
+    let ring0 = base + 3u * lags;
+    let here = n_points % slots;
+    let top = min(min(P.period_max, lags), n_points);
+    for (var lag = 1u; lag <= top; lag++) {
+        let old = ring0 + ((n_points - lag) % slots) * PD;
+        for (var c = 0u; c < PD; c++) {
+            let d = abs(p[c] - ring[old + c]);
+            let m = base + (lag - 1u) * 3u + pclass(c);
+            if (d > ring[m] || d != d) {
+                ring[m] = select(d, EMPTY, d != d);
+            }
+        }
+    }
+    for (var c = 0u; c < PD; c++) {
+        ring[ring0 + here * PD + c] = p[c];
+    }
+    n_points += 1u;
+}
+
+fn half_range(lo: f32, hi: f32) -> f32 {
+    return 0.5 * (hi - lo);
+}
+
+/// The boundary t = cyc / f (cyc >= 1), after the clock moved on (aux at s0).
+fn cycle_boundary() {
+    if (!started()) {
+        // Keep the pre-window partials bounded; they are discarded at the window start.
+        zero_cycle_quads();
+        return;
+    }
+    fold_cycle();
+    if ((flags & F_IN_CYCLE) != 0u) {
+        n_cycles += 1u;
+        acc[A_SUM_X] += half_range(acc[A_CX_LO], acc[A_CX_HI]);
+        acc[A_SUM_Y] += half_range(acc[A_CY_LO], acc[A_CY_HI]);
+        let d = half_range(acc[A_CD_LO], acc[A_CD_HI]);
+        acc[A_SUM_DIR] += d;
+        acc[A_DA_LO] = min(acc[A_DA_LO], d);
+        acc[A_DA_HI] = max(acc[A_DA_HI], d);
+    }
+    flags |= F_IN_CYCLE;
+    acc[A_CX_LO] = ax_x;
+    acc[A_CX_HI] = ax_x;
+    acc[A_CY_LO] = ax_y;
+    acc[A_CY_HI] = ax_y;
+    let d = along();
+    acc[A_CD_LO] = d;
+    acc[A_CD_HI] = d;
+    poincare();
+}
+
+/// Choose stick or slide once the bottom layer carries a normal force (s0, tau).
+fn resolve_friction(stuck: bool) {
+    eval_s0();
+    let vx = ax_vx;
+    let v_r = s0[I_VU] - vx;
+    if (!stuck && v_r != 0.0) {
+        fric = SLIDE;
+        sigma = sgn(v_r);
+        return;
+    }
+    fric = STICK;
+    eval_s0();
+    if (abs(ax_star) <= P.f_k * ax_n[0]) {
+        fric = STICK;
+        s0[I_VU] = vx;
+    } else {
+        fric = SLIDE;
+        sigma = select(1.0, -1.0, ax_star > 0.0);
+    }
+}
+
+fn settle_contact(stuck: bool) {
+    resolve_friction(stuck);
+    if (CONTACT == 2u) {
+        eval_s0();
+        if (ax_pl) {
+            halt(S_PAINLEVE);
+            return;
+        }
+        if (ax_n[0] < 0.0) {
+            flags &= ~F_RIGID_CONTACT;
+            fric = FREE;
+        }
+    }
+}
+
+/// Newton impact with restitution e at s0 (rigid lump); false on a Painleve case.
+fn impact(e: f32) -> bool {
+    eval_s0();
+    let vx = ax_vx;
+    let vy = ax_vy;
+    let vm_t = s0[I_VU] - vx;
+    let vm_n = s0[I_RV];
+    let rt = -vm_t;
+    let rn = -(1.0 + e) * vm_n;
+    let det = P.w00 * P.w11 - P.w01 * P.w01;
+    var jt = (P.w11 * rt - P.w01 * rn) / det;
+    var jn = (-P.w01 * rt + P.w00 * rn) / det;
+    var stuck = true;
+    if (abs(jt) > P.f_s * jn) {
+        stuck = false;
+        var sg = -sgn(jt);
+        if (vm_t != 0.0) {
+            sg = sgn(vm_t);
+        }
+        let den = P.w11 - P.f_s * sg * P.w01;
+        if (den <= 0.0) {
+            return false;
+        }
+        jn = -(1.0 + e) * vm_n / den;
+        jt = -P.f_s * sg * jn;
+    }
+    var dvx = 0.0;
+    var dvy = 0.0;
+    if (MACHINE == 1u) {
+        dvx = -jt / P.mach0.x;
+        dvy = -jn / P.mach0.x;
+        s0[I_M + 1u] += dvx;
+        s0[I_M + 3u] += dvy;
+    } else if (MACHINE == 2u) {
+        let dv1 = -(jn * P.sb + jt * P.cb) / P.mach0.x;
+        s0[I_M + 1u] += dv1;
+        dvx = dv1 * P.cb;
+        dvy = dv1 * P.sb;
+    }
+    s0[I_VU] += jt / P.m_t;
+    var vp_t = s0[I_VU] - (vx + dvx);
+    let vp_n = vm_n + jn / P.m_t - dvy;
+    s0[I_RV] = vp_n;
+    if (stuck) {
+        vp_t = 0.0;
+        s0[I_VU] = vx + dvx;
+    }
+    if (started()) {
+        acc[A_IMP_FRIC] -= jt * 0.5 * (vm_t + vp_t);
+        acc[A_IMP_CONT] -= jn * 0.5 * (vm_n + vp_n);
+        acc[A_IMP_DRIVE] += jt * vx + jn * vy;
+    }
+    last_stuck = stuck;
+    return true;
+}
+
+fn count_impact() {
+    if (started()) {
+        impacts += 1u;
+    }
+}
+
+/// Rigid touchdown at s0: impact law, chatter-to-plastic rule, persistent contact.
+fn touchdown() {
+    s0[I_R] = 0.0;
+    let v_n = s0[I_RV];
+    if (v_n >= 0.0) {
+        return;
+    }
+    count_impact();
+    var saved: array<f32, NSARR>;
+    for (var i = 0u; i < NS; i++) {
+        saved[i] = s0[i];
+    }
+    let sf = acc[A_IMP_FRIC];
+    let sc = acc[A_IMP_CONT];
+    let sd = acc[A_IMP_DRIVE];
+    if (!impact(P.e)) {
+        halt(S_PAINLEVE);
+        return;
+    }
+    var plastic = P.e == 0.0;
+    if (!plastic) {
+        // Would the chatter run out within the threshold? Try persistent contact.
+        flags |= F_RIGID_CONTACT;
+        eval_s0();
+        let vx = ax_vx;
+        if (last_stuck || s0[I_VU] == vx) {
+            fric = STICK;
+        } else {
+            fric = SLIDE;
+            sigma = sgn(s0[I_VU] - vx);
+        }
+        eval_s0();
+        let a_n = ax_n[0] / P.m_t;
+        flags &= ~F_RIGID_CONTACT;
+        fric = FREE;
+        if (a_n > 0.0 && 2.0 * P.e * abs(v_n) / ((1.0 - P.e) * a_n) < P.chatter_t) {
+            for (var i = 0u; i < NS; i++) {
+                s0[i] = saved[i];
+            }
+            acc[A_IMP_FRIC] = sf;
+            acc[A_IMP_CONT] = sc;
+            acc[A_IMP_DRIVE] = sd;
+            if (!impact(0.0)) {
+                halt(S_PAINLEVE);
+                return;
+            }
+            plastic = true;
+        }
+    }
+    if (plastic) {
+        flags |= F_RIGID_CONTACT;
+        s0[I_R] = 0.0;
+        s0[I_RV] = 0.0;
+        settle_contact(last_stuck);
+    } else {
+        // A rebound: a new flight from here.
+        flags &= ~F_FLIGHT;
+    }
+}
+
+/// The state after the event in slot i fired at s0 (aux at s0).
+fn transition(i: u32) {
+    if (i < EV_FR) {
+        if (CONTACT == 2u) {
+            if (rigid_contact()) {
+                flags &= ~F_RIGID_CONTACT;
+                fric = FREE;
+            } else {
+                touchdown();
+            }
+        } else {
+            let j = i / 2u;
+            let second = (i & 1u) == 1u;
+            for (var q = 0u; q < NS; q++) {
+                st[q] = s0[q];
+            }
+            let p = pen(j);
+            if (phase[j] == OPEN) {
+                if (contact_c(j) * max(p.x, 0.0) + contact_d(j) * p.y > 0.0) {
+                    phase[j] = PRESSING;
+                } else {
+                    phase[j] = CLAMPED;
+                }
+                if (j == 0u) {
+                    count_impact();
+                    if (phase[0] == PRESSING) {
+                        resolve_friction(false);
+                    }
+                }
+            } else if (phase[j] == PRESSING) {
+                phase[j] = CLAMPED;
+                if (j == 0u) {
+                    fric = FREE;
+                }
+            } else if (!second) {
+                phase[j] = OPEN;
+            } else {
+                phase[j] = PRESSING;
+                if (j == 0u) {
+                    resolve_friction(false);
+                }
+            }
+        }
+    } else if (i == EV_FR) {
+        if (fric == STICK) {
+            fric = SLIDE;
+            sigma = select(1.0, -1.0, ax_star > 0.0);
+        } else {
+            resolve_friction(true);
+        }
+    } else if (i == EV_GAP) {
+        halt(S_GAP_CLOSED);
+    } else if (i == EV_FLUX) {
+        if (flux_blocked()) {
+            flags &= ~F_FLUX_BLOCKED;
+        } else {
+            flags |= F_FLUX_BLOCKED;
+            s0[I_PHI] = 0.0;
+        }
+    } else if (i == EV_KX) {
+        kink_x = -kink_x;
+    } else if (i == EV_KY) {
+        kink_y = -kink_y;
+    }
+    if ((status & S_DONE) == 0u) {
+        eval_s0();
+        sync_flight();
+    }
+}
+
+fn apply_impulse() {
+    flags |= F_IMPULSE_DONE;
+    let j = P.imp_j;
+    var vb = 0.0;
+    var va = 0.0;
+    var dvy = 0.0;
+    if (MACHINE == 1u) {
+        let m = P.mach0.x;
+        vb = s0[I_M + 1u] * P.cb + s0[I_M + 3u] * P.sb;
+        s0[I_M + 1u] += j / m * P.cb;
+        s0[I_M + 3u] += j / m * P.sb;
+        va = vb + j / m;
+        dvy = j / m * P.sb;
+    } else if (MACHINE == 2u) {
+        vb = s0[I_M + 1u];
+        s0[I_M + 1u] += j / P.mach0.x;
+        va = s0[I_M + 1u];
+        dvy = j / P.mach0.x * P.sb;
+    }
+    if (started()) {
+        acc[A_IMPULSE_WORK] += j * 0.5 * (vb + va);
+    }
+    if (KMAX > 0u) {
+        // Absolute layer velocities are unchanged: the relative ones jump.
+        for (var l = 0u; l < KMAX; l++) {
+            if (l < P.layers) {
+                s0[I_RV + l] -= dvy;
+            }
+        }
+        if (CONTACT == 2u && rigid_contact()) {
+            let v_n = s0[I_RV];
+            if (v_n < 0.0) {
+                flags &= ~F_RIGID_CONTACT;
+                eval_s0();
+                touchdown();
+                if (!rigid_contact() && (status & S_DONE) == 0u) {
+                    fric = FREE;
+                }
+            } else if (v_n > 0.0) {
+                flags &= ~F_RIGID_CONTACT;
+                fric = FREE;
+            } else {
+                settle_contact(false);
+            }
+        }
+    }
+    if ((status & S_DONE) == 0u) {
+        eval_s0();
+        sync_flight();
+    }
+}
+
+/// How close two times in a cycle must be to count as one: MERGE steps, but never below a
+/// few f32 ulps of the cycle length.
+fn time_tol() -> f32 {
+    return max(MERGE * P.dt, 5e-7 * P.period);
+}
+
+/// A pending mark of this cycle at time tt is due at the current time.
+fn due(kt: u32, tt: f32) -> bool {
+    return kt == cyc && tt <= tau + time_tol();
+}
+
+/// Process the marks due now, in order: window start, cycle boundary (`at_start`, the time
+/// cyc / f), impulse, end.
+fn marks(at_start: bool) {
+    eval_s0();
+    if ((flags & F_SETTLE_DONE) == 0u && due(P.settle_k, P.settle_tau)) {
+        window_start();
+    }
+    if (at_start && cyc > 0u) {
+        cycle_boundary();
+    }
+    if (IMPULSE && P.has_imp == 1u && (flags & F_IMPULSE_DONE) == 0u && due(P.imp_k, P.imp_tau)) {
+        apply_impulse();
+        if ((status & S_DONE) != 0u) {
+            return;
+        }
+    }
+    if (due(P.end_k, P.end_tau)) {
+        eval_s0();
+        finish_window();
+    }
+}
+
+/// The earliest pending mark of this cycle (or a large number); it may already be due.
+fn next_mark() -> f32 {
+    var m = 3.0e38;
+    if ((flags & F_SETTLE_DONE) == 0u && P.settle_k == cyc) {
+        m = min(m, P.settle_tau);
+    }
+    if (IMPULSE && P.has_imp == 1u && (flags & F_IMPULSE_DONE) == 0u && P.imp_k == cyc) {
+        m = min(m, P.imp_tau);
+    }
+    if (P.end_k == cyc) {
+        m = min(m, P.end_tau);
+    }
+    return m;
+}
+
+/// The clock reached the end of the cycle: start the next one.
+fn end_cycle() {
+    if (KMAX > 0u) {
+        let u = df_add(u_hi, u_lo, s0[I_U]);
+        u_hi = u.x;
+        u_lo = u.y;
+        fl_u0 -= s0[I_U];
+        s0[I_U] = 0.0;
+    }
+    cyc += 1u;
+    tau = 0.0;
+    // Offset of the first grid point: a' = frac(a - frac(T / dt)), in two floats.
+    var a = two_sum(a_hi, -P.cyc_frac_hi);
+    a = two_sum(a.x, a.y + (a_lo - P.cyc_frac_lo));
+    if (a.x + a.y < 0.0) {
+        a = two_sum(a.x + 1.0, a.y);
+    }
+    a_hi = a.x;
+    a_lo = a.y;
+    i_next = select(0u, 1u, a_hi + a_lo <= MERGE);
+    flags |= F_CYCLE_START;
+}
+
+/// Integrate from tau over h towards a target; stops early at the first event.
+/// Returns the fraction of h covered.
+fn take_step(h: f32, t1: f32) -> f32 {
+    var pl = advance(h);
+    for (var i = 0u; i < NS; i++) {
+        st[i] = s1[i];
+    }
+    rhs(t1);
+    pl = pl || ax_pl;
+    if (pl) {
+        halt(S_PAINLEVE);
+        return 1.0;
+    }
+    var sum = 0.0;
+    for (var i = 0u; i < NS; i++) {
+        sum += s1[i];
+    }
+    if (nonfinite(sum)) {
+        halt(S_NONFINITE);
+        return 1.0;
+    }
+    events();
+    var best = 2.0;
+    var bi = NEV;
+    for (var i = 0u; i < NEV; i++) {
+        var armed = g0[i] > 0.0;
+        if (CONTACT == 2u && i == 0u && !rigid_contact()) {
+            // Right after a rebound the gap is 0 and opening.
+            armed = armed || (g0[0] == 0.0 && k1[I_R] > 0.0);
+        }
+        if (armed && gev[i] <= 0.0) {
+            let est = g0[i] / (g0[i] - gev[i]);
+            if (est < best) {
+                best = est;
+                bi = i;
+            }
+        }
+    }
+    if (bi == NEV) {
+        for (var i = 0u; i < NS; i++) {
+            s0[i] = s1[i];
+            k1[i] = dv[i];
+        }
+        for (var i = 0u; i < NEV; i++) {
+            g0[i] = gev[i];
+        }
+        // Constrained coordinates stay on their constraint.
+        if (KMAX > 0u) {
+            if (fric == STICK) {
+                s0[I_VU] = ax_vx;
+            }
+            if (CONTACT == 2u && rigid_contact()) {
+                s0[I_R] = 0.0;
+                s0[I_RV] = 0.0;
+            }
+        }
+        segment(h);
+        return 1.0;
+    }
+    // Locate the root of event bi (Illinois), re-integrating from the start of the step.
+    var a = 0.0;
+    var ga = g0[bi];
+    var b = 1.0;
+    var gb = gev[bi];
+    var side = 0;
+    for (var it = 0; it < 16; it++) {
+        if (b - a <= 1e-6) {
+            break;
+        }
+        var c = b - gb * (b - a) / (gb - ga);
+        if (!(c > a && c < b)) {
+            c = 0.5 * (a + b);
+        }
+        advance(c * h);
+        locate_work += WORK_STEP;
+        for (var i = 0u; i < NS; i++) {
+            st[i] = s1[i];
+        }
+        rhs(tau + c * h);
+        events();
+        let gc = gev[bi];
+        if (gc > 0.0) {
+            a = c;
+            ga = gc;
+            if (side == -1) {
+                gb *= 0.5;
+            }
+            side = -1;
+        } else {
+            b = c;
+            gb = gc;
+            if (side == 1) {
+                ga *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    advance(b * h);
+    for (var i = 0u; i < NS; i++) {
+        s0[i] = s1[i];
+    }
+    tau += b * h;
+    eval_s0();
+    segment(b * h);
+    transition(bi);
+    return b;
+}
+
+fn load() {
+    let s = &states[idx];
+    for (var i = 0u; i < NS; i++) {
+        s0[i] = 0.0;
+    }
+    if (MACHINE != 0u) {
+        for (var i = 0u; i < 4u; i++) {
+            s0[I_M + i] = (*s).y[SL_M + i];
+        }
+    }
+    if (EM) {
+        s0[I_PHI] = (*s).y[SL_PHI];
+    }
+    if (KMAX > 0u) {
+        s0[I_U] = (*s).y[SL_U];
+        s0[I_VU] = (*s).y[SL_VU];
+        for (var j = 0u; j < KMAX; j++) {
+            s0[I_R + j] = (*s).y[SL_R + j];
+            s0[I_RV + j] = (*s).y[SL_RV + j];
+            phase[j] = (*s).phase[j];
+        }
+    }
+    s0[Q_DRIVE] = (*s).y[SL_Q + QQ_DRIVE];
+    if (HAS_Q_DAMPING) {
+        s0[Q_DAMPING] = (*s).y[SL_Q + QQ_DAMPING];
+    }
+    if (HAS_Q_FRICTION) {
+        s0[Q_FRICTION] = (*s).y[SL_Q + QQ_FRICTION];
+    }
+    if (HAS_Q_CONTACT) {
+        s0[Q_CONTACT] = (*s).y[SL_Q + QQ_CONTACT];
+    }
+    if (HAS_Q_DRAG) {
+        s0[Q_DRAG] = (*s).y[SL_Q + QQ_DRAG];
+    }
+    if (HAS_Q_ELECTRICAL) {
+        s0[Q_ELECTRICAL] = (*s).y[SL_Q + QQ_ELECTRICAL];
+    }
+    if (HAS_Q_COPPER) {
+        s0[Q_COPPER] = (*s).y[SL_Q + QQ_COPPER];
+    }
+    for (var i = 0u; i < ACC_SLOTS; i++) {
+        acc[i] = (*s).acc[i];
+    }
+    cyc = (*s).cyc;
+    i_next = (*s).i_next;
+    tau = (*s).tau;
+    a_hi = (*s).a_hi;
+    a_lo = (*s).a_lo;
+    flags = (*s).flags;
+    status = (*s).status;
+    fric = (*s).fric;
+    sigma = (*s).sigma;
+    kink_x = (*s).kink_x;
+    kink_y = (*s).kink_y;
+    u_hi = (*s).u_hi;
+    u_lo = (*s).u_lo;
+    fl_k = (*s).fl_k;
+    fl_tau = (*s).fl_tau;
+    fl_w0 = (*s).fl_w0;
+    fl_vw0 = (*s).fl_vw0;
+    fl_u0 = (*s).fl_u0;
+    fl_vu0 = (*s).fl_vu0;
+    impacts = (*s).impacts;
+    n_cycles = (*s).n_cycles;
+    n_points = (*s).n_points;
+}
+
+fn store() {
+    let s = &states[idx];
+    if (MACHINE != 0u) {
+        for (var i = 0u; i < 4u; i++) {
+            (*s).y[SL_M + i] = s0[I_M + i];
+        }
+    }
+    if (EM) {
+        (*s).y[SL_PHI] = s0[I_PHI];
+    }
+    if (KMAX > 0u) {
+        (*s).y[SL_U] = s0[I_U];
+        (*s).y[SL_VU] = s0[I_VU];
+        for (var j = 0u; j < KMAX; j++) {
+            (*s).y[SL_R + j] = s0[I_R + j];
+            (*s).y[SL_RV + j] = s0[I_RV + j];
+            (*s).phase[j] = phase[j];
+        }
+    }
+    (*s).y[SL_Q + QQ_DRIVE] = s0[Q_DRIVE];
+    if (HAS_Q_DAMPING) {
+        (*s).y[SL_Q + QQ_DAMPING] = s0[Q_DAMPING];
+    }
+    if (HAS_Q_FRICTION) {
+        (*s).y[SL_Q + QQ_FRICTION] = s0[Q_FRICTION];
+    }
+    if (HAS_Q_CONTACT) {
+        (*s).y[SL_Q + QQ_CONTACT] = s0[Q_CONTACT];
+    }
+    if (HAS_Q_DRAG) {
+        (*s).y[SL_Q + QQ_DRAG] = s0[Q_DRAG];
+    }
+    if (HAS_Q_ELECTRICAL) {
+        (*s).y[SL_Q + QQ_ELECTRICAL] = s0[Q_ELECTRICAL];
+    }
+    if (HAS_Q_COPPER) {
+        (*s).y[SL_Q + QQ_COPPER] = s0[Q_COPPER];
+    }
+    for (var i = 0u; i < ACC_SLOTS; i++) {
+        (*s).acc[i] = acc[i];
+    }
+    (*s).cyc = cyc;
+    (*s).i_next = i_next;
+    (*s).tau = tau;
+    (*s).a_hi = a_hi;
+    (*s).a_lo = a_lo;
+    (*s).flags = flags;
+    (*s).status = status;
+    (*s).fric = fric;
+    (*s).sigma = sigma;
+    (*s).kink_x = kink_x;
+    (*s).kink_y = kink_y;
+    (*s).u_hi = u_hi;
+    (*s).u_lo = u_lo;
+    (*s).fl_k = fl_k;
+    (*s).fl_tau = fl_tau;
+    (*s).fl_w0 = fl_w0;
+    (*s).fl_vw0 = fl_vw0;
+    (*s).fl_u0 = fl_u0;
+    (*s).fl_vu0 = fl_vu0;
+    (*s).impacts = impacts;
+    (*s).n_cycles = n_cycles;
+    (*s).n_points = n_points;
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
+    idx = gid.x;
+    if (idx >= disp.n) {
+        return;
+    }
+    P = params[idx];
+    load();
+    if ((status & S_DONE) != 0u) {
+        return;
+    }
+    if ((flags & F_NEED_SETTLE) != 0u) {
+        flags &= ~F_NEED_SETTLE;
+        // Material placed on the tray moves with it (v_r = 0) unless given a velocity.
+        settle_contact((flags & F_INIT_STUCK) != 0u);
+    }
+    eval_s0();
+    sync_flight();
+    var steps = 0u;
+    var events_here = 0u;
+    // llvmpipe ends an invocation's loops after 65,535 iterations in all; the host sets a
+    // limit below that on software adapters (0 = none) and each piece counts its loops.
+    var work = 0u;
+    let disp_work_limit = select(disp.work_limit, 0xffffffffu, disp.work_limit == 0u);
+    loop {
+        // A submission may end between any two pieces: k1, g0 and the aux are functions of
+        // (s0, tau, mode) alone, so the next one resumes bit for bit where this one stopped.
+        if ((status & S_DONE) != 0u || steps >= disp.budget || work >= disp_work_limit) {
+            break;
+        }
+        work += WORK_STEP + locate_work;
+        locate_work = 0u;
+        if ((flags & F_CYCLE_START) != 0u) {
+            flags &= ~F_CYCLE_START;
+            marks(true);
+            eval_s0();
+            continue;
+        }
+        // The next point to reach: grid point, mark or end of the cycle.
+        let df = (P.cyc_frac_hi - a_hi) + (P.cyc_frac_lo - a_lo);
+        let d = f32(i32(P.cyc_int) - i32(i_next)) + df;
+        var t_next = P.period;
+        var on_grid = d >= -MERGE && d <= MERGE;
+        var cyc_end = d <= MERGE;
+        if (d > MERGE) {
+            t_next = (f32(i_next) + a_hi) * P.dt + a_lo * P.dt;
+            on_grid = true;
+        }
+        var on_mark = false;
+        let m = next_mark();
+        if (m <= tau + time_tol()) {
+            // A mark is due right here (e.g. just after an event piece ended next to it).
+            marks(false);
+            if ((status & S_DONE) == 0u) {
+                eval_s0();
+            }
+            continue;
+        }
+        if (m < 1.0e38) {
+            if (abs(m - t_next) <= time_tol()) {
+                t_next = m;
+                on_mark = true;
+            } else if (m < t_next) {
+                t_next = m;
+                on_mark = true;
+                on_grid = false;
+                cyc_end = false;
+            }
+        }
+        let h = t_next - tau;
+        if (h > 0.0) {
+            let frac = take_step(h, t_next);
+            if ((status & S_DONE) != 0u) {
+                break;
+            }
+            if (frac < 1.0) {
+                events_here += 1u;
+                if (events_here > 1000u) {
+                    halt(S_NONFINITE);
+                    break;
+                }
+                continue;
+            }
+        }
+        events_here = 0u;
+        tau = t_next;
+        if (on_grid) {
+            i_next += 1u;
+            steps += 1u;
+        }
+        if (on_mark) {
+            marks(false);
+            if ((status & S_DONE) != 0u) {
+                break;
+            }
+            eval_s0();
+        }
+        if (cyc_end) {
+            end_cycle();
+        }
+    }
+    store();
+}

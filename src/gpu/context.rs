@@ -1,0 +1,115 @@
+//! The wgpu context: adapter discovery and choice, device creation, and the adapter summary
+//! the CLI and metadata show.
+
+use crate::error::{Error, Result};
+
+/// What an adapter is, in words.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct AdapterSummary {
+    /// Adapter name as the driver reports it.
+    pub name: String,
+    /// Backend (Vulkan, Metal, Dx12, Gl).
+    pub backend: String,
+    /// Device type (DiscreteGpu, IntegratedGpu, Cpu, ...).
+    pub device_type: String,
+    /// A software rasteriser (llvmpipe/lavapipe, SwiftShader, WARP): buffers live in host memory.
+    pub is_software: bool,
+    /// The limits that matter here: max storage binding, workgroups per dimension, max buffer.
+    pub limits: String,
+}
+
+/// The instance, configured from the environment (`WGPU_BACKEND` and friends).
+pub(crate) fn instance() -> wgpu::Instance {
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+}
+
+/// Every adapter the instance can see, best first (hardware before software).
+pub(crate) fn adapters(instance: &wgpu::Instance) -> Vec<wgpu::Adapter> {
+    let mut v = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    v.sort_by_key(|a| rank(&a.get_info()));
+    v
+}
+
+fn rank(info: &wgpu::AdapterInfo) -> u8 {
+    if is_software(info) {
+        return 9;
+    }
+    match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 9,
+    }
+}
+
+fn is_software(info: &wgpu::AdapterInfo) -> bool {
+    let n = info.name.to_lowercase();
+    info.device_type == wgpu::DeviceType::Cpu
+        || ["llvmpipe", "lavapipe", "swiftshader", "warp", "softpipe"]
+            .iter()
+            .any(|s| n.contains(s))
+}
+
+/// Summary of one adapter.
+pub(crate) fn summarize(a: &wgpu::Adapter) -> AdapterSummary {
+    let info = a.get_info();
+    let l = a.limits();
+    AdapterSummary {
+        name: info.name.clone(),
+        backend: format!("{:?}", info.backend),
+        device_type: format!("{:?}", info.device_type),
+        is_software: is_software(&info),
+        limits: format!(
+            "max_storage_buffer_binding_size={} max_compute_workgroups_per_dimension={} max_buffer_size={}",
+            l.max_storage_buffer_binding_size, l.max_compute_workgroups_per_dimension, l.max_buffer_size
+        ),
+    }
+}
+
+/// Every adapter, best first.
+pub fn list_adapters() -> Vec<AdapterSummary> {
+    adapters(&instance()).iter().map(summarize).collect()
+}
+
+/// Pick an adapter: a case-insensitive substring of its name, or the best one.
+pub(crate) fn choose(instance: &wgpu::Instance, want: Option<&str>) -> Result<wgpu::Adapter> {
+    let all = adapters(instance);
+    if all.is_empty() {
+        return Err(Error::Run(
+            "no GPU adapter found (on Linux without a GPU install mesa-vulkan-drivers for lavapipe)".into(),
+        ));
+    }
+    let found = || {
+        all.iter()
+            .map(|a| format!("{:?}", a.get_info().name))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    match want {
+        None => Ok(all[0].clone()),
+        Some(w) => {
+            let w_l = w.to_lowercase();
+            all.iter()
+                .find(|a| a.get_info().name.to_lowercase().contains(&w_l))
+                .cloned()
+                .ok_or_else(|| {
+                    Error::Run(format!("no GPU adapter matches {w:?}; found {}", found()))
+                })
+        }
+    }
+}
+
+/// A device with the adapter's own limits (the largest storage bindings it allows).
+pub(crate) fn device(adapter: &wgpu::Adapter) -> Result<(wgpu::Device, wgpu::Queue)> {
+    let desc = wgpu::DeviceDescriptor {
+        label: Some("vibrosweep.device"),
+        required_features: wgpu::Features::empty(),
+        required_limits: adapter.limits(),
+        experimental_features: wgpu::ExperimentalFeatures::disabled(),
+        memory_hints: wgpu::MemoryHints::Performance,
+        trace: wgpu::Trace::Off,
+    };
+    pollster::block_on(adapter.request_device(&desc))
+        .map_err(|e| Error::Run(format!("GPU device on {:?}: {e}", adapter.get_info().name)))
+}

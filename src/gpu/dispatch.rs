@@ -1,0 +1,276 @@
+//! Chunked dispatch: buffers sized once at the largest chunk and reused, bounded submissions
+//! (state carried in its storage buffer between them), and one readback at the end.
+
+use std::time::Instant;
+
+use super::layout::{bit, GpuDispatch, GpuParams, GpuState, STATUS};
+use super::shaders::WORKGROUP_SIZE;
+use crate::error::{Error, Result};
+
+/// The buffers of one chunk size and Poincare stride.
+pub(crate) struct Buffers {
+    /// Instances they hold.
+    pub capacity: usize,
+    /// f32 words per instance in the ring.
+    pub ring_stride: usize,
+    uniform: wgpu::Buffer,
+    params: wgpu::Buffer,
+    states: wgpu::Buffer,
+    ring: wgpu::Buffer,
+    read_states: wgpu::Buffer,
+    read_ring: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+}
+
+/// Loop iterations one invocation may spend per submission on a software adapter: llvmpipe
+/// ends every loop of an invocation after 65,535 iterations in all (gallivm's
+/// LP_MAX_TGSI_LOOP_ITERATIONS, shared by all loops), so a submission stops well before.
+pub(crate) const WORK_LIMIT: u32 = 60_000;
+
+const STATE_BYTES: u64 = std::mem::size_of::<GpuState>() as u64;
+const PARAMS_BYTES: u64 = std::mem::size_of::<GpuParams>() as u64;
+
+/// Bytes of device (and, on a software adapter, host) memory per instance.
+pub(crate) fn bytes_per_instance(ring_stride: usize) -> u64 {
+    PARAMS_BYTES + 2 * (STATE_BYTES + 4 * ring_stride as u64)
+}
+
+impl Buffers {
+    pub fn new(
+        device: &wgpu::Device,
+        layout: &wgpu::BindGroupLayout,
+        capacity: usize,
+        ring_stride: usize,
+    ) -> Buffers {
+        let n = capacity as u64;
+        let ring_bytes = (4 * ring_stride as u64 * n).max(16);
+        let buf = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        use wgpu::BufferUsages as U;
+        let uniform = buf(
+            "sweep.integrate.dispatch",
+            std::mem::size_of::<GpuDispatch>() as u64,
+            U::UNIFORM | U::COPY_DST,
+        );
+        let params = buf(
+            "sweep.integrate.params",
+            PARAMS_BYTES * n,
+            U::STORAGE | U::COPY_DST,
+        );
+        let states = buf(
+            "sweep.integrate.states",
+            STATE_BYTES * n,
+            U::STORAGE | U::COPY_DST | U::COPY_SRC,
+        );
+        let ring = buf(
+            "sweep.integrate.poincare",
+            ring_bytes,
+            U::STORAGE | U::COPY_DST | U::COPY_SRC,
+        );
+        let read_states = buf(
+            "sweep.integrate.states.readback",
+            STATE_BYTES * n,
+            U::MAP_READ | U::COPY_DST,
+        );
+        let read_ring = buf(
+            "sweep.integrate.poincare.readback",
+            ring_bytes,
+            U::MAP_READ | U::COPY_DST,
+        );
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("sweep.integrate.bind_group"),
+            layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: uniform.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: params.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: states.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: ring.as_entire_binding(),
+                },
+            ],
+        });
+        Buffers {
+            capacity,
+            ring_stride,
+            uniform,
+            params,
+            states,
+            ring,
+            read_states,
+            read_ring,
+            bind_group,
+        }
+    }
+}
+
+/// Throughput memory for sizing submissions: instance-steps per second measured so far.
+pub(crate) struct Pacer {
+    /// Measured rate (None before the first submission).
+    pub rate: Option<f64>,
+    /// Target wall time of one submission, s.
+    pub target_s: f64,
+}
+
+impl Pacer {
+    fn budget(&self, n: usize) -> u32 {
+        // Before any measurement: a small first submission (2e7 instance-steps).
+        let rate = self.rate.unwrap_or(2e7 / self.target_s);
+        ((rate * self.target_s / n.max(1) as f64) as u64).clamp(256, 1 << 30) as u32
+    }
+}
+
+fn map_read(device: &wgpu::Device, buf: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
+    let slice = buf.slice(..bytes);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| Error::Run(format!("GPU poll: {e}")))?;
+    rx.recv()
+        .map_err(|e| Error::Run(format!("GPU readback: {e}")))?
+        .map_err(|e| Error::Run(format!("GPU readback map: {e}")))?;
+    let out = slice
+        .get_mapped_range()
+        .map_err(|e| Error::Run(format!("GPU readback range: {e}")))?
+        .to_vec();
+    buf.unmap();
+    Ok(out)
+}
+
+/// Integrate one chunk to the end: upload, bounded submissions, readback.
+/// `max_steps` is the largest number of grid steps of an instance of the chunk.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn run_chunk(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    pipeline: &wgpu::ComputePipeline,
+    b: &Buffers,
+    pacer: &mut Pacer,
+    params: &[GpuParams],
+    states: &[GpuState],
+    ring_lags: u32,
+    work_limit: u32,
+    max_steps: f64,
+) -> Result<(Vec<GpuState>, Vec<f32>)> {
+    // Every submission advances each unfinished instance by at least one piece; this many
+    // submissions without finishing means something is wrong (reported as nonfinite).
+    let max_passes = (max_steps as u64).saturating_mul(4).max(1000);
+    let n = params.len();
+    assert!(n <= b.capacity && states.len() == n);
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    queue.write_buffer(&b.params, 0, bytemuck::cast_slice(params));
+    queue.write_buffer(&b.states, 0, bytemuck::cast_slice(states));
+    let ring_bytes = 4 * (b.ring_stride * n) as u64;
+    let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+        label: Some("sweep.integrate.clear"),
+    });
+    if ring_bytes > 0 {
+        enc.clear_buffer(&b.ring, 0, Some(ring_bytes));
+    }
+    queue.submit([enc.finish()]);
+    let groups = (n as u32).div_ceil(WORKGROUP_SIZE);
+    let done_bit = bit(STATUS, "DONE");
+    let progress = |st: &GpuState, p: &GpuParams| {
+        st.cyc as f64 * (p.cyc_int as f64 + p.cyc_frac_hi as f64) + st.i_next as f64
+    };
+    let mut before: Vec<f64> = states
+        .iter()
+        .zip(params)
+        .map(|(s, p)| progress(s, p))
+        .collect();
+    let mut passes = 0u64;
+    loop {
+        let budget = pacer.budget(n);
+        let d = GpuDispatch {
+            n: n as u32,
+            budget,
+            ring_stride: b.ring_stride as u32,
+            ring_lags,
+            work_limit,
+            ..GpuDispatch::default()
+        };
+        queue.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&d));
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("sweep.integrate.pass"),
+        });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("sweep.integrate.pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &b.bind_group, &[]);
+            pass.dispatch_workgroups(groups, 1, 1);
+        }
+        let t0 = Instant::now();
+        queue.submit([enc.finish()]);
+        device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Run(format!("GPU poll: {e}")))?;
+        let secs = t0.elapsed().as_secs_f64();
+        passes += 1;
+        let bytes = map_read_states(device, queue, b, n)?;
+        let st: Vec<GpuState> = bytemuck::pod_collect_to_vec(&bytes);
+        // Instance-steps this submission took, for sizing the next one.
+        let mut taken = 0.0;
+        for (k, s) in st.iter().enumerate() {
+            let p = progress(s, &params[k]);
+            taken += (p - before[k]).max(0.0);
+            before[k] = p;
+        }
+        if secs > 1e-3 && taken > 0.0 {
+            let rate = taken / secs;
+            pacer.rate = Some(pacer.rate.map_or(rate, |r| 0.5 * (r + rate)));
+        }
+        let all_done = st.iter().all(|s| s.status & done_bit != 0);
+        if all_done || passes > max_passes {
+            let ring = if ring_bytes > 0 {
+                let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("sweep.integrate.readback"),
+                });
+                enc.copy_buffer_to_buffer(&b.ring, 0, &b.read_ring, 0, ring_bytes);
+                queue.submit([enc.finish()]);
+                bytemuck::pod_collect_to_vec(&map_read(device, &b.read_ring, ring_bytes)?)
+            } else {
+                Vec::new()
+            };
+            if let Some(e) = pollster::block_on(scope.pop()) {
+                return Err(Error::Run(format!("GPU dispatch: {e}")));
+            }
+            return Ok((st, ring));
+        }
+    }
+}
+
+fn map_read_states(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    b: &Buffers,
+    n: usize,
+) -> Result<Vec<u8>> {
+    let bytes = STATE_BYTES * n as u64;
+    let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+        label: Some("sweep.integrate.readback"),
+    });
+    enc.copy_buffer_to_buffer(&b.states, 0, &b.read_states, 0, bytes);
+    queue.submit([enc.finish()]);
+    map_read(device, &b.read_states, bytes)
+}

@@ -1,0 +1,251 @@
+//! The wgpu f32 backend (issue 3): adapter choice, the parameter block shared with the WGSL
+//! integrator, pipelines specialised per option set, chunked and bounded dispatch, and the
+//! conversion of the shader's accumulators into [`Metrics`] rows.
+//!
+//! Data path: `(Instance, Timing)` -> [`prepare`] (f64 -> f32 block + initial state) ->
+//! [`dispatch`] (chunks, submissions, readback) -> [`finish`] (f64 metrics).
+
+mod context;
+mod dispatch;
+pub mod finish;
+pub mod layout;
+mod pipeline;
+pub mod prepare;
+pub mod shaders;
+
+use std::collections::BTreeMap;
+
+pub use context::{list_adapters, AdapterSummary};
+
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::metrics::Metrics;
+use crate::model::Instance;
+use crate::sweep::Timing;
+use shaders::Variant;
+
+/// Host memory the chunk buffers may take on a software adapter (its buffers live in RAM).
+const SOFTWARE_BUDGET: u64 = 512 << 20;
+/// Device memory the chunk buffers may take on a hardware adapter.
+const HARDWARE_BUDGET: u64 = 2 << 30;
+
+/// The wgpu backend.
+pub struct GpuBackend {
+    summary: AdapterSummary,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipelines: pipeline::Pipelines,
+    buffers: Option<dispatch::Buffers>,
+    pacer: dispatch::Pacer,
+    max_chunk: usize,
+    raw: Option<Vec<layout::GpuState>>,
+}
+
+impl GpuBackend {
+    /// adapter: case-insensitive substring of the adapter name; None = best (hardware first,
+    /// then software). `Err(Error::Run(..))` naming what was found when nothing matches or
+    /// there is no adapter.
+    pub fn new(adapter: Option<&str>) -> Result<GpuBackend> {
+        let instance = context::instance();
+        let a = context::choose(&instance, adapter)?;
+        let summary = context::summarize(&a);
+        let (device, queue) = context::device(&a)?;
+        let pipelines = pipeline::Pipelines::new(&device);
+        Ok(GpuBackend {
+            summary,
+            device,
+            queue,
+            pipelines,
+            buffers: None,
+            pacer: dispatch::Pacer {
+                rate: None,
+                target_s: 0.5,
+            },
+            max_chunk: usize::MAX,
+            raw: None,
+        })
+    }
+
+    /// The adapter in use.
+    pub fn adapter(&self) -> &AdapterSummary {
+        &self.summary
+    }
+
+    /// Cap on instances per dispatch chunk (tests use it to prove chunked == unchunked).
+    pub fn set_max_chunk(&mut self, n: usize) {
+        self.max_chunk = n.max(1);
+    }
+
+    /// Largest chunk for a Poincare stride: dispatch, binding and memory limits.
+    fn chunk_limit(&self, ring_stride: usize) -> usize {
+        let l = self.device.limits();
+        let by_dispatch =
+            l.max_compute_workgroups_per_dimension as u64 * shaders::WORKGROUP_SIZE as u64;
+        let binding = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
+        let by_state = binding / std::mem::size_of::<layout::GpuState>() as u64;
+        let by_params = binding / std::mem::size_of::<layout::GpuParams>() as u64;
+        let by_ring = if ring_stride > 0 {
+            binding / (4 * ring_stride as u64)
+        } else {
+            u64::MAX
+        };
+        let budget = if self.summary.is_software {
+            SOFTWARE_BUDGET
+        } else {
+            HARDWARE_BUDGET
+        };
+        let by_memory = budget / dispatch::bytes_per_instance(ring_stride);
+        [
+            by_dispatch,
+            by_state,
+            by_params,
+            by_ring,
+            by_memory,
+            self.max_chunk as u64,
+        ]
+        .into_iter()
+        .min()
+        .unwrap_or(1)
+        .max(1) as usize
+    }
+
+    /// Raw final states of a batch of one option key (debugging and tests).
+    #[doc(hidden)]
+    pub fn run_raw(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<layout::GpuState>> {
+        let items: Vec<&(Instance, Timing)> = batch.iter().collect();
+        self.raw = Some(Vec::new());
+        self.run_group(&items)?;
+        Ok(self.raw.take().unwrap_or_default())
+    }
+
+    /// Run instances that share one (machine, drive, contact) key.
+    fn run_group(&mut self, items: &[&(Instance, Timing)]) -> Result<Vec<Metrics>> {
+        let (machine, drive, contact) = prepare::kinds(&items[0].0);
+        let kmax = items
+            .iter()
+            .map(|(i, _)| i.material.map_or(0, |m| m.layers as u32))
+            .max()
+            .unwrap_or(0);
+        let variant = Variant {
+            machine,
+            drive,
+            contact,
+            kmax,
+            drag: items
+                .iter()
+                .any(|(i, _)| i.material.is_some_and(|m| m.kappa > 0.0)),
+            impulse: items.iter().any(|(i, _)| i.impulse.is_some()),
+            bilinear: items.iter().any(|(i, _)| prepare::bilinear(i)),
+        };
+        let lags = items
+            .iter()
+            .map(|(_, t)| t.period_max.clamp(1, 64))
+            .max()
+            .unwrap_or(1) as usize;
+        let ring_stride = 3 * lags + (lags + 1) * variant.poincare_dim() as usize;
+        let chunk = self.chunk_limit(ring_stride).min(items.len());
+        let fits = self
+            .buffers
+            .as_ref()
+            .is_some_and(|b| b.capacity >= chunk && b.ring_stride == ring_stride);
+        if !fits {
+            let cap = chunk.max(
+                self.buffers
+                    .as_ref()
+                    .map_or(0, |b| b.capacity)
+                    .min(self.chunk_limit(ring_stride)),
+            );
+            self.buffers = Some(dispatch::Buffers::new(
+                &self.device,
+                &self.pipelines.layout,
+                cap,
+                ring_stride,
+            ));
+        }
+        self.pipelines.get(&self.device, &variant)?;
+        let mut out = Vec::with_capacity(items.len());
+        for part in items.chunks(chunk) {
+            let params: Vec<layout::GpuParams> =
+                part.iter().map(|(i, t)| prepare::params(i, t)).collect();
+            let states: Vec<layout::GpuState> = part
+                .iter()
+                .map(|(i, _)| prepare::initial_state(i))
+                .collect();
+            let max_steps = part.iter().map(|(_, t)| t.t_end / t.dt).fold(0.0, f64::max) + 2.0;
+            let pipeline = self.pipelines.get(&self.device, &variant)?;
+            let b = self.buffers.as_ref().expect("buffers");
+            let (st, ring) = dispatch::run_chunk(
+                &self.device,
+                &self.queue,
+                pipeline,
+                b,
+                &mut self.pacer,
+                &params,
+                &states,
+                lags as u32,
+                if self.summary.is_software {
+                    dispatch::WORK_LIMIT
+                } else {
+                    0
+                },
+                max_steps,
+            )?;
+            if let Some(r) = self.raw.as_mut() {
+                r.extend_from_slice(&st);
+            }
+            for (k, (inst, timing)) in part.iter().enumerate() {
+                let md = if ring.is_empty() {
+                    &[][..]
+                } else {
+                    &ring[k * ring_stride..k * ring_stride + 3 * lags]
+                };
+                out.push(finish::metrics(inst, timing, &st[k], md));
+            }
+        }
+        Ok(out)
+    }
+}
+
+impl Backend for GpuBackend {
+    fn name(&self) -> &'static str {
+        "gpu"
+    }
+
+    fn device(&self) -> String {
+        format!(
+            "{} ({}, {})",
+            self.summary.name, self.summary.device_type, self.summary.backend
+        )
+    }
+
+    fn run_batch(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<Metrics>> {
+        // Group by option key (one group for a sweep), run each, put rows back in order.
+        let mut groups: BTreeMap<(u8, u8, u8), Vec<usize>> = BTreeMap::new();
+        for (i, (inst, _)) in batch.iter().enumerate() {
+            let (m, d, c) = prepare::kinds(inst);
+            groups
+                .entry((m as u8, d as u8, c as u8))
+                .or_default()
+                .push(i);
+        }
+        let mut rows: Vec<Option<Metrics>> = vec![None; batch.len()];
+        for idx in groups.values() {
+            let items: Vec<&(Instance, Timing)> = idx.iter().map(|&i| &batch[i]).collect();
+            let res = self.run_group(&items)?;
+            for (&i, m) in idx.iter().zip(res) {
+                rows[i] = Some(m);
+            }
+        }
+        rows.into_iter()
+            .map(|m| m.ok_or_else(|| Error::Run("GPU backend lost a row".into())))
+            .collect()
+    }
+
+    fn preferred_batch(&self) -> usize {
+        if self.summary.is_software {
+            8192
+        } else {
+            1 << 18
+        }
+    }
+}

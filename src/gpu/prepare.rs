@@ -1,0 +1,293 @@
+//! From a derived [`Instance`] and its [`Timing`] to the f32 parameter block and the initial
+//! state the shader starts from (MODEL.md section 3, "Initial state"), computed here in f64.
+
+use super::layout::{self, acc, bit, slot, GpuParams, GpuState, EMPTY, FLAGS};
+use super::shaders::{ContactCode, DriveCode, MachineCode};
+use crate::model::{Contact, Drive, Instance, Machine, Supply};
+use crate::sweep::Timing;
+
+/// Marks closer than this many steps to a cycle start are on it (the shader's MERGE).
+const MERGE: f64 = 1e-4;
+
+/// The (machine, drive, contact) codes of an instance: pipelines are built per such key.
+pub fn kinds(inst: &Instance) -> (MachineCode, DriveCode, ContactCode) {
+    let m = match inst.machine {
+        Machine::Kinematic { .. } => MachineCode::Kinematic,
+        Machine::OneMass { .. } => MachineCode::OneMass,
+        Machine::TwoMass { .. } => MachineCode::TwoMass,
+    };
+    let d = match inst.drive {
+        Drive::Kinematic => DriveCode::Kinematic,
+        Drive::Force { .. } => DriveCode::Force,
+        Drive::Electromagnetic {
+            supply: Supply::Ac, ..
+        } => DriveCode::EmAc,
+        Drive::Electromagnetic {
+            supply: Supply::HalfWave,
+            ..
+        } => DriveCode::EmHalfWave,
+    };
+    let c = match inst.material.map(|m| m.contact) {
+        None => ContactCode::None,
+        Some(Contact::Compliant { .. }) => ContactCode::Compliant,
+        Some(Contact::Rigid { .. }) => ContactCode::Rigid,
+    };
+    (m, d, c)
+}
+
+/// True when a one_mass suspension of the instance has a kink.
+pub fn bilinear(inst: &Instance) -> bool {
+    matches!(inst.machine, Machine::OneMass { x, y, .. } if x.is_bilinear() || y.is_bilinear())
+}
+
+/// A time as (cycle index, seconds into that cycle), snapped to the cycle start when within
+/// MERGE steps of it.
+fn mark(t: f64, f: f64, dt: f64) -> (u32, f32) {
+    let period = 1.0 / f;
+    // The shader's time_tol(): MERGE steps, at least a few f32 ulps of the cycle.
+    let tol = (MERGE * dt).max(5e-7 * period);
+    let mut k = (t * f).floor();
+    let mut tau = t - k / f;
+    if tau > period - tol {
+        k += 1.0;
+        tau = 0.0;
+    }
+    if tau < tol {
+        tau = 0.0;
+    }
+    (k as u32, tau as f32)
+}
+
+/// Split an f64 into two f32 (hi + lo).
+fn split(x: f64) -> (f32, f32) {
+    let hi = x as f32;
+    (hi, (x - hi as f64) as f32)
+}
+
+/// The parameter block of one instance.
+pub fn params(inst: &Instance, timing: &Timing) -> GpuParams {
+    let f = inst.frequency;
+    let dt = timing.dt;
+    let (sb, cb) = inst.sin_cos_beta();
+    let steps = 1.0 / (f * dt);
+    let cyc_int = steps.floor();
+    let (fh, fl) = split(steps - cyc_int);
+    let (settle_k, settle_tau) = mark(timing.t_settle, f, dt);
+    let (end_k, end_tau) = mark(timing.t_end, f, dt);
+    let mut p = GpuParams {
+        dt: dt as f32,
+        freq: f as f32,
+        period: (1.0 / f) as f32,
+        cyc_int: cyc_int as u32,
+        cyc_frac_hi: fh,
+        cyc_frac_lo: fl,
+        period_max: timing.period_max.clamp(1, 64),
+        settle_k,
+        settle_tau,
+        end_k,
+        end_tau,
+        sb: sb as f32,
+        cb: cb as f32,
+        g_u: inst.g_u as f32,
+        g_w: inst.g_w as f32,
+        chatter_t: dt as f32,
+        ..GpuParams::default()
+    };
+    if let Some(imp) = inst.impulse {
+        let (k, tau) = mark(imp.time, f, dt);
+        p.imp_k = k;
+        p.imp_tau = tau;
+        p.imp_j = imp.j as f32;
+        p.has_imp = 1;
+    }
+    let m_tray_inv;
+    match inst.machine {
+        Machine::Kinematic { ax, ay, psi } => {
+            p.mach0 = [ax as f32, ay as f32, psi.sin() as f32, psi.cos() as f32];
+            m_tray_inv = [0.0; 3];
+        }
+        Machine::OneMass { m, x, y } => {
+            p.mach0 = [m as f32, x.c_pos as f32, x.c_neg as f32, x.n as f32];
+            p.mach1 = [y.c_pos as f32, y.c_neg as f32, y.n as f32, 0.0];
+            m_tray_inv = [1.0 / m, 0.0, 1.0 / m];
+        }
+        Machine::TwoMass {
+            m1,
+            m2,
+            c,
+            n,
+            c1,
+            n1,
+            c2,
+            n2,
+        } => {
+            p.mach0 = [m1 as f32, m2 as f32, c as f32, n as f32];
+            p.mach1 = [c1 as f32, n1 as f32, c2 as f32, n2 as f32];
+            m_tray_inv = [cb * cb / m1, sb * cb / m1, sb * sb / m1];
+        }
+    }
+    match inst.drive {
+        Drive::Force { f0 } => p.drv = [f0 as f32, 0.0, 0.0, 0.0],
+        Drive::Electromagnetic {
+            b, c0, k, delta, ..
+        } => p.drv = [b as f32, c0 as f32, k as f32, delta as f32],
+        Drive::Kinematic => {}
+    }
+    if let Some(mat) = inst.material {
+        p.layers = mat.layers as u32;
+        p.m_t = mat.m_t as f32;
+        p.m_l = mat.m_layer() as f32;
+        p.f_k = mat.f_static as f32;
+        p.f_s = mat.f_sliding as f32;
+        p.kappa_l = (mat.kappa / mat.layers as f64) as f32;
+        match mat.contact {
+            Contact::Rigid { e } => p.e = e as f32,
+            Contact::Compliant {
+                c_tray,
+                d_tray,
+                c_layer,
+                d_layer,
+                ..
+            } => {
+                p.c_tray = c_tray as f32;
+                p.d_tray = d_tray as f32;
+                p.c_layer = c_layer as f32;
+                p.d_layer = d_layer as f32;
+            }
+        }
+        let inv_mt = 1.0 / mat.m_t;
+        p.w00 = (inv_mt + m_tray_inv[0]) as f32;
+        p.w01 = m_tray_inv[1] as f32;
+        p.w11 = (inv_mt + m_tray_inv[2]) as f32;
+    }
+    p
+}
+
+/// The state at t = 0: machine at its (loaded) static equilibrium, material resting on the
+/// tray at its static compression and moving with it, or dropped from rest.
+pub fn initial_state(inst: &Instance) -> GpuState {
+    let mut s = GpuState::zeroed_state();
+    let g_u = inst.g_u;
+    let g_w = inst.g_w;
+    let (sb, cb) = inst.sin_cos_beta();
+    let omega = inst.omega;
+    let dropped = inst.initial.drop_height;
+    let m_t = inst.material.map_or(0.0, |m| m.m_t);
+    let load = if dropped.is_none() { m_t } else { 0.0 };
+    let y = &mut s.y;
+    let (x0, y0, vx0, vy0) = match inst.machine {
+        Machine::Kinematic { ax, ay, psi } => {
+            (0.0, ay * psi.sin(), ax * omega, ay * omega * psi.cos())
+        }
+        Machine::OneMass { x, y: sy, .. } => {
+            let x0 = x.displacement(load * g_u) + inst.initial.nudge.machine;
+            let y0 = sy.displacement(load * g_w);
+            y[slot::M] = x0 as f32;
+            y[slot::M + 2] = y0 as f32;
+            (x0, y0, 0.0, 0.0)
+        }
+        Machine::TwoMass { c, c1, c2, .. } => {
+            // Static equilibrium along the vibration direction under the weight component.
+            let wb = load * (g_u * cb + g_w * sb);
+            let det = (c + c1) * (c + c2) - c * c;
+            let (mut s1, s2) = if wb == 0.0 || det <= 0.0 {
+                (0.0, 0.0)
+            } else {
+                ((c + c2) * wb / det, c * wb / det)
+            };
+            s1 += inst.initial.nudge.machine;
+            y[slot::M] = s1 as f32;
+            y[slot::M + 2] = s2 as f32;
+            (s1 * cb, s1 * sb, 0.0, 0.0)
+        }
+    };
+    let fl = |name: &str| bit(FLAGS, name);
+    s.flags = fl("CYCLE_START");
+    s.fric = 0;
+    s.sigma = 1.0;
+    s.kink_x = if x0 >= 0.0 { 1.0 } else { -1.0 };
+    s.kink_y = if y0 >= 0.0 { 1.0 } else { -1.0 };
+    s.i_next = 1;
+    if let Some(mat) = inst.material {
+        let k = mat.layers;
+        let rigid = matches!(mat.contact, Contact::Rigid { .. });
+        let (c_tray, c_layer) = match mat.contact {
+            Contact::Compliant {
+                c_tray, c_layer, ..
+            } => (c_tray, c_layer),
+            Contact::Rigid { .. } => (f64::INFINITY, f64::INFINITY),
+        };
+        let m_l = mat.m_layer();
+        let nudge = inst.initial.nudge;
+        let mut contact = false;
+        let vu;
+        match dropped {
+            None => {
+                vu = inst.initial.velocity_u.unwrap_or(vx0);
+                // Relative positions: each contact compressed by the weight above it.
+                let mut r = 0.0;
+                for j in 0..k {
+                    if !rigid {
+                        let c = if j == 0 { c_tray } else { c_layer };
+                        r -= (k - j) as f64 * m_l * (-g_w) / c;
+                        s.phase[j] = 1;
+                    }
+                    y[slot::R + j] = (r + nudge.w) as f32;
+                    y[slot::RV + j] = nudge.vw as f32;
+                }
+                contact = true;
+                if rigid {
+                    s.flags |= fl("RIGID_CONTACT");
+                }
+            }
+            Some(h) => {
+                vu = inst.initial.velocity_u.unwrap_or(0.0);
+                let vw = inst.initial.velocity_w.unwrap_or(0.0);
+                for j in 0..k {
+                    y[slot::R + j] = (h + nudge.w) as f32;
+                    y[slot::RV + j] = (vw - vy0 + nudge.vw) as f32;
+                    // Stacked layers touch at zero force; the bottom one is apart unless h = 0.
+                    s.phase[j] = if j == 0 && h > 0.0 { 0 } else { 1 };
+                }
+                if h == 0.0 {
+                    contact = true;
+                    if rigid {
+                        s.flags |= fl("RIGID_CONTACT");
+                    }
+                }
+            }
+        }
+        let vu = vu + nudge.vu;
+        y[slot::VU] = vu as f32;
+        if contact {
+            s.flags |= fl("NEED_SETTLE");
+            if vu - vx0 == 0.0 {
+                s.flags |= fl("INIT_STUCK");
+            }
+        }
+    }
+    let _ = y0;
+    s
+}
+
+impl GpuState {
+    /// Zero state with every range empty and every running maximum at its floor.
+    pub fn zeroed_state() -> GpuState {
+        let mut s: GpuState = bytemuck::Zeroable::zeroed();
+        for name in ["X", "Y", "S", "CX", "CY", "CD", "DA"] {
+            s.acc[layout::ACC
+                .iter()
+                .find(|(n, _)| *n == format!("{name}_LO"))
+                .unwrap()
+                .1] = EMPTY;
+            s.acc[layout::ACC
+                .iter()
+                .find(|(n, _)| *n == format!("{name}_HI"))
+                .unwrap()
+                .1] = -EMPTY;
+        }
+        s.acc[acc("MAX_NEG_AY")] = -EMPTY;
+        s.acc[acc("MAX_LIFT")] = -EMPTY;
+        s
+    }
+}
