@@ -333,7 +333,8 @@ fn rhs(t: f32) {
             var pdrag = 0.0;
             for (var j = 0u; j < KMAX; j++) {
                 if (j >= k) {
-                    break;
+                    // continue, not break: a constant trip count lets the compiler unroll.
+                    continue;
                 }
                 let vwj = st[I_RV + j] + vy;
                 let sp = sqrt(vu * vu + vwj * vwj);
@@ -373,7 +374,8 @@ fn rhs(t: f32) {
             var pc = 0.0;
             for (var j = 0u; j < KMAX; j++) {
                 if (j >= k) {
-                    break;
+                    // continue, not break: a constant trip count lets the compiler unroll.
+                    continue;
                 }
                 let c = contact_c(j);
                 let d = contact_d(j);
@@ -397,7 +399,8 @@ fn rhs(t: f32) {
             }
             for (var j = 0u; j < KMAX; j++) {
                 if (j >= k) {
-                    break;
+                    // continue, not break: a constant trip count lets the compiler unroll.
+                    continue;
                 }
                 var above = 0.0;
                 if (j + 1u < k) {
@@ -445,7 +448,8 @@ fn rhs(t: f32) {
     if (KMAX > 0u) {
         for (var j = 0u; j < KMAX; j++) {
             if (j >= P.layers) {
-                break;
+                // continue, not break: a constant trip count lets the compiler unroll.
+                continue;
             }
             dv[I_R + j] = st[I_RV + j];
             dv[I_RV + j] = wacc[j] - ay;
@@ -481,7 +485,8 @@ fn events() {
         } else {
             for (var j = 0u; j < KMAX; j++) {
                 if (j >= P.layers) {
-                    break;
+                    // continue, not break: a constant trip count lets the compiler unroll.
+                    continue;
                 }
                 let p = pen(j);
                 let f = contact_c(j) * p.x + contact_d(j) * p.y;
@@ -709,7 +714,8 @@ fn energy() -> f32 {
         }
         for (var j = 0u; j < KMAX; j++) {
             if (j >= P.layers) {
-                break;
+                // continue, not break: a constant trip count lets the compiler unroll.
+                continue;
             }
             let vw = s0[I_RV + j] + ax_vy;
             let w = s0[I_R + j] + ax_y;
@@ -1018,6 +1024,8 @@ fn count_impact() {
 
 /// Rigid touchdown at s0: impact law, chatter-to-plastic rule, persistent contact.
 fn touchdown() {
+    // The flight that brought the lump here is over, whatever happens next.
+    flags &= ~F_FLIGHT;
     s0[I_R] = 0.0;
     let v_n = s0[I_RV];
     if (v_n >= 0.0) {

@@ -262,3 +262,448 @@ fn kinematic_compliant_lump_matches_the_reference() {
         compare(&s, &g, &c, true);
     });
 }
+
+/// Run a sweep on both backends, print and compare.
+fn cross_check(name: &str, text: &str, check_period: bool) {
+    with_gpu(name, |gpu| {
+        let s = sweep(text);
+        let b = batch(&s);
+        let g = gpu.run_batch(&b).unwrap();
+        let c = cpu(&b);
+        println!("{name}:");
+        show(&s, &g, &c);
+        compare(&s, &g, &c, check_period);
+    });
+}
+
+// ---------------------------------------------------------------- machines without material
+
+const ONE_MASS_FORCE: &str = r#"
+[run]
+settle_time = 0.6
+measure_time = 0.3
+steps_per_cycle = 200
+[machine]
+kind = "one_mass"
+vibration_angle = 30.0
+mass = 1.0
+[machine.x]
+natural_frequency = 45.0
+damping_ratio = 0.05
+[machine.y]
+natural_frequency = 50.0
+damping_ratio = 0.05
+[drive]
+kind = "force"
+force = 10.0
+[[axis]]
+key = "drive.frequency"
+values = [20.0, 48.0, 80.0]
+"#;
+
+#[test]
+fn one_mass_force_drive_matches_the_reference() {
+    cross_check(
+        "one_mass_force_drive_matches_the_reference",
+        ONE_MASS_FORCE,
+        true,
+    );
+}
+
+#[test]
+fn one_mass_bilinear_suspension_matches_the_reference() {
+    let text = ONE_MASS_FORCE
+        .replace(
+            "[machine.y]\nnatural_frequency = 50.0",
+            "[machine.y]\nnatural_frequency_pos = 50.0\nnatural_frequency_neg = 25.0",
+        )
+        .replace("values = [20.0, 48.0, 80.0]", "values = [16.6, 34.0, 60.0]");
+    cross_check(
+        "one_mass_bilinear_suspension_matches_the_reference",
+        &text,
+        true,
+    );
+}
+
+const TWO_MASS: &str = r#"
+[run]
+settle_time = 0.6
+measure_time = 0.3
+steps_per_cycle = 400
+[machine]
+kind = "two_mass"
+vibration_angle = 30.0
+active_mass = 2.0
+reactive_mass = 6.0
+[machine.spring]
+natural_frequency = 55.0
+damping_ratio = 0.05
+[machine.active_suspension]
+stiffness = 1000.0
+damping = 2.0
+[machine.reactive_suspension]
+stiffness = 1000.0
+damping = 2.0
+[drive]
+kind = "force"
+force = 50.0
+[[axis]]
+key = "drive.frequency"
+values = [30.0, 50.0]
+"#;
+
+#[test]
+fn two_mass_matches_the_reference() {
+    cross_check("two_mass_matches_the_reference", TWO_MASS, true);
+}
+
+const ELECTROMAGNET: &str = r#"
+[run]
+settle_time = 0.6
+measure_time = 0.3
+steps_per_cycle = 400
+[machine]
+kind = "one_mass"
+vibration_angle = 90.0
+mass = 1.0
+[machine.x]
+natural_frequency = 110.0
+damping_ratio = 0.05
+[machine.y]
+natural_frequency = 110.0
+damping_ratio = 0.05
+[drive]
+kind = "electromagnetic"
+supply = "ac"
+frequency = 100.0
+voltage = 20.0
+turns = 200.0
+resistance = 2.0
+pole_area = 1.0e-3
+gap = 2.0e-3
+[[axis]]
+key = "drive.voltage"
+values = [10.0, 20.0]
+"#;
+
+#[test]
+fn electromagnet_ac_and_half_wave_match_the_reference() {
+    cross_check("electromagnet_ac", ELECTROMAGNET, true);
+    let hw = ELECTROMAGNET.replace(
+        "supply = \"ac\"\nfrequency = 100.0",
+        "supply = \"half_wave\"\nfrequency = 50.0",
+    );
+    cross_check("electromagnet_half_wave", &hw, true);
+    with_gpu("electromagnet_power", |gpu| {
+        let s = sweep(ELECTROMAGNET);
+        let b = batch(&s);
+        let (g, c) = (gpu.run_batch(&b).unwrap(), cpu(&b));
+        for (i, (g, c)) in g.iter().zip(&c).enumerate() {
+            for (n, a, r) in [
+                ("electrical_power", g.electrical_power, c.electrical_power),
+                ("copper_loss", g.copper_loss, c.copper_loss),
+                ("drive_power", g.drive_power, c.drive_power),
+            ] {
+                assert!(
+                    (a - r).abs() <= 0.02 * r.abs(),
+                    "instance {i}: {n} gpu {a} cpu {r}"
+                );
+            }
+        }
+    });
+}
+
+#[test]
+fn armature_strike_stops_the_instance_and_flags_it() {
+    // A 0.3 mm gap at resonance: the armature hits the core.
+    let text = ELECTROMAGNET
+        .replace("gap = 2.0e-3", "gap = 0.3e-3")
+        .replace("values = [10.0, 20.0]", "values = [40.0]");
+    assert!(
+        cpu(&batch(&sweep(&text)))[0].gap_closed,
+        "the reference must close the gap here"
+    );
+    cross_check("armature_strike", &text, true);
+}
+
+// ---------------------------------------------------------------- rigid and compliant lumps
+
+fn vertical(contact: &str, throws: &str) -> String {
+    format!(
+        r#"
+[run]
+settle_cycles = 20
+measure_cycles = 20
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 90.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+{contact}
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.throw_number"
+values = {throws}
+"#
+    )
+}
+
+#[test]
+fn lift_off_onset_matches_the_reference() {
+    for contact in [
+        "contact = \"rigid\"\nrestitution = 0.0",
+        "contact = \"compliant\"\nstiffness = 1.0e7\ndamping_ratio = 0.5",
+    ] {
+        let text = vertical(contact, "[0.98, 1.02, 1.5]");
+        cross_check("lift_off_onset", &text, true);
+        with_gpu("lift_off_onset", |gpu| {
+            let g = gpu.run_batch(&batch(&sweep(&text))).unwrap();
+            assert_eq!(
+                g[0].flight, 0.0,
+                "{contact}: flight below throw 1: {:?}",
+                g[0]
+            );
+            assert!(
+                g[1].flight > 0.01,
+                "{contact}: no flight above throw 1: {:?}",
+                g[1]
+            );
+        });
+    }
+}
+
+const RIGID_INCLINED: &str = r#"
+[run]
+settle_cycles = 20
+measure_cycles = 20
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 20.0
+[drive]
+frequency = 50.0
+[tray]
+inclination = 3.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.0
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.amplitude"
+values = [0.05e-3, 0.2e-3, 0.4e-3, 1.0e-3]
+"#;
+
+#[test]
+fn rigid_lump_stick_slide_hop_matches_the_reference() {
+    cross_check("rigid_lump_stick_slide_hop", RIGID_INCLINED, true);
+}
+
+#[test]
+fn rigid_lump_with_restitution_matches_the_reference() {
+    // Not 0.4 mm: there the reference loses the lump through the tray (a rebound that lands
+    // within the step it left in is never detected; see dropped_lump_chatter_settles).
+    let text = RIGID_INCLINED
+        .replace("restitution = 0.0", "restitution = 0.5")
+        .replace(
+            "values = [0.05e-3, 0.2e-3, 0.4e-3, 1.0e-3]",
+            "values = [0.05e-3, 0.2e-3, 1.0e-3]",
+        );
+    cross_check("rigid_lump_with_restitution", &text, false);
+}
+
+#[test]
+fn dropped_lump_chatter_settles() {
+    // A lump dropped from 3 mm with e = 0.5 on a still tray: fall time sqrt(2h/g), then a
+    // chatter of total duration 2 e v / ((1 - e) g) with v = sqrt(2 g h), then rest. Checked
+    // against that, not against the reference: the reference never detects a rebound that
+    // lands within the step it started in (its touchdown event is 0, not > 0, right after an
+    // impact), so its lump sinks through the tray once the rebounds get short (flight = 1).
+    let text = r#"
+[run]
+settle_time = 0.0
+measure_time = 0.3
+dt = 1.0e-5
+[machine]
+kind = "kinematic"
+vibration_angle = 90.0
+amplitude = 0.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.5
+[material.friction]
+static = 0.5
+[initial]
+drop_height = 0.003
+"#;
+    with_gpu("dropped_lump_chatter_settles", |gpu| {
+        let s = sweep(text);
+        let b = batch(&s);
+        let g = &gpu.run_batch(&b).unwrap()[0];
+        let (h, e, gr) = (0.003f64, 0.5f64, 9.81f64);
+        let v = (2.0 * gr * h).sqrt();
+        let expect = ((2.0 * h / gr).sqrt() + 2.0 * e * v / ((1.0 - e) * gr)) / 0.3;
+        println!("flight gpu {} analytic {expect}", g.flight);
+        assert!(
+            (g.flight - expect).abs() < 0.01,
+            "flight {} vs analytic {expect}",
+            g.flight
+        );
+        assert!(
+            (g.max_flight_height - h).abs() < 1e-7,
+            "height {}",
+            g.max_flight_height
+        );
+        assert!(g.stick > 0.7, "the lump must come to rest: {g:?}");
+    });
+}
+
+#[test]
+fn one_mass_with_rigid_lump_and_impulse_matches_the_reference() {
+    let text = r#"
+[run]
+settle_time = 0.5
+measure_time = 0.3
+steps_per_cycle = 400
+[machine]
+kind = "one_mass"
+vibration_angle = 30.0
+mass = 1.0
+[machine.x]
+natural_frequency = 55.0
+damping_ratio = 0.05
+[machine.y]
+natural_frequency = 55.0
+damping_ratio = 0.05
+[drive]
+kind = "force"
+frequency = 50.0
+force = 5.0
+[impulse]
+impulse = 0.01
+cycle = 5
+phase = 90.0
+[material]
+mass = 0.25
+contact = "rigid"
+restitution = 0.0
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "drive.force"
+values = [1.0, 5.0]
+"#;
+    cross_check("one_mass_rigid_impulse", text, true);
+}
+
+#[test]
+fn two_mass_with_compliant_lump_matches_the_reference() {
+    let text = TWO_MASS.replace(
+        "[drive]",
+        "[material]\nmass = 0.5\ncontact = \"compliant\"\nstiffness = 1.0e7\ndamping_ratio = 0.3\n[material.friction]\nstatic = 0.5\nsliding = 0.4\n[drive]",
+    ).replace("values = [30.0, 50.0]", "values = [30.0, 45.0]").replace("steps_per_cycle = 400", "steps_per_cycle = 800");
+    cross_check("two_mass_compliant_lump", &text, true);
+}
+
+#[test]
+fn bulk_layers_with_drag_match_the_reference() {
+    let text = r#"
+[run]
+settle_cycles = 20
+measure_cycles = 20
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+layers = 4
+contact = "compliant"
+stiffness = 4.0e6
+damping_ratio = 0.5
+drag = 0.05
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.amplitude"
+values = [0.05e-3, 0.3e-3]
+"#;
+    cross_check("bulk_layers_with_drag", text, true);
+}
+
+/// Throughput on a sample of sweeps/bench.toml (run with --ignored --nocapture).
+#[test]
+#[ignore]
+fn bench_sample_rate() {
+    with_gpu("bench_sample_rate", |gpu| {
+        let s =
+            Sweep::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml")).unwrap();
+        let n: u64 = std::env::var("BENCH_N")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(256);
+        let stride = s.instance_count() / n;
+        let b: Vec<_> = (0..n).map(|i| s.instance(i * stride).unwrap()).collect();
+        gpu.run_batch(&b[..8]).unwrap();
+        let t0 = std::time::Instant::now();
+        gpu.run_batch(&b).unwrap();
+        let secs = t0.elapsed().as_secs_f64();
+        let steps: f64 = b.iter().map(|(_, t)| t.t_end / 2e-5).sum();
+        println!(
+            "bench sample: {n} instances, {:.3e} instance-steps in {secs:.2} s = {:.3e} /s",
+            steps,
+            steps / secs
+        );
+    });
+}
+
+#[test]
+fn runs_are_deterministic_and_chunking_does_not_change_rows() {
+    with_gpu(
+        "runs_are_deterministic_and_chunking_does_not_change_rows",
+        |gpu| {
+            let s = sweep(&RIGID_INCLINED.replace("restitution = 0.0", "restitution = 0.3"));
+            let b = batch(&s);
+            let bits = |rows: &[Metrics]| -> Vec<Vec<u64>> {
+                rows.iter()
+                    .map(|m| {
+                        m.cells()
+                            .iter()
+                            .map(|c| match c {
+                                vibrosweep::metrics::Cell::Real(v) => v.to_bits(),
+                                vibrosweep::metrics::Cell::Int(v) => *v as u64,
+                                vibrosweep::metrics::Cell::Flag(v) => *v as u64,
+                                vibrosweep::metrics::Cell::Text(t) => {
+                                    t.map_or(0, |t| t.len() as u64 + 1)
+                                }
+                            })
+                            .collect()
+                    })
+                    .collect()
+            };
+            let a = bits(&gpu.run_batch(&b).unwrap());
+            let again = bits(&gpu.run_batch(&b).unwrap());
+            assert_eq!(a, again, "two runs on the same adapter differ");
+            gpu.set_max_chunk(3);
+            let chunked = bits(&gpu.run_batch(&b).unwrap());
+            assert_eq!(
+                a, chunked,
+                "chunked (3 per dispatch) and unchunked rows differ"
+            );
+        },
+    );
+}
