@@ -520,13 +520,9 @@ fn events() {
 
 /// rhs and events at s0: refreshes k1, g0 and the aux.
 fn eval_s0() {
-    for (var i = 0u; i < NS; i++) {
-        st[i] = s0[i];
-    }
+    copy_s0_st();
     rhs(tau);
-    for (var i = 0u; i < NS; i++) {
-        k1[i] = dv[i];
-    }
+    copy_dv_k1();
     events();
     for (var i = 0u; i < NEV; i++) {
         g0[i] = gev[i];
@@ -536,26 +532,16 @@ fn eval_s0() {
 /// Classic RK4 from (tau, s0) with the first stage k1, over h, into s1.
 fn rk4(h: f32) -> bool {
     var pl = false;
-    for (var i = 0u; i < NS; i++) {
-        st[i] = s0[i] + 0.5 * h * k1[i];
-    }
+    rk_stage1(h);
     rhs(tau + 0.5 * h);
     pl = pl || ax_pl;
-    for (var i = 0u; i < NS; i++) {
-        kacc[i] = k1[i] + 2.0 * dv[i];
-        st[i] = s0[i] + 0.5 * h * dv[i];
-    }
+    rk_stage2(h);
     rhs(tau + 0.5 * h);
     pl = pl || ax_pl;
-    for (var i = 0u; i < NS; i++) {
-        kacc[i] += 2.0 * dv[i];
-        st[i] = s0[i] + h * dv[i];
-    }
+    rk_stage3(h);
     rhs(tau + h);
     pl = pl || ax_pl;
-    for (var i = 0u; i < NS; i++) {
-        s1[i] = s0[i] + h / 6.0 * (kacc[i] + dv[i]);
-    }
+    rk_final(h);
     return pl;
 }
 
@@ -1281,20 +1267,14 @@ fn end_cycle() {
 /// Returns the fraction of h covered.
 fn take_step(h: f32, t1: f32) -> f32 {
     var pl = advance(h);
-    for (var i = 0u; i < NS; i++) {
-        st[i] = s1[i];
-    }
+    copy_s1_st();
     rhs(t1);
     pl = pl || ax_pl;
     if (pl) {
         halt(S_PAINLEVE);
         return 1.0;
     }
-    var sum = 0.0;
-    for (var i = 0u; i < NS; i++) {
-        sum += s1[i];
-    }
-    if (nonfinite(sum)) {
+    if (nonfinite(sum_s1())) {
         halt(S_NONFINITE);
         return 1.0;
     }
@@ -1316,10 +1296,8 @@ fn take_step(h: f32, t1: f32) -> f32 {
         }
     }
     if (bi == NEV) {
-        for (var i = 0u; i < NS; i++) {
-            s0[i] = s1[i];
-            k1[i] = dv[i];
-        }
+        copy_s1_s0();
+        copy_dv_k1();
         for (var i = 0u; i < NEV; i++) {
             g0[i] = gev[i];
         }

@@ -221,6 +221,29 @@ impl Variant {
             c(&mut h, &format!("S_{name}"), *bit);
         }
         h.push_str(&format!("const EMPTY: f32 = {:e};\n", layout::EMPTY));
+        // The state-vector loops written out with constant indices: llvmpipe keeps a private
+        // array in registers only when every index is a constant.
+        let ns = i.max(1);
+        let unrolled = |name: &str, args: &str, stmt: &dyn Fn(u32) -> String| {
+            let body: String = (0..ns).map(|k| format!("    {}\n", stmt(k))).collect();
+            format!("fn {name}({args}) {{\n{body}}}\n")
+        };
+        h.push_str(&unrolled("copy_s0_st", "", &|k| format!("st[{k}] = s0[{k}];")));
+        h.push_str(&unrolled("copy_s1_st", "", &|k| format!("st[{k}] = s1[{k}];")));
+        h.push_str(&unrolled("copy_dv_k1", "", &|k| format!("k1[{k}] = dv[{k}];")));
+        h.push_str(&unrolled("copy_s1_s0", "", &|k| format!("s0[{k}] = s1[{k}];")));
+        h.push_str(&unrolled("rk_stage1", "h: f32", &|k| format!("st[{k}] = s0[{k}] + 0.5 * h * k1[{k}];")));
+        h.push_str(&unrolled("rk_stage2", "h: f32", &|k| {
+            format!("kacc[{k}] = k1[{k}] + 2.0 * dv[{k}]; st[{k}] = s0[{k}] + 0.5 * h * dv[{k}];")
+        }));
+        h.push_str(&unrolled("rk_stage3", "h: f32", &|k| {
+            format!("kacc[{k}] += 2.0 * dv[{k}]; st[{k}] = s0[{k}] + h * dv[{k}];")
+        }));
+        h.push_str(&unrolled("rk_final", "h: f32", &|k| format!("s1[{k}] = s0[{k}] + h / 6.0 * (kacc[{k}] + dv[{k}]);")));
+        h.push_str(&format!(
+            "fn sum_s1() -> f32 {{\n    return {};\n}}\n",
+            (0..ns).map(|k| format!("s1[{k}]")).collect::<Vec<_>>().join(" + ")
+        ));
         h
     }
 
