@@ -6,6 +6,7 @@ pub mod backend;
 pub mod check;
 pub mod cpu;
 pub mod error;
+pub mod gpu;
 pub mod metrics;
 pub mod model;
 pub mod output;

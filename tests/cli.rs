@@ -270,6 +270,10 @@ linspace = [10.0, 100.0, 60]
     let o = run_in(dir.path(), &["run", "many.toml", "--out", "many.csv"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = std::fs::read_to_string(dir.path().join("many.csv")).unwrap();
-    let ids: Vec<u64> = csv.lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+    let ids: Vec<u64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
     assert_eq!(ids, (0..6000).collect::<Vec<u64>>());
 }

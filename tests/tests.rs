@@ -1,7 +1,9 @@
 //! The one integration-test binary: physics against analytic values, sweep-file input, the
-//! command line, and the GPU/CPU check machinery.
+//! command line, the GPU integrator against the reference, and the check machinery.
 
 mod check;
 mod cli;
+mod gpu;
+mod gpu_check;
 mod physics;
 mod sweep_input;

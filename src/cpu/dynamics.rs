@@ -324,7 +324,11 @@ impl Ctx {
             w_inv: w_mat.try_inverse().unwrap_or(Matrix2::zeros()),
             inv_mt,
             inv_ml: if m_l > 0.0 { 1.0 / m_l } else { 0.0 },
-            inv_w_tt: if w_mat[(0, 0)] > 0.0 { 1.0 / w_mat[(0, 0)] } else { 0.0 },
+            inv_w_tt: if w_mat[(0, 0)] > 0.0 {
+                1.0 / w_mat[(0, 0)]
+            } else {
+                0.0
+            },
             len: w(k),
             cos_psi: match inst.machine {
                 Machine::Kinematic { psi, .. } => psi.cos(),

@@ -508,17 +508,22 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         continue;
                     }
                     let (g0, g1) = (ev0.val[i], ev1.val[i]);
-                    let bracket = if g0 > ev0.noise[i] && g1 <= 0.0 {
-                        Some((0.0, g0))
-                    } else if events_here > 0 && g0 <= ev0.noise[i] && g1 <= 0.0 {
-                        // Just after a transition this function starts on its boundary; it may
-                        // leave and come back inside one step (a short bounce or slip).
-                        self.probe_positive(&k1, h, ev0.kind[i])
+                    let (n0, n1) = (ev0.noise[i], ev1.noise[i]);
+                    let theta = if g0 > n0 && g1 <= 0.0 {
+                        Some(self.locate(&k1, h, ev0.kind[i], 0.0, g0, g1))
+                    } else if g0 <= n0 && g1 <= 0.0 && (events_here > 0 || g1 < -n1) {
+                        // The function starts on its boundary (within rounding of zero): after
+                        // its own transition it may leave and come back inside one step (a short
+                        // bounce or slip); otherwise, clearly past zero at the end, it is due now.
+                        match self.probe_positive(&k1, h, ev0.kind[i]) {
+                            Some((a, ga)) => Some(self.locate(&k1, h, ev0.kind[i], a, ga, g1)),
+                            None if g1 < -n1 => Some(0.0),
+                            None => None,
+                        }
                     } else {
                         None
                     };
-                    if let Some((a, ga)) = bracket {
-                        let theta = self.locate(&k1, h, ev0.kind[i], a, ga, g1);
+                    if let Some(theta) = theta {
                         if first.is_none_or(|(th, _)| theta < th) {
                             first = Some((theta, i));
                         }

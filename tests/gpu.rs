@@ -1,0 +1,709 @@
+//! The GPU backend: shaders validated by naga and laid out like the Rust structs (no GPU
+//! needed); GPU (f32) against the CPU reference (f64) on small sweeps of every option;
+//! determinism; chunked == unchunked.
+//!
+//! Without an adapter a GPU test fails when `CI=true` or `VIBROSWEEP_REQUIRE_GPU=1` and
+//! otherwise prints `skipped: no GPU adapter` and returns.
+
+use std::path::Path;
+use std::sync::Mutex;
+
+use vibrosweep::backend::Backend;
+use vibrosweep::gpu::layout::field_offsets;
+use vibrosweep::gpu::shaders::{Variant, SHADERS, WORKGROUP_SIZE};
+use vibrosweep::gpu::GpuBackend;
+use vibrosweep::metrics::{Metrics, Regime};
+use vibrosweep::model::Instance;
+use vibrosweep::sweep::{Sweep, Timing};
+
+// ---------------------------------------------------------------- naga, no GPU needed
+
+fn parse(v: &Variant) -> (naga::Module, String) {
+    let src = v.source();
+    let file = format!("shaders/{}", SHADERS[0].file);
+    let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| {
+        panic!(
+            "{} ({}):\n{}",
+            file,
+            v.label(),
+            e.emit_to_string_with_path(&src, &file)
+        )
+    });
+    let mut val = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    );
+    if let Err(e) = val.validate(&module) {
+        panic!(
+            "{} ({}):\n{}",
+            file,
+            v.label(),
+            e.emit_to_string_with_path(&src, &file)
+        );
+    }
+    (module, src)
+}
+
+#[test]
+fn every_shader_variant_validates_with_the_right_entry_point() {
+    assert_eq!(
+        SHADERS.len(),
+        1,
+        "one integrator shader; add new ones to this test"
+    );
+    for v in Variant::coverage() {
+        let (module, _) = parse(&v);
+        let ep = module
+            .entry_points
+            .iter()
+            .find(|e| e.name == SHADERS[0].entry)
+            .unwrap_or_else(|| panic!("{}: no entry point {}", SHADERS[0].file, SHADERS[0].entry));
+        assert_eq!(ep.stage, naga::ShaderStage::Compute);
+        assert_eq!(ep.workgroup_size, [WORKGROUP_SIZE, 1, 1], "{}", v.label());
+    }
+}
+
+#[test]
+fn host_structs_match_the_wgsl_layout() {
+    let v = Variant::coverage()[0];
+    let (module, _) = parse(&v);
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).expect("layout");
+    for (name, size, fields) in field_offsets() {
+        let (h, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("WGSL struct {name} missing"));
+        let naga::TypeInner::Struct { members, span } = &ty.inner else {
+            panic!("{name} is not a struct")
+        };
+        assert_eq!(
+            *span as usize, size,
+            "{name}: WGSL size {span} vs Rust {size}"
+        );
+        assert_eq!(layouter[h].size as usize, size, "{name}: layouter size");
+        assert_eq!(members.len(), fields.len(), "{name}: member count");
+        for (m, (fname, off)) in members.iter().zip(&fields) {
+            assert_eq!(m.name.as_deref(), Some(*fname), "{name}: member order");
+            assert_eq!(
+                m.offset as usize, *off,
+                "{name}.{fname}: WGSL offset {} vs Rust {off}",
+                m.offset
+            );
+        }
+    }
+}
+
+// ---------------------------------------------------------------- helpers
+
+/// One backend per test binary (lavapipe is slow to start; tests share it in turn).
+static GPU: Mutex<Option<Option<GpuBackend>>> = Mutex::new(None);
+
+fn require_gpu() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true")
+        || std::env::var("VIBROSWEEP_REQUIRE_GPU").is_ok_and(|v| v == "1")
+}
+
+/// Run `f` with the shared backend, or skip (or fail under CI) without an adapter.
+fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
+    let mut g = GPU.lock().unwrap_or_else(|e| e.into_inner());
+    if g.is_none() {
+        *g = Some(match GpuBackend::new(None) {
+            Ok(b) => Some(b),
+            Err(e) => {
+                eprintln!("GPU backend unavailable: {e}");
+                None
+            }
+        });
+    }
+    match g.as_mut().unwrap() {
+        Some(b) => {
+            b.set_max_chunk(usize::MAX);
+            f(b)
+        }
+        None => {
+            assert!(
+                !require_gpu(),
+                "{test}: no GPU adapter, and CI=true or VIBROSWEEP_REQUIRE_GPU=1"
+            );
+            println!("{test}: skipped: no GPU adapter");
+        }
+    }
+}
+
+fn sweep(text: &str) -> Sweep {
+    Sweep::from_toml(text, Path::new("gpu-test.toml")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn batch(s: &Sweep) -> Vec<(Instance, Timing)> {
+    (0..s.instance_count())
+        .map(|i| s.instance(i).unwrap_or_else(|e| panic!("{e}")))
+        .collect()
+}
+
+fn cpu(b: &[(Instance, Timing)]) -> Vec<Metrics> {
+    vibrosweep::backend::CpuBackend::new(None)
+        .unwrap()
+        .run_batch(b)
+        .unwrap()
+}
+
+/// Compare GPU and CPU rows: speed within max(2 %, 0.5 mm/s), amplitudes within 1 %,
+/// regime, period and flags equal; rows the reference finds aperiodic (chaotic) are skipped.
+fn compare(s: &Sweep, gpu: &[Metrics], cpu: &[Metrics], check_period: bool) {
+    let mut bad = Vec::new();
+    let mut robust = 0;
+    for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
+        if c.regime == Some(Regime::Aperiodic) {
+            // Chaotic hopping: f32 and f64 trajectories part ways; that is the statistical
+            // `check`'s business, not a point-by-point one.
+            continue;
+        }
+        robust += 1;
+        let at = format!("instance {i} ({})", s.point(i as u64));
+        let mut why = Vec::new();
+        let close = |a: f64, b: f64, rel: f64, abs: f64| {
+            (a.is_nan() && b.is_nan()) || (a - b).abs() <= abs.max(rel * b.abs())
+        };
+        if !close(g.transport_speed, c.transport_speed, 0.02, 5e-4) {
+            why.push(format!(
+                "transport_speed gpu {:.6e} cpu {:.6e}",
+                g.transport_speed, c.transport_speed
+            ));
+        }
+        for (n, a, b) in [
+            ("amp_x", g.amp_x, c.amp_x),
+            ("amp_y", g.amp_y, c.amp_y),
+            ("amp_s", g.amp_s, c.amp_s),
+        ] {
+            if !close(a, b, 0.01, 1e-12) {
+                why.push(format!("{n} gpu {a:.6e} cpu {b:.6e}"));
+            }
+        }
+        if g.regime != c.regime {
+            why.push(format!("regime gpu {:?} cpu {:?}", g.regime, c.regime));
+        }
+        if check_period && g.period != c.period {
+            why.push(format!("period gpu {} cpu {}", g.period, c.period));
+        }
+        if (g.gap_closed, g.nonfinite, g.painleve, g.unresolved_contact)
+            != (c.gap_closed, c.nonfinite, c.painleve, c.unresolved_contact)
+        {
+            why.push(format!(
+                "flags gpu {:?} cpu {:?}",
+                (g.gap_closed, g.nonfinite, g.painleve),
+                (c.gap_closed, c.nonfinite, c.painleve)
+            ));
+        }
+        if !why.is_empty() {
+            bad.push(format!("{at}: {}", why.join("; ")));
+        }
+    }
+    assert!(robust > 0, "no robust (non-chaotic) row to compare");
+    assert!(
+        bad.is_empty(),
+        "{} of {robust} robust rows disagree:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
+}
+
+/// Print a side-by-side of the main metrics (visible with --nocapture).
+fn show(s: &Sweep, gpu: &[Metrics], cpu: &[Metrics]) {
+    for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
+        println!(
+            "{i:3} {:50} v {:+.5e} {:+.5e} ax {:.5e} {:.5e} ay {:.5e} {:.5e} fl {:.4} {:.4} sl {:.4} {:.4} p {} {} imp {:.3} {:.3} res {:.1e} {:.1e}",
+            s.point(i as u64),
+            g.transport_speed, c.transport_speed, g.amp_x, c.amp_x, g.amp_y, c.amp_y,
+            g.flight, c.flight, g.slide, c.slide, g.period, c.period,
+            g.impacts_per_cycle, c.impacts_per_cycle, g.energy_residual, c.energy_residual
+        );
+    }
+}
+
+// ---------------------------------------------------------------- kinematic tray
+
+const KIN_LUMP: &str = r#"
+[run]
+settle_time = 0.25
+measure_time = 0.25
+dt = 2.0e-5
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+layers = 1
+contact = "compliant"
+stiffness = 39478417.60435743
+damping_ratio = 0.2155
+[material.friction]
+static = 0.6
+sliding = 0.5
+[[axis]]
+key = "drive.frequency"
+values = [10.0, 25.0, 50.0, 100.0]
+[[axis]]
+key = "machine.amplitude"
+values = [0.1e-3, 0.5e-3, 1.5e-3]
+"#;
+
+#[test]
+fn kinematic_compliant_lump_matches_the_reference() {
+    with_gpu("kinematic_compliant_lump_matches_the_reference", |gpu| {
+        let s = sweep(KIN_LUMP);
+        let b = batch(&s);
+        let g = gpu.run_batch(&b).unwrap();
+        let c = cpu(&b);
+        show(&s, &g, &c);
+        compare(&s, &g, &c, true);
+    });
+}
+
+/// Run a sweep on both backends, print and compare.
+fn cross_check(name: &str, text: &str, check_period: bool) {
+    with_gpu(name, |gpu| {
+        let s = sweep(text);
+        let b = batch(&s);
+        let g = gpu.run_batch(&b).unwrap();
+        let c = cpu(&b);
+        println!("{name}:");
+        show(&s, &g, &c);
+        compare(&s, &g, &c, check_period);
+    });
+}
+
+// ---------------------------------------------------------------- machines without material
+
+const ONE_MASS_FORCE: &str = r#"
+[run]
+settle_time = 0.6
+measure_time = 0.3
+steps_per_cycle = 200
+[machine]
+kind = "one_mass"
+vibration_angle = 30.0
+mass = 1.0
+[machine.x]
+natural_frequency = 45.0
+damping_ratio = 0.05
+[machine.y]
+natural_frequency = 50.0
+damping_ratio = 0.05
+[drive]
+kind = "force"
+force = 10.0
+[[axis]]
+key = "drive.frequency"
+values = [20.0, 48.0, 80.0]
+"#;
+
+#[test]
+fn one_mass_force_drive_matches_the_reference() {
+    cross_check(
+        "one_mass_force_drive_matches_the_reference",
+        ONE_MASS_FORCE,
+        true,
+    );
+}
+
+#[test]
+fn one_mass_bilinear_suspension_matches_the_reference() {
+    let text = ONE_MASS_FORCE
+        .replace(
+            "[machine.y]\nnatural_frequency = 50.0",
+            "[machine.y]\nnatural_frequency_pos = 50.0\nnatural_frequency_neg = 25.0",
+        )
+        .replace("values = [20.0, 48.0, 80.0]", "values = [16.6, 34.0, 60.0]");
+    cross_check(
+        "one_mass_bilinear_suspension_matches_the_reference",
+        &text,
+        true,
+    );
+}
+
+const TWO_MASS: &str = r#"
+[run]
+settle_time = 0.6
+measure_time = 0.3
+steps_per_cycle = 400
+[machine]
+kind = "two_mass"
+vibration_angle = 30.0
+active_mass = 2.0
+reactive_mass = 6.0
+[machine.spring]
+natural_frequency = 55.0
+damping_ratio = 0.05
+[machine.active_suspension]
+stiffness = 1000.0
+damping = 2.0
+[machine.reactive_suspension]
+stiffness = 1000.0
+damping = 2.0
+[drive]
+kind = "force"
+force = 50.0
+[[axis]]
+key = "drive.frequency"
+values = [30.0, 50.0]
+"#;
+
+#[test]
+fn two_mass_matches_the_reference() {
+    cross_check("two_mass_matches_the_reference", TWO_MASS, true);
+}
+
+const ELECTROMAGNET: &str = r#"
+[run]
+settle_time = 0.6
+measure_time = 0.3
+steps_per_cycle = 400
+[machine]
+kind = "one_mass"
+vibration_angle = 90.0
+mass = 1.0
+[machine.x]
+natural_frequency = 110.0
+damping_ratio = 0.05
+[machine.y]
+natural_frequency = 110.0
+damping_ratio = 0.05
+[drive]
+kind = "electromagnetic"
+supply = "ac"
+frequency = 100.0
+voltage = 20.0
+turns = 200.0
+resistance = 2.0
+pole_area = 1.0e-3
+gap = 2.0e-3
+[[axis]]
+key = "drive.voltage"
+values = [10.0, 20.0]
+"#;
+
+#[test]
+fn electromagnet_ac_and_half_wave_match_the_reference() {
+    cross_check("electromagnet_ac", ELECTROMAGNET, true);
+    let hw = ELECTROMAGNET.replace(
+        "supply = \"ac\"\nfrequency = 100.0",
+        "supply = \"half_wave\"\nfrequency = 50.0",
+    );
+    cross_check("electromagnet_half_wave", &hw, true);
+    with_gpu("electromagnet_power", |gpu| {
+        let s = sweep(ELECTROMAGNET);
+        let b = batch(&s);
+        let (g, c) = (gpu.run_batch(&b).unwrap(), cpu(&b));
+        for (i, (g, c)) in g.iter().zip(&c).enumerate() {
+            for (n, a, r) in [
+                ("electrical_power", g.electrical_power, c.electrical_power),
+                ("copper_loss", g.copper_loss, c.copper_loss),
+                ("drive_power", g.drive_power, c.drive_power),
+            ] {
+                assert!(
+                    (a - r).abs() <= 0.02 * r.abs(),
+                    "instance {i}: {n} gpu {a} cpu {r}"
+                );
+            }
+        }
+    });
+}
+
+#[test]
+fn armature_strike_stops_the_instance_and_flags_it() {
+    // A 0.3 mm gap at resonance: the armature hits the core.
+    let text = ELECTROMAGNET
+        .replace("gap = 2.0e-3", "gap = 0.3e-3")
+        .replace("values = [10.0, 20.0]", "values = [40.0]");
+    assert!(
+        cpu(&batch(&sweep(&text)))[0].gap_closed,
+        "the reference must close the gap here"
+    );
+    cross_check("armature_strike", &text, true);
+}
+
+// ---------------------------------------------------------------- rigid and compliant lumps
+
+fn vertical(contact: &str, throws: &str) -> String {
+    format!(
+        r#"
+[run]
+settle_cycles = 20
+measure_cycles = 20
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 90.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+{contact}
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.throw_number"
+values = {throws}
+"#
+    )
+}
+
+#[test]
+fn lift_off_onset_matches_the_reference() {
+    for contact in [
+        "contact = \"rigid\"\nrestitution = 0.0",
+        "contact = \"compliant\"\nstiffness = 1.0e7\ndamping_ratio = 0.5",
+    ] {
+        let text = vertical(contact, "[0.98, 1.02, 1.5]");
+        cross_check("lift_off_onset", &text, true);
+        with_gpu("lift_off_onset", |gpu| {
+            let g = gpu.run_batch(&batch(&sweep(&text))).unwrap();
+            assert_eq!(
+                g[0].flight, 0.0,
+                "{contact}: flight below throw 1: {:?}",
+                g[0]
+            );
+            assert!(
+                g[1].flight > 0.01,
+                "{contact}: no flight above throw 1: {:?}",
+                g[1]
+            );
+        });
+    }
+}
+
+const RIGID_INCLINED: &str = r#"
+[run]
+settle_cycles = 20
+measure_cycles = 20
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 20.0
+[drive]
+frequency = 50.0
+[tray]
+inclination = 3.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.0
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.amplitude"
+values = [0.05e-3, 0.2e-3, 0.4e-3, 1.0e-3]
+"#;
+
+#[test]
+fn rigid_lump_stick_slide_hop_matches_the_reference() {
+    cross_check("rigid_lump_stick_slide_hop", RIGID_INCLINED, true);
+}
+
+#[test]
+fn rigid_lump_with_restitution_matches_the_reference() {
+    // Not 0.4 mm: there the reference loses the lump through the tray (a rebound that lands
+    // within the step it left in is never detected; see dropped_lump_chatter_settles).
+    let text = RIGID_INCLINED
+        .replace("restitution = 0.0", "restitution = 0.5")
+        .replace(
+            "values = [0.05e-3, 0.2e-3, 0.4e-3, 1.0e-3]",
+            "values = [0.05e-3, 0.2e-3, 1.0e-3]",
+        );
+    cross_check("rigid_lump_with_restitution", &text, false);
+}
+
+#[test]
+fn dropped_lump_chatter_settles() {
+    // A lump dropped from 3 mm with e = 0.5 on a still tray: fall time sqrt(2h/g), then a
+    // chatter of total duration 2 e v / ((1 - e) g) with v = sqrt(2 g h), then rest. Checked
+    // against that, not against the reference: the reference never detects a rebound that
+    // lands within the step it started in (its touchdown event is 0, not > 0, right after an
+    // impact), so its lump sinks through the tray once the rebounds get short (flight = 1).
+    let text = r#"
+[run]
+settle_time = 0.0
+measure_time = 0.3
+dt = 1.0e-5
+[machine]
+kind = "kinematic"
+vibration_angle = 90.0
+amplitude = 0.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.5
+[material.friction]
+static = 0.5
+[initial]
+drop_height = 0.003
+"#;
+    with_gpu("dropped_lump_chatter_settles", |gpu| {
+        let s = sweep(text);
+        let b = batch(&s);
+        let g = &gpu.run_batch(&b).unwrap()[0];
+        let (h, e, gr) = (0.003f64, 0.5f64, 9.81f64);
+        let v = (2.0 * gr * h).sqrt();
+        let expect = ((2.0 * h / gr).sqrt() + 2.0 * e * v / ((1.0 - e) * gr)) / 0.3;
+        println!("flight gpu {} analytic {expect}", g.flight);
+        assert!(
+            (g.flight - expect).abs() < 0.01,
+            "flight {} vs analytic {expect}",
+            g.flight
+        );
+        assert!(
+            (g.max_flight_height - h).abs() < 1e-7,
+            "height {}",
+            g.max_flight_height
+        );
+        assert!(g.stick > 0.7, "the lump must come to rest: {g:?}");
+    });
+}
+
+#[test]
+fn one_mass_with_rigid_lump_and_impulse_matches_the_reference() {
+    let text = r#"
+[run]
+settle_time = 0.5
+measure_time = 0.3
+steps_per_cycle = 400
+[machine]
+kind = "one_mass"
+vibration_angle = 30.0
+mass = 1.0
+[machine.x]
+natural_frequency = 55.0
+damping_ratio = 0.05
+[machine.y]
+natural_frequency = 55.0
+damping_ratio = 0.05
+[drive]
+kind = "force"
+frequency = 50.0
+force = 5.0
+[impulse]
+impulse = 0.01
+cycle = 5
+phase = 90.0
+[material]
+mass = 0.25
+contact = "rigid"
+restitution = 0.0
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "drive.force"
+values = [1.0, 5.0]
+"#;
+    cross_check("one_mass_rigid_impulse", text, true);
+}
+
+#[test]
+fn two_mass_with_compliant_lump_matches_the_reference() {
+    let text = TWO_MASS.replace(
+        "[drive]",
+        "[material]\nmass = 0.5\ncontact = \"compliant\"\nstiffness = 1.0e7\ndamping_ratio = 0.3\n[material.friction]\nstatic = 0.5\nsliding = 0.4\n[drive]",
+    ).replace("values = [30.0, 50.0]", "values = [30.0, 45.0]").replace("steps_per_cycle = 400", "steps_per_cycle = 800");
+    cross_check("two_mass_compliant_lump", &text, true);
+}
+
+#[test]
+fn bulk_layers_with_drag_match_the_reference() {
+    let text = r#"
+[run]
+settle_cycles = 20
+measure_cycles = 20
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+layers = 4
+contact = "compliant"
+stiffness = 4.0e6
+damping_ratio = 0.5
+drag = 0.05
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.amplitude"
+values = [0.05e-3, 0.3e-3]
+"#;
+    cross_check("bulk_layers_with_drag", text, true);
+}
+
+/// Throughput on a sample of sweeps/bench.toml (run with --ignored --nocapture).
+#[test]
+#[ignore]
+fn bench_sample_rate() {
+    with_gpu("bench_sample_rate", |gpu| {
+        let s =
+            Sweep::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml")).unwrap();
+        let n: u64 = std::env::var("BENCH_N")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(256);
+        let stride = s.instance_count() / n;
+        let b: Vec<_> = (0..n).map(|i| s.instance(i * stride).unwrap()).collect();
+        gpu.run_batch(&b[..8]).unwrap();
+        let t0 = std::time::Instant::now();
+        gpu.run_batch(&b).unwrap();
+        let secs = t0.elapsed().as_secs_f64();
+        let steps: f64 = b.iter().map(|(_, t)| t.t_end / 2e-5).sum();
+        println!(
+            "bench sample: {n} instances, {:.3e} instance-steps in {secs:.2} s = {:.3e} /s",
+            steps,
+            steps / secs
+        );
+    });
+}
+
+#[test]
+fn runs_are_deterministic_and_chunking_does_not_change_rows() {
+    with_gpu(
+        "runs_are_deterministic_and_chunking_does_not_change_rows",
+        |gpu| {
+            let s = sweep(&RIGID_INCLINED.replace("restitution = 0.0", "restitution = 0.3"));
+            let b = batch(&s);
+            let bits = |rows: &[Metrics]| -> Vec<Vec<u64>> {
+                rows.iter()
+                    .map(|m| {
+                        m.cells()
+                            .iter()
+                            .map(|c| match c {
+                                vibrosweep::metrics::Cell::Real(v) => v.to_bits(),
+                                vibrosweep::metrics::Cell::Int(v) => *v as u64,
+                                vibrosweep::metrics::Cell::Flag(v) => *v as u64,
+                                vibrosweep::metrics::Cell::Text(t) => {
+                                    t.map_or(0, |t| t.len() as u64 + 1)
+                                }
+                            })
+                            .collect()
+                    })
+                    .collect()
+            };
+            let a = bits(&gpu.run_batch(&b).unwrap());
+            let again = bits(&gpu.run_batch(&b).unwrap());
+            assert_eq!(a, again, "two runs on the same adapter differ");
+            gpu.set_max_chunk(3);
+            let chunked = bits(&gpu.run_batch(&b).unwrap());
+            assert_eq!(
+                a, chunked,
+                "chunked (3 per dispatch) and unchunked rows differ"
+            );
+        },
+    );
+}
