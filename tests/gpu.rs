@@ -645,32 +645,6 @@ values = [0.05e-3, 0.3e-3]
     cross_check("bulk_layers_with_drag", text, true);
 }
 
-/// Throughput on a sample of sweeps/bench.toml (run with --ignored --nocapture).
-#[test]
-#[ignore]
-fn bench_sample_rate() {
-    with_gpu("bench_sample_rate", |gpu| {
-        let s =
-            Sweep::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml")).unwrap();
-        let n: u64 = std::env::var("BENCH_N")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(256);
-        let stride = s.instance_count() / n;
-        let b: Vec<_> = (0..n).map(|i| s.instance(i * stride).unwrap()).collect();
-        gpu.run_batch(&b[..8]).unwrap();
-        let t0 = std::time::Instant::now();
-        gpu.run_batch(&b).unwrap();
-        let secs = t0.elapsed().as_secs_f64();
-        let steps: f64 = b.iter().map(|(_, t)| t.t_end / 2e-5).sum();
-        println!(
-            "bench sample: {n} instances, {:.3e} instance-steps in {secs:.2} s = {:.3e} /s",
-            steps,
-            steps / secs
-        );
-    });
-}
-
 #[test]
 fn runs_are_deterministic_and_chunking_does_not_change_rows() {
     with_gpu(

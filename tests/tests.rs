@@ -4,6 +4,5 @@
 mod check;
 mod cli;
 mod gpu;
-mod gpu_check;
 mod physics;
 mod sweep_input;
