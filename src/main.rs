@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use vibrosweep::backend::{Backend, CpuBackend};
+use vibrosweep::gpu::GpuBackend;
 use vibrosweep::output::{csv_sink, CsvSink, RunMeta};
 use vibrosweep::sweep::Sweep;
 use vibrosweep::Error;
@@ -41,6 +42,9 @@ enum Command {
         /// Which integrator runs the instances.
         #[arg(long, value_enum, default_value = "cpu")]
         backend: BackendChoice,
+        /// GPU adapter: a case-insensitive part of its name (see `vibrosweep adapters`).
+        #[arg(long)]
+        adapter: Option<String>,
         /// Output CSV (default: the sweep's `output`, else results/<sweep name>.csv).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -87,12 +91,17 @@ enum Command {
         /// The backend checked against the reference (cpu checks the reference against itself).
         #[arg(long, value_enum, default_value = "gpu")]
         backend: BackendChoice,
+        /// GPU adapter: a case-insensitive part of its name (see `vibrosweep adapters`).
+        #[arg(long)]
+        adapter: Option<String>,
         /// Worker threads of the reference ensembles (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
     },
     /// List the metric columns with their units.
     Metrics,
+    /// List the GPU adapters wgpu finds (name, backend, device type, the limits that matter).
+    Adapters,
 }
 
 fn main() -> ExitCode {
@@ -128,11 +137,51 @@ fn default_output(sweep: &Sweep) -> PathBuf {
     })
 }
 
-fn make_backend(choice: BackendChoice, threads: Option<usize>) -> anyhow::Result<Box<dyn Backend>> {
+fn make_backend(
+    choice: BackendChoice,
+    threads: Option<usize>,
+    adapter: Option<&str>,
+) -> anyhow::Result<Box<dyn Backend>> {
+    let cpu = || -> anyhow::Result<Box<dyn Backend>> { Ok(Box::new(CpuBackend::new(threads)?)) };
     match choice {
-        BackendChoice::Cpu | BackendChoice::Auto => Ok(Box::new(CpuBackend::new(threads)?)),
-        BackendChoice::Gpu => {
-            Err(Error::Usage("--backend gpu: this build has no GPU backend yet".into()).into())
+        BackendChoice::Cpu => cpu(),
+        BackendChoice::Gpu => Ok(Box::new(GpuBackend::new(adapter)?)),
+        BackendChoice::Auto => {
+            // A hardware GPU, else a software adapter, else the CPU reference; say which and why.
+            if let Some(name) = adapter {
+                return Ok(Box::new(GpuBackend::new(Some(name))?));
+            }
+            let found = vibrosweep::gpu::list_adapters();
+            let pick = found
+                .iter()
+                .find(|a| !a.is_software)
+                .or_else(|| found.first());
+            match pick {
+                Some(a) => {
+                    let why = if a.is_software {
+                        "no hardware GPU; using the software adapter"
+                    } else {
+                        "hardware GPU"
+                    };
+                    eprintln!(
+                        "vibrosweep: --backend auto: {why} {} ({}, {})",
+                        a.name, a.device_type, a.backend
+                    );
+                    match GpuBackend::new(Some(&a.name)) {
+                        Ok(g) => Ok(Box::new(g)),
+                        Err(e) => {
+                            eprintln!("vibrosweep: --backend auto: {e}; using the CPU reference");
+                            cpu()
+                        }
+                    }
+                }
+                None => {
+                    eprintln!(
+                        "vibrosweep: --backend auto: no GPU adapter found; using the CPU reference"
+                    );
+                    cpu()
+                }
+            }
         }
     }
 }
@@ -142,6 +191,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Run {
             sweep,
             backend,
+            adapter,
             out,
             threads,
             force,
@@ -149,7 +199,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let sw = load(&sweep)?;
             let out = out.unwrap_or_else(|| default_output(&sw));
             csv_sink::prepare_output(&out, force)?;
-            let mut be = make_backend(backend, threads)?;
+            let mut be = make_backend(backend, threads, adapter.as_deref())?;
             let mut meta = RunMeta {
                 tool: "vibrosweep".into(),
                 version: env!("CARGO_PKG_VERSION").into(),
@@ -319,10 +369,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             sample,
             seed,
             backend,
+            adapter,
             threads,
         } => {
             let sw = load(&sweep)?;
-            let mut checked = make_backend(backend, threads)?;
+            let mut checked = make_backend(backend, threads, adapter.as_deref())?;
             let mut reference = CpuBackend::new(threads)?;
             let opts = vibrosweep::check::CheckOptions {
                 sample,
@@ -346,6 +397,24 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             } else {
                 ExitCode::from(1)
             })
+        }
+        Command::Adapters => {
+            let found = vibrosweep::gpu::list_adapters();
+            if found.is_empty() {
+                println!("no GPU adapter found (on Linux without a GPU: apt-get install mesa-vulkan-drivers for lavapipe)");
+            }
+            for a in found {
+                let kind = if a.is_software {
+                    "software"
+                } else {
+                    "hardware"
+                };
+                println!(
+                    "{} | {} | {} ({kind}) | {}",
+                    a.name, a.backend, a.device_type, a.limits
+                );
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::Metrics => {
             println!("{:<20} {:<8} meaning", "column", "unit");

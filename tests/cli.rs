@@ -277,3 +277,48 @@ linspace = [10.0, 100.0, 60]
         .collect();
     assert_eq!(ids, (0..6000).collect::<Vec<u64>>());
 }
+
+/// `--backend gpu` and `adapters` through the binary (lavapipe in CI; a visible skip elsewhere).
+#[test]
+fn gpu_backend_runs_from_the_command_line() {
+    if vibrosweep::gpu::list_adapters().is_empty() {
+        let required = std::env::var("CI").is_ok_and(|v| v == "true")
+            || std::env::var("VIBROSWEEP_REQUIRE_GPU").is_ok_and(|v| v == "1");
+        assert!(
+            !required,
+            "no GPU adapter found, and CI=true or VIBROSWEEP_REQUIRE_GPU=1 requires one"
+        );
+        eprintln!("SKIPPED gpu_backend_runs_from_the_command_line: no GPU adapter");
+        return;
+    }
+    let o = bin().arg("adapters").output().unwrap();
+    assert!(o.status.success() && !o.stdout.is_empty());
+    let (dir, _) = temp_with("small.toml", SMALL);
+    let o = run_in(
+        dir.path(),
+        &["run", "small.toml", "--backend", "gpu", "--out", "g.csv"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta = std::fs::read_to_string(dir.path().join("g.csv.meta.toml")).unwrap();
+    assert!(meta.contains("backend = \"gpu\""), "{meta}");
+    let rows = std::fs::read_to_string(dir.path().join("g.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows, 7);
+    let bad = run_in(
+        dir.path(),
+        &[
+            "run",
+            "small.toml",
+            "--backend",
+            "gpu",
+            "--adapter",
+            "no-such-gpu",
+            "--out",
+            "h.csv",
+        ],
+    );
+    assert_eq!(bad.status.code(), Some(1), "{}", stderr(&bad));
+    assert!(stderr(&bad).contains("no-such-gpu"), "{}", stderr(&bad));
+}
