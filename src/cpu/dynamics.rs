@@ -48,8 +48,9 @@ pub const fn w(j: usize) -> usize {
 pub const fn vw(j: usize) -> usize {
     VU + 2 + 2 * j
 }
-/// Size of the state array.
-pub const NS: usize = w(MAX_LAYERS);
+/// Size of the state array: every component, rounded up to whole blocks of 4 so that the RK4
+/// combinations run as 4-wide vector operations.
+pub const NS: usize = w(MAX_LAYERS).div_ceil(4) * 4;
 
 /// The integrated state: quadratures, machine, flux, material.
 pub type State = [f64; NS];
@@ -147,6 +148,19 @@ impl Rot {
         })
     }
 }
+
+/// Machine codes for the monomorphised right-hand side.
+pub const BODY_KIN: u8 = 0;
+/// See [`BODY_KIN`].
+pub const BODY_ONE: u8 = 1;
+/// See [`BODY_KIN`].
+pub const BODY_TWO: u8 = 2;
+/// Contact codes for the monomorphised right-hand side: no material.
+pub const CON_NONE: u8 = 0;
+/// Rigid contact (lump).
+pub const CON_RIGID: u8 = 1;
+/// Compliant contacts.
+pub const CON_COMPLIANT: u8 = 2;
 
 /// Which machine equations apply (copied out of [`Machine`] for the hot loop).
 #[derive(Clone, Copy, Debug)]
@@ -365,9 +379,20 @@ impl Ctx {
     /// acceleration the machine would have without material (`a0`).
     #[inline(always)]
     pub fn tray(&self, clk: &Clock, s: &State, force: f64) -> ([f64; 6], f64) {
-        // Returns ([x, y, vx, vy, a0x, a0y], s2'' for two_mass).
         match self.body {
-            Body::Kinematic { ax, ay, .. } => {
+            Body::Kinematic { .. } => self.tray_gen::<BODY_KIN>(clk, s, force),
+            Body::OneMass => self.tray_gen::<BODY_ONE>(clk, s, force),
+            Body::TwoMass => self.tray_gen::<BODY_TWO>(clk, s, force),
+        }
+    }
+
+    /// Tray kinematics for a machine code known at compile time.
+    #[inline(always)]
+    pub fn tray_gen<const B: u8>(&self, clk: &Clock, s: &State, force: f64) -> ([f64; 6], f64) {
+        // Returns ([x, y, vx, vy, a0x, a0y], s2'' for two_mass).
+        match B {
+            BODY_KIN => {
+                let Body::Kinematic { ax, ay, .. } = self.body else { unreachable!() };
                 let w = self.omega;
                 let (sx, cx) = (clk.s, clk.c);
                 // sin and cos of omega t + psi by the addition theorem.
@@ -385,7 +410,7 @@ impl Ctx {
                     0.0,
                 )
             }
-            Body::OneMass => {
+            BODY_ONE => {
                 let Machine::OneMass { m, x: sx, y: sy } = self.inst.machine else {
                     unreachable!()
                 };
@@ -394,7 +419,7 @@ impl Ctx {
                 let qy = force * self.sb - sy.n * vy - sy.force(y);
                 ([x, y, vx, vy, qx / m, qy / m], 0.0)
             }
-            Body::TwoMass => {
+            _ => {
                 let Machine::TwoMass {
                     m1,
                     m2,
@@ -551,8 +576,54 @@ impl Ctx {
         d: &mut State,
         aux: &mut Aux,
     ) -> bool {
+        match (self.body_code(), self.contact_code()) {
+            (BODY_KIN, CON_NONE) => self.eval_gen::<BODY_KIN, CON_NONE>(clk, s, mode, d, aux),
+            (BODY_KIN, CON_RIGID) => self.eval_gen::<BODY_KIN, CON_RIGID>(clk, s, mode, d, aux),
+            (BODY_KIN, _) => self.eval_gen::<BODY_KIN, CON_COMPLIANT>(clk, s, mode, d, aux),
+            (BODY_ONE, CON_NONE) => self.eval_gen::<BODY_ONE, CON_NONE>(clk, s, mode, d, aux),
+            (BODY_ONE, CON_RIGID) => self.eval_gen::<BODY_ONE, CON_RIGID>(clk, s, mode, d, aux),
+            (BODY_ONE, _) => self.eval_gen::<BODY_ONE, CON_COMPLIANT>(clk, s, mode, d, aux),
+            (_, CON_NONE) => self.eval_gen::<BODY_TWO, CON_NONE>(clk, s, mode, d, aux),
+            (_, CON_RIGID) => self.eval_gen::<BODY_TWO, CON_RIGID>(clk, s, mode, d, aux),
+            _ => self.eval_gen::<BODY_TWO, CON_COMPLIANT>(clk, s, mode, d, aux),
+        }
+    }
+
+    /// The machine code of this instance.
+    #[inline]
+    pub fn body_code(&self) -> u8 {
+        match self.body {
+            Body::Kinematic { .. } => BODY_KIN,
+            Body::OneMass => BODY_ONE,
+            Body::TwoMass => BODY_TWO,
+        }
+    }
+
+    /// The contact code of this instance.
+    #[inline]
+    pub fn contact_code(&self) -> u8 {
+        if self.k == 0 {
+            CON_NONE
+        } else if self.rigid {
+            CON_RIGID
+        } else {
+            CON_COMPLIANT
+        }
+    }
+
+    /// The right-hand side monomorphised for a machine and a contact kind, so that a sweep
+    /// pays only for the options it uses (the branches on them fold away).
+    #[inline(always)]
+    pub fn eval_gen<const B: u8, const C: u8>(
+        &self,
+        clk: &Clock,
+        s: &State,
+        mode: &Mode,
+        d: &mut State,
+        aux: &mut Aux,
+    ) -> bool {
         let (force, gap, supply, dphi) = self.drive(clk, s, mode);
-        let ([x, y, vx, vy, a0x, a0y], a2) = self.tray(clk, s, force);
+        let ([x, y, vx, vy, a0x, a0y], a2) = self.tray_gen::<B>(clk, s, force);
         aux.force = force;
         aux.gap = gap;
         aux.supply = supply;
@@ -561,7 +632,7 @@ impl Ctx {
 
         // Contact forces on the bottom layer.
         let (mut ft, mut n1) = (0.0, 0.0);
-        if self.k > 0 {
+        if C != CON_NONE {
             let vu = s[VU];
             d[U] = vu;
             // Drag on each layer, from its absolute velocity: -kappa_l |v_j| v_j.
@@ -584,7 +655,7 @@ impl Ctx {
                 d[quad::DRAG] = 0.0;
             }
             let g_ut = self.m_t * self.g_u + d_u;
-            if self.rigid {
+            if C == CON_RIGID {
                 let g_wt = self.m_t * self.g_w + if drag { drag_w(0) } else { 0.0 };
                 let b = Vector2::new(g_ut * self.inv_mt - a0x, g_wt * self.inv_mt - a0y);
                 let (f_t, n, star, pl) = self.bottom_forces(b, None, mode);
@@ -642,14 +713,14 @@ impl Ctx {
 
         // The machine, loaded by -f.
         let (ax, ay);
-        match self.body {
-            Body::Kinematic { .. } => {
+        match B {
+            BODY_KIN => {
                 ax = a0x;
                 ay = a0y;
                 d[quad::DRIVE] = ft * vx + n1 * vy;
                 d[quad::DAMPING] = 0.0;
             }
-            Body::OneMass => {
+            BODY_ONE => {
                 let Machine::OneMass { m, x: sx, y: sy } = self.inst.machine else {
                     unreachable!()
                 };
@@ -662,7 +733,7 @@ impl Ctx {
                 d[quad::DRIVE] = force * (vx * self.cb + vy * self.sb);
                 d[quad::DAMPING] = sx.n * vx * vx + sy.n * vy * vy;
             }
-            Body::TwoMass => {
+            _ => {
                 let Machine::TwoMass {
                     m1, n, n1: nn1, n2, ..
                 } = self.inst.machine

@@ -121,6 +121,16 @@ pub struct Integrator<'a, O: Observer> {
     pub steps: u64,
 }
 
+/// Copy the active part of a state in whole blocks of 4 (inline vector moves; a library memcpy
+/// call costs more than the copy at these lengths).
+#[inline(always)]
+fn copy_active(dst: &mut State, src: &State, len: usize) {
+    let n = len.div_ceil(4) * 4;
+    for (d, s) in dst[..n].chunks_exact_mut(4).zip(src[..n].chunks_exact(4)) {
+        d.copy_from_slice(s);
+    }
+}
+
 /// Stage buffers of one RK4 step, allocated once per run.
 struct Scratch {
     aux: Aux,
@@ -157,25 +167,68 @@ fn rk4(
     out: &mut State,
     sc: &mut Scratch,
 ) -> bool {
-    let n = ctx.len;
+    use super::dynamics::{BODY_KIN, BODY_ONE, BODY_TWO, CON_COMPLIANT, CON_NONE, CON_RIGID};
+    macro_rules! go {
+        ($b:expr, $c:expr) => {
+            rk4_gen::<{ $b }, { $c }>(ctx, mid, end, s, k1, mode, h, out, sc)
+        };
+    }
+    match (ctx.body_code(), ctx.contact_code()) {
+        (BODY_KIN, CON_NONE) => go!(BODY_KIN, CON_NONE),
+        (BODY_KIN, CON_RIGID) => go!(BODY_KIN, CON_RIGID),
+        (BODY_KIN, _) => go!(BODY_KIN, CON_COMPLIANT),
+        (BODY_ONE, CON_NONE) => go!(BODY_ONE, CON_NONE),
+        (BODY_ONE, CON_RIGID) => go!(BODY_ONE, CON_RIGID),
+        (BODY_ONE, _) => go!(BODY_ONE, CON_COMPLIANT),
+        (_, CON_NONE) => go!(BODY_TWO, CON_NONE),
+        (_, CON_RIGID) => go!(BODY_TWO, CON_RIGID),
+        _ => go!(BODY_TWO, CON_COMPLIANT),
+    }
+}
+
+/// [`rk4`] for a machine and contact kind known at compile time.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn rk4_gen<const B: u8, const C: u8>(
+    ctx: &Ctx,
+    mid: &Clock,
+    end: &Clock,
+    s: &State,
+    k1: &State,
+    mode: &Mode,
+    h: f64,
+    out: &mut State,
+    sc: &mut Scratch,
+) -> bool {
+    // Whole blocks of 4 over the active length (the padding lanes are never read): fixed-size
+    // inner loops that compile to vector operations.
+    let n = ctx.len.div_ceil(4) * 4;
     let (hh, h6) = (0.5 * h, h / 6.0);
-    // Slices of the active length: no bounds checks, vectorised loops.
-    let (s, k1) = (&s[..n], &k1[..n]);
-    for ((t, &a), &k) in sc.tmp[..n].iter_mut().zip(s).zip(k1) {
-        *t = a + hh * k;
+    #[inline(always)]
+    fn axpy(t: &mut [f64], a: &[f64], k: &[f64], c: f64) {
+        for ((t, a), k) in t.chunks_exact_mut(4).zip(a.chunks_exact(4)).zip(k.chunks_exact(4)) {
+            for l in 0..4 {
+                t[l] = a[l] + c * k[l];
+            }
+        }
     }
-    let p2 = ctx.eval_into(mid, &sc.tmp, mode, &mut sc.k2, &mut sc.aux);
-    for ((t, &a), &k) in sc.tmp[..n].iter_mut().zip(s).zip(&sc.k2[..n]) {
-        *t = a + hh * k;
-    }
-    let p3 = ctx.eval_into(mid, &sc.tmp, mode, &mut sc.k3, &mut sc.aux);
-    for ((t, &a), &k) in sc.tmp[..n].iter_mut().zip(s).zip(&sc.k3[..n]) {
-        *t = a + h * k;
-    }
-    let p4 = ctx.eval_into(end, &sc.tmp, mode, &mut sc.k4, &mut sc.aux);
-    let ks = sc.k2[..n].iter().zip(&sc.k3[..n]).zip(&sc.k4[..n]);
-    for ((o, (&a, &q1)), ((&q2, &q3), &q4)) in out[..n].iter_mut().zip(s.iter().zip(k1)).zip(ks) {
-        *o = a + h6 * (q1 + 2.0 * (q2 + q3) + q4);
+    axpy(&mut sc.tmp[..n], &s[..n], &k1[..n], hh);
+    let p2 = ctx.eval_gen::<B, C>(mid, &sc.tmp, mode, &mut sc.k2, &mut sc.aux);
+    axpy(&mut sc.tmp[..n], &s[..n], &sc.k2[..n], hh);
+    let p3 = ctx.eval_gen::<B, C>(mid, &sc.tmp, mode, &mut sc.k3, &mut sc.aux);
+    axpy(&mut sc.tmp[..n], &s[..n], &sc.k3[..n], h);
+    let p4 = ctx.eval_gen::<B, C>(end, &sc.tmp, mode, &mut sc.k4, &mut sc.aux);
+    let blocks = out[..n]
+        .chunks_exact_mut(4)
+        .zip(s[..n].chunks_exact(4))
+        .zip(k1[..n].chunks_exact(4))
+        .zip(sc.k2[..n].chunks_exact(4))
+        .zip(sc.k3[..n].chunks_exact(4))
+        .zip(sc.k4[..n].chunks_exact(4));
+    for (((((o, a), q1), q2), q3), q4) in blocks {
+        for l in 0..4 {
+            o[l] = a[l] + h6 * (q1[l] + 2.0 * (q2[l] + q3[l]) + q4[l]);
+        }
     }
     p2 || p3 || p4
 }
@@ -463,7 +516,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     // (what RK4 would give up to rounding, for a quarter of the work); its
                     // power integrands are all zero, so the quadratures stand still.
                     let n = self.ctx.len;
-                    s1[..n].copy_from_slice(&self.s[..n]);
+                    copy_active(&mut s1, &self.s, n);
                     let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
                     s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
                     s1[VU] = self.s[VU] + h * gu;
@@ -575,9 +628,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 self.window
                     .segment(&self.ctx, self.t, t_next, &s1, &aux1, &self.mode);
                 let n = self.ctx.len;
-                self.s[..n].copy_from_slice(&s1[..n]);
+                copy_active(&mut self.s, &s1, n);
                 self.t = t_next;
-                k1[..n].copy_from_slice(&k_end[..n]);
+                copy_active(&mut k1, &k_end, n);
                 std::mem::swap(&mut aux0, &mut aux1);
                 clk0 = end;
                 self.snap(&aux0);
