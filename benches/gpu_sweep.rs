@@ -1,3 +1,7 @@
+#![expect(
+    missing_docs,
+    reason = "criterion's macros generate undocumented items"
+)]
 //! Throughput of the GPU backend in instance-steps per second on sweeps/bench.toml (steps =
 //! simulated time over the nominal step 2e-5 s). Setup (adapter, pipeline build, a warm-up
 //! run) is outside the timed loop; upload, submissions, polling and readback are inside.
@@ -47,5 +51,9 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+criterion_group!(
+    name = benches;
+    config = Criterion::default();
+    targets = bench
+);
 criterion_main!(benches);

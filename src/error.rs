@@ -25,7 +25,7 @@ pub enum Error {
         /// The swept values of that instance, `key=value` separated by spaces.
         point: String,
         /// The parameter at fault (in the message, not chained: it would print twice).
-        problem: ParamError,
+        problem: Box<ParamError>,
     },
     /// Bad command-line usage (e.g. an output file that exists without `--force`).
     #[error("{0}")]

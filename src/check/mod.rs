@@ -29,11 +29,6 @@
 //! [`Tolerances::mean_noise_sigmas`]). A sample drawn with a seed that changes every run is held
 //! to the rates less the `margin_sigmas` binomial margin of its size ([`required_passes`]).
 
-#![expect(
-    clippy::result_large_err,
-    reason = "the crate's Error carries file, instance and point by value; boxing it is error.rs's call"
-)]
-
 mod perturb;
 pub mod ranges;
 mod report;

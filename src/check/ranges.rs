@@ -342,7 +342,7 @@ pub fn random_candidates(
                 path: table.path.clone(),
                 instance: i as u64,
                 point: label.clone(),
-                problem,
+                problem: Box::new(problem),
             };
             let instance = Instance::from_params(&p).map_err(fail)?;
             let timing = run.timing(&instance).map_err(fail)?;

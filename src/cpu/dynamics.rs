@@ -392,7 +392,9 @@ impl Ctx {
         // Returns ([x, y, vx, vy, a0x, a0y], s2'' for two_mass).
         match B {
             BODY_KIN => {
-                let Body::Kinematic { ax, ay, .. } = self.body else { unreachable!() };
+                let Body::Kinematic { ax, ay, .. } = self.body else {
+                    unreachable!()
+                };
                 let w = self.omega;
                 let (sx, cx) = (clk.s, clk.c);
                 // sin and cos of omega t + psi by the addition theorem.

@@ -7,7 +7,7 @@ use nalgebra::Vector2;
 
 use super::accum::Window;
 use super::dynamics::{
-    quad, vw, w, Aux, Body, Clock, Ctx, Friction, Mode, Phase, Rot, State, MACH, NS, PHI, U, VU,
+    vw, w, Aux, Body, Clock, Ctx, Friction, Mode, Phase, Rot, State, MACH, NS, PHI, U, VU,
 };
 use crate::metrics::Metrics;
 use crate::model::{Drive, Instance, Machine, Supply, MAX_LAYERS};
@@ -206,7 +206,11 @@ fn rk4_gen<const B: u8, const C: u8>(
     let (hh, h6) = (0.5 * h, h / 6.0);
     #[inline(always)]
     fn axpy(t: &mut [f64], a: &[f64], k: &[f64], c: f64) {
-        for ((t, a), k) in t.chunks_exact_mut(4).zip(a.chunks_exact(4)).zip(k.chunks_exact(4)) {
+        for ((t, a), k) in t
+            .chunks_exact_mut(4)
+            .zip(a.chunks_exact(4))
+            .zip(k.chunks_exact(4))
+        {
             for l in 0..4 {
                 t[l] = a[l] + c * k[l];
             }
@@ -492,7 +496,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 // A lump found at or below the tray surface while approaching it (rounding at a
                 // lift-off, an impulse) lands now rather than sinking through.
                 if self.s[w(0)] - aux0.y <= 0.0 && self.s[vw(0)] - aux0.vy < 0.0 {
-                    self.touchdown(&aux0);
+                    self.touchdown();
                     if self.stop.is_some() {
                         break;
                     }
@@ -870,7 +874,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
     /// Apply the transition of an event that fired.
     fn transition(&mut self, kind: Ev, aux: &Aux) {
         match kind {
-            Ev::Touch => self.touchdown(aux),
+            Ev::Touch => self.touchdown(),
             Ev::Lift => {
                 self.mode.rigid_contact = false;
                 self.mode.friction = Friction::Free;
@@ -965,10 +969,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
         true
     }
 
-    fn touchdown(&mut self, aux: &Aux) {
+    fn touchdown(&mut self) {
         let e = self.ctx.e;
         let (_, y, _, vy) = self.tray_state(self.t);
-        let _ = aux;
         self.s[w(0)] = y;
         let v_n = self.s[vw(0)] - vy;
         if v_n >= 0.0 {
@@ -1041,8 +1044,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
             let v_n = self.s[vw(0)] - vy;
             if v_n < 0.0 {
                 self.mode.rigid_contact = false;
-                let aux = Aux::default();
-                self.touchdown(&aux);
+                self.touchdown();
                 if !self.mode.rigid_contact && self.stop.is_none() {
                     self.mode.friction = Friction::Free;
                 }
@@ -1053,6 +1055,5 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 self.settle_contact(false);
             }
         }
-        let _ = quad::N;
     }
 }

@@ -340,9 +340,12 @@ const _: () = {
     assert!(size_of::<GpuDispatch>() == 32);
 };
 
+/// One host-shared struct: its WGSL name, its size, and (member, offset) pairs, in bytes.
+pub type StructOffsets = (&'static str, usize, Vec<(&'static str, usize)>);
+
 /// Field offsets (bytes) of the host-shared structs, by WGSL struct and member name, for the
 /// naga layout test.
-pub fn field_offsets() -> Vec<(&'static str, usize, Vec<(&'static str, usize)>)> {
+pub fn field_offsets() -> Vec<StructOffsets> {
     use std::mem::{offset_of, size_of};
     macro_rules! fields {
         ($t:ty; $($f:ident),*) => { vec![$((stringify!($f), offset_of!($t, $f))),*] };

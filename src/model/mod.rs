@@ -946,10 +946,10 @@ impl Instance {
                 .transpose()?,
             nudge: Nudge::default(),
         };
-        if initial.velocity_w.is_some() && initial.drop_height.is_none() {
+        if let (Some(vw), None) = (initial.velocity_w, initial.drop_height) {
             return Err(err(
                 "initial.velocity_w",
-                initial.velocity_w.unwrap(),
+                vw,
                 "needs initial.drop_height (material resting on the tray moves with it)",
             ));
         }

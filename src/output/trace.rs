@@ -59,7 +59,7 @@ impl<W: Write> Observer for TraceWriter<W> {
         let changed = self.last_mode != Some(*p.mode);
         self.last_mode = Some(*p.mode);
         self.seen += 1;
-        if !changed && self.every > 1 && (self.seen - 1) % self.every != 0 {
+        if !changed && self.every > 1 && !(self.seen - 1).is_multiple_of(self.every) {
             return;
         }
         if self.error.is_some() {

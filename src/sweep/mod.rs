@@ -15,11 +15,6 @@
 //! Index mapping (fixed): the initial state is the fastest digit, then the last axis, ..., the
 //! first axis is the slowest: `i = ((a0 n1 + a1) n2 + a2) n_init + init`.
 
-#![expect(
-    clippy::result_large_err,
-    reason = "the crate's Error carries file, instance and point by value; boxing it is error.rs's call"
-)]
-
 mod axis;
 mod file;
 mod run;
@@ -205,7 +200,7 @@ impl Sweep {
                 path: self.path.clone(),
                 instance: index,
                 point: self.point(index),
-                problem,
+                problem: Box::new(problem),
             })
     }
 
