@@ -227,3 +227,209 @@ pub fn classify_direction(transport_speed: f64, velocity_scale: f64) -> Option<D
         Direction::InPlace
     })
 }
+
+/// Half of max - min of a running range; NaN when nothing was sampled.
+fn half_range(lo: f64, hi: f64) -> f64 {
+    if hi >= lo {
+        0.5 * (hi - lo)
+    } else {
+        f64::NAN
+    }
+}
+
+/// What a backend measured over the measurement window, in f64: the one input from which
+/// [`finish`] derives every metric, so that both backends define them identically.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct WindowSums {
+    /// Length of the window, s.
+    pub t_w: f64,
+    /// Range (lo, hi) of the tray's x, y and (two_mass) s1 - s2 over the window.
+    pub x: (f64, f64),
+    /// See `x`.
+    pub y: (f64, f64),
+    /// See `x`.
+    pub stroke: (f64, f64),
+    /// Whole cycles in the window.
+    pub n_cycles: u64,
+    /// Sums over whole cycles of the per-cycle half peak-to-peak of x, y, and along the drive.
+    pub sum_x: f64,
+    /// See `sum_x`.
+    pub sum_y: f64,
+    /// See `sum_x`.
+    pub sum_dir: f64,
+    /// Range (lo, hi) of the per-cycle half peak-to-peak along the drive.
+    pub dir_amp: (f64, f64),
+    /// max(-y'') over the window.
+    pub max_neg_ay: f64,
+    /// max(w_1 - y) over the window.
+    pub max_lift: f64,
+    /// Peak normal force on the tray (impulses excluded).
+    pub peak_n: f64,
+    /// max |Phi| over the window.
+    pub phi_max: f64,
+    /// Time of the bottom layer in flight, sliding, sticking.
+    pub t_flight: f64,
+    /// See `t_flight`.
+    pub t_slide: f64,
+    /// See `t_flight`.
+    pub t_stick: f64,
+    /// Touchdowns of the bottom layer.
+    pub impacts: u64,
+    /// u_end - u_start.
+    pub du: f64,
+    /// Window integrals of the power terms: drive, damping, friction, contact, drag,
+    /// electrical, copper, and the gross |drive| (NaN where a backend does not keep it).
+    pub q_drive: f64,
+    /// See `q_drive`.
+    pub q_damping: f64,
+    /// See `q_drive`.
+    pub q_friction: f64,
+    /// See `q_drive`.
+    pub q_contact: f64,
+    /// See `q_drive`.
+    pub q_drag: f64,
+    /// See `q_drive`.
+    pub q_electrical: f64,
+    /// See `q_drive`.
+    pub q_copper: f64,
+    /// See `q_drive`.
+    pub q_drive_abs: f64,
+    /// Energy booked at rigid impacts: slip, normal, the kinematic tray's work, impulse work.
+    pub impact_friction: f64,
+    /// See `impact_friction`.
+    pub impact_contact: f64,
+    /// See `impact_friction`.
+    pub impact_drive: f64,
+    /// See `impact_friction`.
+    pub impulse_work: f64,
+    /// Mechanical energy at the window's start and end.
+    pub e_start: f64,
+    /// See `e_start`.
+    pub e_end: f64,
+    /// Magnetic energy at the window's start and end.
+    pub wm_start: f64,
+    /// See `wm_start`.
+    pub wm_end: f64,
+    /// Poincare points taken in the window.
+    pub n_points: u64,
+    /// Per lag p (index p - 1) the largest difference of the Poincare points p cycles apart,
+    /// per class: positions, velocities, flux.
+    pub max_diff: Vec<[f64; 3]>,
+}
+
+/// The smallest period p in 1..=max_diff.len() whose lag-p differences are all within 1e-4 of
+/// their scales (A_ref, A_ref omega, max |Phi|); a period p needs 2p + 1 whole cycles.
+fn period_of(s: &WindowSums, scale: [f64; 3]) -> u32 {
+    let cycles = s.n_points.saturating_sub(1);
+    for (i, d) in s.max_diff.iter().enumerate() {
+        let p = i as u64 + 1;
+        if cycles < 2 * p + 1 {
+            break;
+        }
+        if (0..3).all(|k| d[k] <= 1e-4 * scale[k]) {
+            return p as u32;
+        }
+    }
+    0
+}
+
+/// Every metric of MODEL.md section 4 from the window's sums (NaN where it does not apply).
+pub fn finish(inst: &crate::model::Instance, s: &WindowSums) -> Metrics {
+    use crate::model::{Drive, Machine};
+    let mut m = Metrics::nan();
+    let tw = s.t_w;
+    let omega = inst.omega;
+    let g_n = -inst.g_w; // g cos theta
+    m.amp_x = half_range(s.x.0, s.x.1);
+    m.amp_y = half_range(s.y.0, s.y.1);
+    if let Machine::TwoMass { .. } = inst.machine {
+        m.amp_s = half_range(s.stroke.0, s.stroke.1);
+    }
+    let a_ref = m.amp_x.max(m.amp_y);
+    if s.n_cycles > 0 {
+        let n = s.n_cycles as f64;
+        m.amp_x_cycle = s.sum_x / n;
+        m.amp_y_cycle = s.sum_y / n;
+        let mean = s.sum_dir / n;
+        m.amp_spread = if mean > 0.0 {
+            (s.dir_amp.1 - s.dir_amp.0) / mean
+        } else {
+            0.0
+        };
+    }
+    m.throw_number = m.amp_y * omega * omega / g_n;
+    m.accel_number = s.max_neg_ay / g_n;
+    m.period = period_of(s, [a_ref, a_ref * omega, s.phi_max]);
+
+    let drive = (s.q_drive + s.impact_drive + s.impulse_work) / tw;
+    m.drive_power = drive;
+    let damping = if matches!(inst.machine, Machine::Kinematic { .. }) {
+        f64::NAN
+    } else {
+        s.q_damping / tw
+    };
+    m.damping_loss = damping;
+    let d_e = (s.e_end - s.e_start) / tw;
+    let mut losses = if damping.is_nan() { 0.0 } else { damping };
+    let mut abs_terms = losses.abs() + d_e.abs();
+    if let Some(mat) = inst.material {
+        m.transport_speed = s.du / tw;
+        m.speed_ratio = if m.amp_x > 0.0 && m.amp_x >= 1e-9 * a_ref {
+            m.transport_speed / (m.amp_x * omega)
+        } else {
+            f64::NAN
+        };
+        m.flight = s.t_flight / tw;
+        m.slide = s.t_slide / tw;
+        m.stick = s.t_stick / tw;
+        m.impacts_per_cycle = s.impacts as f64 / (tw * inst.frequency);
+        m.max_flight_height = s.max_lift;
+        m.peak_load_ratio = s.peak_n / (mat.m_t * g_n);
+        m.friction_loss = (s.q_friction + s.impact_friction) / tw;
+        m.contact_loss = (s.q_contact + s.impact_contact) / tw;
+        m.drag_loss = s.q_drag / tw;
+        m.lift_power = -mat.m_t * inst.g_u * m.transport_speed;
+        for v in [m.friction_loss, m.contact_loss, m.drag_loss, m.lift_power] {
+            losses += v;
+            abs_terms += v.abs();
+        }
+        m.regime = classify_regime(m.flight, m.slide, m.period);
+        m.direction = classify_direction(m.transport_speed, a_ref * omega);
+    }
+    // Scale: the larger of the net and the gross power flow, so that a state that only
+    // exchanges energy with the tray (stick, no loss) is judged against what flows; floor: the
+    // rounding of the energy itself, for a window with no power flow at all (a long flight).
+    let gross = if s.q_drive_abs.is_finite() {
+        s.q_drive_abs / tw
+    } else {
+        0.0
+    };
+    let floor = 1e-9 * (s.e_start.abs() + s.e_end.abs()) / tw;
+    let scale = drive.abs().max(abs_terms).max(gross).max(floor);
+    let mut residual = if scale > 0.0 {
+        (drive - losses - d_e) / scale
+    } else {
+        0.0
+    };
+    if let Drive::Electromagnetic { .. } = inst.drive {
+        // <U i> = <R i^2> + <F s'> + dW_m / T.
+        m.electrical_power = s.q_electrical / tw;
+        m.copper_loss = s.q_copper / tw;
+        let d_wm = (s.wm_end - s.wm_start) / tw;
+        let fs = s.q_drive / tw;
+        let scale_el = m
+            .electrical_power
+            .abs()
+            .max(m.copper_loss.abs() + fs.abs() + d_wm.abs());
+        let r_el = if scale_el > 0.0 {
+            (m.electrical_power - m.copper_loss - fs - d_wm) / scale_el
+        } else {
+            0.0
+        };
+        if r_el.abs() > residual.abs() {
+            residual = r_el;
+        }
+    }
+    m.energy_residual = residual;
+    m
+}

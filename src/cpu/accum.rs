@@ -5,7 +5,7 @@ use nalgebra::Vector2;
 use super::dynamics::{
     quad, vw, w, Aux, Body, Ctx, Friction, Mode, Phase, State, MACH, PHI, U, VU,
 };
-use crate::metrics::{classify_direction, classify_regime, Metrics};
+use crate::metrics::{Metrics, WindowSums};
 use crate::model::{Drive, Machine, MAX_LAYERS};
 use crate::sweep::Timing;
 
@@ -338,119 +338,55 @@ impl Window {
         self.n_points += 1;
     }
 
-    /// The smallest period p with every lag-p difference within 1e-4 of its scale.
-    fn period(&self, a_ref: f64, omega: f64) -> u32 {
-        let cycles = self.n_points.saturating_sub(1);
-        let scale = [a_ref, a_ref * omega, self.phi_max];
-        for p in 1..=self.period_max {
-            if cycles < 2 * p as u64 + 1 {
-                break;
-            }
-            if (0..3).all(|k| self.max_diff[p][k] <= 1e-4 * scale[k]) {
-                return p as u32;
-            }
+    /// The window's sums at its end (state s at time t), for [`crate::metrics::finish`].
+    pub fn sums(&self, ctx: &Ctx, t: f64, s: &State, aux: &Aux) -> WindowSums {
+        let q = |i: usize| s[i] - self.q_start[i];
+        WindowSums {
+            t_w: t - self.t_start,
+            x: (self.x.lo, self.x.hi),
+            y: (self.y.lo, self.y.hi),
+            stroke: (self.stroke.lo, self.stroke.hi),
+            n_cycles: self.n_cycles,
+            sum_x: self.sum_x,
+            sum_y: self.sum_y,
+            sum_dir: self.sum_dir,
+            dir_amp: (self.dir_amp.lo, self.dir_amp.hi),
+            max_neg_ay: self.max_neg_ay,
+            max_lift: self.max_lift,
+            peak_n: self.peak_n,
+            phi_max: self.phi_max,
+            t_flight: self.t_flight,
+            t_slide: self.t_slide,
+            t_stick: self.t_stick,
+            impacts: self.impacts,
+            du: if ctx.k > 0 {
+                s[U] - self.u_start
+            } else {
+                f64::NAN
+            },
+            q_drive: q(quad::DRIVE),
+            q_damping: q(quad::DAMPING),
+            q_friction: q(quad::FRICTION),
+            q_contact: q(quad::CONTACT),
+            q_drag: q(quad::DRAG),
+            q_electrical: q(quad::ELECTRICAL),
+            q_copper: q(quad::COPPER),
+            q_drive_abs: q(quad::DRIVE_ABS),
+            impact_friction: self.impact_friction,
+            impact_contact: self.impact_contact,
+            impact_drive: self.impact_drive,
+            impulse_work: self.impulse_work,
+            e_start: self.e_start,
+            e_end: Self::energy(ctx, s, aux),
+            wm_start: self.wm_start,
+            wm_end: Self::magnetic_energy(ctx, s, aux),
+            n_points: self.n_points,
+            max_diff: self.max_diff[1..].to_vec(),
         }
-        0
     }
 
     /// The metrics at the end of the window (state s at time t).
     pub fn finish(&self, ctx: &Ctx, t: f64, s: &State, aux: &Aux, _mode: &Mode) -> Metrics {
-        let mut m = Metrics::nan();
-        let tw = t - self.t_start;
-        let omega = ctx.omega;
-        let g_n = -ctx.g_w; // g cos theta
-        m.amp_x = self.x.half();
-        m.amp_y = self.y.half();
-        if let Body::TwoMass = ctx.body {
-            m.amp_s = self.stroke.half();
-        }
-        let a_ref = m.amp_x.max(m.amp_y);
-        if self.n_cycles > 0 {
-            let n = self.n_cycles as f64;
-            m.amp_x_cycle = self.sum_x / n;
-            m.amp_y_cycle = self.sum_y / n;
-            let mean = self.sum_dir / n;
-            m.amp_spread = if mean > 0.0 {
-                (self.dir_amp.hi - self.dir_amp.lo) / mean
-            } else {
-                0.0
-            };
-        }
-        m.throw_number = m.amp_y * omega * omega / g_n;
-        m.accel_number = self.max_neg_ay / g_n;
-        m.period = self.period(a_ref, omega);
-
-        let q = |i: usize| (s[i] - self.q_start[i]) / tw;
-        let drive = q(quad::DRIVE) + (self.impact_drive + self.impulse_work) / tw;
-        m.drive_power = drive;
-        let damping = if matches!(ctx.body, Body::Kinematic { .. }) {
-            f64::NAN
-        } else {
-            q(quad::DAMPING)
-        };
-        m.damping_loss = damping;
-        let d_e = (Self::energy(ctx, s, aux) - self.e_start) / tw;
-        let mut losses = if damping.is_nan() { 0.0 } else { damping };
-        let mut abs_terms = losses.abs() + d_e.abs();
-        if ctx.k > 0 {
-            m.transport_speed = (s[U] - self.u_start) / tw;
-            m.speed_ratio = if m.amp_x > 0.0 && m.amp_x >= 1e-9 * a_ref {
-                m.transport_speed / (m.amp_x * omega)
-            } else {
-                f64::NAN
-            };
-            m.flight = self.t_flight / tw;
-            m.slide = self.t_slide / tw;
-            m.stick = self.t_stick / tw;
-            m.impacts_per_cycle = self.impacts as f64 / (tw * ctx.inst.frequency);
-            m.max_flight_height = self.max_lift;
-            m.peak_load_ratio = self.peak_n / (ctx.m_t * g_n);
-            m.friction_loss = q(quad::FRICTION) + self.impact_friction / tw;
-            m.contact_loss = q(quad::CONTACT) + self.impact_contact / tw;
-            m.drag_loss = q(quad::DRAG);
-            m.lift_power = -ctx.m_t * ctx.g_u * m.transport_speed;
-            for v in [m.friction_loss, m.contact_loss, m.drag_loss, m.lift_power] {
-                losses += v;
-                abs_terms += v.abs();
-            }
-            m.regime = classify_regime(m.flight, m.slide, m.period);
-            m.direction = classify_direction(m.transport_speed, a_ref * omega);
-        }
-        // Scale: the larger of the net and the gross power flow, so that a state that only
-        // exchanges energy with the tray (stick, no loss) is judged against what flows.
-        // Floor: rounding of the energy itself, for a window with no power flow at all (a
-        // long free flight), where the mismatch is 0/0.
-        let e_end = Self::energy(ctx, s, aux);
-        let floor = 1e-9 * (self.e_start.abs() + e_end.abs()) / tw;
-        let scale = drive
-            .abs()
-            .max(abs_terms)
-            .max(q(quad::DRIVE_ABS))
-            .max(floor);
-        let mut residual = if scale > 0.0 {
-            (drive - losses - d_e) / scale
-        } else {
-            0.0
-        };
-        if let Drive::Electromagnetic { .. } = ctx.inst.drive {
-            m.electrical_power = q(quad::ELECTRICAL);
-            m.copper_loss = q(quad::COPPER);
-            let d_wm = (Self::magnetic_energy(ctx, s, aux) - self.wm_start) / tw;
-            let fs = q(quad::DRIVE);
-            let scale_el = m
-                .electrical_power
-                .abs()
-                .max(m.copper_loss.abs() + fs.abs() + d_wm.abs());
-            let r_el = if scale_el > 0.0 {
-                (m.electrical_power - m.copper_loss - fs - d_wm) / scale_el
-            } else {
-                0.0
-            };
-            if r_el.abs() > residual.abs() {
-                residual = r_el;
-            }
-        }
-        m.energy_residual = residual;
-        m
+        crate::metrics::finish(&ctx.inst, &self.sums(ctx, t, s, aux))
     }
 }
