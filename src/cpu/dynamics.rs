@@ -162,6 +162,35 @@ pub const CON_RIGID: u8 = 1;
 /// Compliant contacts.
 pub const CON_COMPLIANT: u8 = 2;
 
+/// Evaluate `$body` with the consts `$b` and `$c` set to the instance's machine and contact
+/// codes: the one place that maps an instance to its monomorphised code.
+macro_rules! with_kinds {
+    ($ctx:expr, |$b:ident, $c:ident| $body:expr) => {{
+        use $crate::cpu::dynamics::{
+            BODY_KIN, BODY_ONE, BODY_TWO, CON_COMPLIANT, CON_NONE, CON_RIGID,
+        };
+        macro_rules! arm {
+            ($bb:expr, $cc:expr) => {{
+                const $b: u8 = $bb;
+                const $c: u8 = $cc;
+                $body
+            }};
+        }
+        match ($ctx.body_code(), $ctx.contact_code()) {
+            (BODY_KIN, CON_NONE) => arm!(BODY_KIN, CON_NONE),
+            (BODY_KIN, CON_RIGID) => arm!(BODY_KIN, CON_RIGID),
+            (BODY_KIN, _) => arm!(BODY_KIN, CON_COMPLIANT),
+            (BODY_ONE, CON_NONE) => arm!(BODY_ONE, CON_NONE),
+            (BODY_ONE, CON_RIGID) => arm!(BODY_ONE, CON_RIGID),
+            (BODY_ONE, _) => arm!(BODY_ONE, CON_COMPLIANT),
+            (_, CON_NONE) => arm!(BODY_TWO, CON_NONE),
+            (_, CON_RIGID) => arm!(BODY_TWO, CON_RIGID),
+            _ => arm!(BODY_TWO, CON_COMPLIANT),
+        }
+    }};
+}
+pub(crate) use with_kinds;
+
 /// Which machine equations apply (copied out of [`Machine`] for the hot loop).
 #[derive(Clone, Copy, Debug)]
 pub enum Body {
@@ -578,17 +607,7 @@ impl Ctx {
         d: &mut State,
         aux: &mut Aux,
     ) -> bool {
-        match (self.body_code(), self.contact_code()) {
-            (BODY_KIN, CON_NONE) => self.eval_gen::<BODY_KIN, CON_NONE>(clk, s, mode, d, aux),
-            (BODY_KIN, CON_RIGID) => self.eval_gen::<BODY_KIN, CON_RIGID>(clk, s, mode, d, aux),
-            (BODY_KIN, _) => self.eval_gen::<BODY_KIN, CON_COMPLIANT>(clk, s, mode, d, aux),
-            (BODY_ONE, CON_NONE) => self.eval_gen::<BODY_ONE, CON_NONE>(clk, s, mode, d, aux),
-            (BODY_ONE, CON_RIGID) => self.eval_gen::<BODY_ONE, CON_RIGID>(clk, s, mode, d, aux),
-            (BODY_ONE, _) => self.eval_gen::<BODY_ONE, CON_COMPLIANT>(clk, s, mode, d, aux),
-            (_, CON_NONE) => self.eval_gen::<BODY_TWO, CON_NONE>(clk, s, mode, d, aux),
-            (_, CON_RIGID) => self.eval_gen::<BODY_TWO, CON_RIGID>(clk, s, mode, d, aux),
-            _ => self.eval_gen::<BODY_TWO, CON_COMPLIANT>(clk, s, mode, d, aux),
-        }
+        with_kinds!(self, |B, C| self.eval_gen::<B, C>(clk, s, mode, d, aux))
     }
 
     /// The machine code of this instance.

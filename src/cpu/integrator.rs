@@ -117,8 +117,6 @@ pub struct Integrator<'a, O: Observer> {
     impulse_done: bool,
     /// The last impact left the material sticking (v_r = 0).
     last_impact_stuck: bool,
-    /// Number of steps counted on the nominal grid.
-    pub steps: u64,
 }
 
 /// Copy the active part of a state in whole blocks of 4 (inline vector moves; a library memcpy
@@ -155,7 +153,10 @@ impl Scratch {
 /// RK4 with the first stage given and the drive phase at the step's middle and end given.
 /// Only the active part of the state (`ctx.len`) is touched. Returns true on a Painleve case.
 #[inline]
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the RK4 step's inputs are all distinct buffers"
+)]
 fn rk4(
     ctx: &Ctx,
     mid: &Clock,
@@ -167,28 +168,17 @@ fn rk4(
     out: &mut State,
     sc: &mut Scratch,
 ) -> bool {
-    use super::dynamics::{BODY_KIN, BODY_ONE, BODY_TWO, CON_COMPLIANT, CON_NONE, CON_RIGID};
-    macro_rules! go {
-        ($b:expr, $c:expr) => {
-            rk4_gen::<{ $b }, { $c }>(ctx, mid, end, s, k1, mode, h, out, sc)
-        };
-    }
-    match (ctx.body_code(), ctx.contact_code()) {
-        (BODY_KIN, CON_NONE) => go!(BODY_KIN, CON_NONE),
-        (BODY_KIN, CON_RIGID) => go!(BODY_KIN, CON_RIGID),
-        (BODY_KIN, _) => go!(BODY_KIN, CON_COMPLIANT),
-        (BODY_ONE, CON_NONE) => go!(BODY_ONE, CON_NONE),
-        (BODY_ONE, CON_RIGID) => go!(BODY_ONE, CON_RIGID),
-        (BODY_ONE, _) => go!(BODY_ONE, CON_COMPLIANT),
-        (_, CON_NONE) => go!(BODY_TWO, CON_NONE),
-        (_, CON_RIGID) => go!(BODY_TWO, CON_RIGID),
-        _ => go!(BODY_TWO, CON_COMPLIANT),
-    }
+    super::dynamics::with_kinds!(ctx, |B, C| rk4_gen::<B, C>(
+        ctx, mid, end, s, k1, mode, h, out, sc
+    ))
 }
 
 /// [`rk4`] for a machine and contact kind known at compile time.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the RK4 step's inputs are all distinct buffers"
+)]
 fn rk4_gen<const B: u8, const C: u8>(
     ctx: &Ctx,
     mid: &Clock,
@@ -344,7 +334,6 @@ impl<'a, O: Observer> Integrator<'a, O> {
             stop: None,
             impulse_done: false,
             last_impact_stuck: false,
-            steps: 0,
         };
         let has_contact =
             it.ctx.k > 0 && (it.mode.rigid_contact || it.mode.phase[0] == Phase::Pressing);
@@ -646,7 +635,6 @@ impl<'a, O: Observer> Integrator<'a, O> {
             events_here = 0;
             if on_grid {
                 grid += 1;
-                self.steps += 1;
             }
             if on_mark {
                 // Marks due at this time, in order: window start, cycle boundary, impulse, end.
