@@ -8,6 +8,10 @@
 // Host-shared structs (layout checked by tests/gpu.rs against src/gpu/layout.rs):
 //   `Params`   <-> `GpuParams`,   `State` <-> `GpuState`,   `Dispatch` <-> `GpuDispatch`.
 //
+// Control: every iteration of the main loop makes exactly one rhs evaluation (see OP_*), so
+// the loop body holds one copy of the model's right-hand side; a lane in closed-form flight
+// advances a step per iteration, a lane in contact one RK4 stage.
+//
 // f32 hazards handled here:
 // - time is never accumulated: the clock is (cycle index, time into the cycle); grid points
 //   are (offset + i) dt from the cycle start, the offset advanced per cycle in two floats;
@@ -97,7 +101,7 @@ struct Dispatch {
     ring_stride: u32,
     ring_lags: u32,
     work_limit: u32,
-    _pad0: u32,
+    hot_iters: u32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -126,19 +130,43 @@ const EV_FLUX: u32 = EV_FR + 2u;
 const EV_KX: u32 = EV_FR + 3u;
 const EV_KY: u32 = EV_FR + 4u;
 
+
+// What the rhs evaluation of a loop iteration is for. The integrator is a small micro-program:
+// every iteration of the main loop makes exactly one rhs evaluation, and `op` says which. On
+// a SIMD adapter (llvmpipe executes both sides of every branch, masked) this keeps one copy of
+// rhs in the loop instead of one per call site, and every lane advances at its own pace: a
+// lane in closed-form flight takes one iteration per step, a lane in contact four.
+const OP_EVAL: u32 = 0u;
+const OP_K2: u32 = 1u;
+const OP_K3: u32 = 2u;
+const OP_K4: u32 = 3u;
+const OP_END: u32 = 4u;
+// What an OP_EVAL at s0 has to decide once it has the forces of the tentative mode.
+const PD_NONE: u32 = 0u;
+/// Friction tentatively STICK: kept if the needed friction is within f_k N.
+const PD_STICK: u32 = 1u;
+/// Rigid contact just made: the Painleve and N < 0 checks.
+const PD_SETTLE: u32 = 2u;
+/// Rigid impact: would the chatter run out within the threshold (persistent contact tried)?
+const PD_CHATTER: u32 = 3u;
+/// The first evaluation of a run: settle the material placed on the tray.
+const PD_INIT: u32 = 4u;
+
 var<private> P: Params;
 var<private> idx: u32;
 
-// Integrated state: s0 at the current time, s1 a trial end, st the argument of rhs, dv its result.
+// Integrated state: s0 at the current time, s1 a trial end, st the argument of rhs, dv its
+// result, k1 the rhs at s0, kacc the RK4 stage sum, saved s0 before a rigid impact.
 var<private> s0: array<f32, NSARR>;
 var<private> s1: array<f32, NSARR>;
 var<private> st: array<f32, NSARR>;
 var<private> dv: array<f32, NSARR>;
 var<private> k1: array<f32, NSARR>;
 var<private> kacc: array<f32, NSARR>;
-// Event functions at s0, at the trial end, and scratch.
+var<private> saved: array<f32, NSARR>;
+var<private> saved_imp: vec3<f32>;
+// Event functions at s0 and at the argument of the last rhs.
 var<private> g0: array<f32, NEV>;
-var<private> g1: array<f32, NEV>;
 var<private> gev: array<f32, NEV>;
 
 // Mode.
@@ -171,7 +199,45 @@ var<private> n_cycles: u32;
 var<private> n_points: u32;
 var<private> acc: array<f32, ACC_SLOTS>;
 var<private> last_stuck: bool;
-var<private> locate_work: u32;
+var<private> td_vn: f32;
+
+// The micro-program (never live across submissions: a lane stops only where it is ready to
+// plan its next piece).
+var<private> op: u32;
+var<private> pend: u32;
+var<private> settle_next: bool;
+var<private> need_eval: bool;
+var<private> t_eval: f32;
+var<private> cf_patch: bool;
+var<private> trial_pl: bool;
+var<private> trial_req: f32;
+// The piece being integrated: its end (grid point, mark or cycle end) and what that end is.
+var<private> t_piece: f32;
+var<private> h_piece: f32;
+var<private> pc_grid: bool;
+var<private> pc_mark: bool;
+var<private> pc_end: bool;
+// The trial in progress: its length and end time.
+var<private> h_trial: f32;
+var<private> t_end: f32;
+// Event location (Illinois) on the fraction of the piece: bracket [la, lb], the event lbi.
+var<private> loc: bool;
+var<private> loc_final: bool;
+var<private> la: f32;
+var<private> lga: f32;
+var<private> lb: f32;
+var<private> lgb: f32;
+var<private> lc: f32;
+var<private> lside: i32;
+var<private> lbi: u32;
+var<private> lit: u32;
+// Requests within one iteration.
+var<private> do_marks: bool;
+var<private> at_start: bool;
+var<private> imp_td: bool;
+var<private> events_here: u32;
+var<private> steps: u32;
+var<private> work: u32;
 
 // Forces and tray kinematics of the last rhs call.
 var<private> ax_x: f32;
@@ -265,6 +331,15 @@ fn rhs(t: f32) {
         y = P.mach0.y * sy;
         vy = P.mach0.y * om * cy;
         a0y = -P.mach0.y * om * om * sy;
+        if (CF && cf_patch) {
+            // The end of a closed-form flight over the kinematic tray: the lump's state at t
+            // from its lift-off state, relative to the tray computed just above.
+            let tf = f32(cyc - fl_k) * P.period + (t - fl_tau);
+            st[I_R] = fl_w0 + tf * (fl_vw0 + 0.5 * P.g_w * tf) - y;
+            st[I_RV] = fl_vw0 + P.g_w * tf - vy;
+            st[I_U] = fl_u0 + tf * (fl_vu0 + 0.5 * P.g_u * tf);
+            st[I_VU] = fl_vu0 + P.g_u * tf;
+        }
     } else {
         let q0 = st[I_M];
         let q1 = st[I_M + 1u];
@@ -475,6 +550,7 @@ fn rhs(t: f32) {
 
 /// Event functions of the mode for the state in st (after rhs on it) into gev; an event
 /// fires when its value goes from > 0 to <= 0. Unused slots stay at 1.
+
 fn events() {
     for (var i = 0u; i < NEV; i++) {
         gev[i] = 1.0;
@@ -519,31 +595,6 @@ fn events() {
 }
 
 /// rhs and events at s0: refreshes k1, g0 and the aux.
-fn eval_s0() {
-    copy_s0_st();
-    rhs(tau);
-    copy_dv_k1();
-    events();
-    for (var i = 0u; i < NEV; i++) {
-        g0[i] = gev[i];
-    }
-}
-
-/// Classic RK4 from (tau, s0) with the first stage k1, over h, into s1.
-fn rk4(h: f32) -> bool {
-    var pl = false;
-    rk_stage1(h);
-    rhs(tau + 0.5 * h);
-    pl = pl || ax_pl;
-    rk_stage2(h);
-    rhs(tau + 0.5 * h);
-    pl = pl || ax_pl;
-    rk_stage3(h);
-    rhs(tau + h);
-    pl = pl || ax_pl;
-    rk_final(h);
-    return pl;
-}
 
 fn ballistic() -> bool {
     if (CONTACT == 2u) {
@@ -578,41 +629,6 @@ fn sync_flight() {
 }
 
 /// Advance from (tau, s0) over h into s1; returns true on a Painleve case.
-fn advance(h: f32) -> bool {
-    if (CF && (flags & F_FLIGHT) != 0u) {
-        var pl = false;
-        var y = 0.0;
-        var vy = 0.0;
-        let t1 = tau + h;
-        if (MACHINE == 0u) {
-            for (var i = 0u; i < NS; i++) {
-                s1[i] = s0[i];
-            }
-            let ph = P.freq * t1;
-            let ang = TWO_PI * (ph - round(ph));
-            let sn = sin(ang);
-            let cs = cos(ang);
-            y = P.mach0.y * (sn * P.mach0.w + cs * P.mach0.z);
-            vy = P.mach0.y * TWO_PI * P.freq * (cs * P.mach0.w - sn * P.mach0.z);
-        } else {
-            pl = rk4(h);
-            if (MACHINE == 1u) {
-                y = s1[I_M + 2u];
-                vy = s1[I_M + 3u];
-            } else {
-                y = s1[I_M] * P.sb;
-                vy = s1[I_M + 1u] * P.sb;
-            }
-        }
-        let tf = f32(cyc - fl_k) * P.period + (t1 - fl_tau);
-        s1[I_R] = fl_w0 + tf * (fl_vw0 + 0.5 * P.g_w * tf) - y;
-        s1[I_RV] = fl_vw0 + P.g_w * tf - vy;
-        s1[I_U] = fl_u0 + tf * (fl_vu0 + 0.5 * P.g_u * tf);
-        s1[I_VU] = fl_vu0 + P.g_u * tf;
-        return pl;
-    }
-    return rk4(h);
-}
 
 fn halt(bits: u32) {
     status |= bits | S_DONE;
@@ -862,6 +878,8 @@ fn poincare() {
     let ring0 = base + 3u * lags;
     let here = n_points % slots;
     let top = min(min(P.period_max, lags), n_points);
+    // llvmpipe counts every iteration of this loop against its per-invocation limit.
+    work += top;
     for (var lag = 1u; lag <= top; lag++) {
         let old = ring0 + ((n_points - lag) % slots) * PD;
         for (var c = 0u; c < PD; c++) {
@@ -911,46 +929,11 @@ fn cycle_boundary() {
 }
 
 /// Choose stick or slide once the bottom layer carries a normal force (s0, tau).
-fn resolve_friction(stuck: bool) {
-    eval_s0();
-    let vx = ax_vx;
-    let v_r = s0[I_VU] - vx;
-    if (!stuck && v_r != 0.0) {
-        fric = SLIDE;
-        sigma = sgn(v_r);
-        return;
-    }
-    fric = STICK;
-    eval_s0();
-    if (abs(ax_star) <= P.f_k * ax_n[0]) {
-        fric = STICK;
-        s0[I_VU] = vx;
-    } else {
-        fric = SLIDE;
-        sigma = select(1.0, -1.0, ax_star > 0.0);
-    }
-}
 
-fn settle_contact(stuck: bool) {
-    resolve_friction(stuck);
-    if (CONTACT == 2u) {
-        eval_s0();
-        if (ax_pl) {
-            halt(S_PAINLEVE);
-            return;
-        }
-        if (ax_n[0] < 0.0) {
-            flags &= ~F_RIGID_CONTACT;
-            fric = FREE;
-        }
-    }
-}
-
-/// Newton impact with restitution e at s0 (rigid lump); false on a Painleve case.
 fn impact(e: f32) -> bool {
-    eval_s0();
-    let vx = ax_vx;
-    let vy = ax_vy;
+    let v = tray_v();
+    let vx = v.x;
+    let vy = v.y;
     let vm_t = s0[I_VU] - vx;
     let vm_n = s0[I_RV];
     let rt = -vm_t;
@@ -1009,204 +992,20 @@ fn count_impact() {
 }
 
 /// Rigid touchdown at s0: impact law, chatter-to-plastic rule, persistent contact.
-fn touchdown() {
-    // The flight that brought the lump here is over, whatever happens next.
-    flags &= ~F_FLIGHT;
-    s0[I_R] = 0.0;
-    let v_n = s0[I_RV];
-    if (v_n >= 0.0) {
-        return;
-    }
-    count_impact();
-    var saved: array<f32, NSARR>;
-    for (var i = 0u; i < NS; i++) {
-        saved[i] = s0[i];
-    }
-    let sf = acc[A_IMP_FRIC];
-    let sc = acc[A_IMP_CONT];
-    let sd = acc[A_IMP_DRIVE];
-    if (!impact(P.e)) {
-        halt(S_PAINLEVE);
-        return;
-    }
-    var plastic = P.e == 0.0;
-    if (!plastic) {
-        // Would the chatter run out within the threshold? Try persistent contact.
-        flags |= F_RIGID_CONTACT;
-        eval_s0();
-        let vx = ax_vx;
-        if (last_stuck || s0[I_VU] == vx) {
-            fric = STICK;
-        } else {
-            fric = SLIDE;
-            sigma = sgn(s0[I_VU] - vx);
-        }
-        eval_s0();
-        let a_n = ax_n[0] / P.m_t;
-        flags &= ~F_RIGID_CONTACT;
-        fric = FREE;
-        if (a_n > 0.0 && 2.0 * P.e * abs(v_n) / ((1.0 - P.e) * a_n) < P.chatter_t) {
-            for (var i = 0u; i < NS; i++) {
-                s0[i] = saved[i];
-            }
-            acc[A_IMP_FRIC] = sf;
-            acc[A_IMP_CONT] = sc;
-            acc[A_IMP_DRIVE] = sd;
-            if (!impact(0.0)) {
-                halt(S_PAINLEVE);
-                return;
-            }
-            plastic = true;
-        }
-    }
-    if (plastic) {
-        flags |= F_RIGID_CONTACT;
-        s0[I_R] = 0.0;
-        s0[I_RV] = 0.0;
-        settle_contact(last_stuck);
-    } else {
-        // A rebound: a new flight from here.
-        flags &= ~F_FLIGHT;
-    }
-}
 
-/// The state after the event in slot i fired at s0 (aux at s0).
-fn transition(i: u32) {
-    if (i < EV_FR) {
-        if (CONTACT == 2u) {
-            if (rigid_contact()) {
-                flags &= ~F_RIGID_CONTACT;
-                fric = FREE;
-            } else {
-                touchdown();
-            }
-        } else {
-            let j = i / 2u;
-            let second = (i & 1u) == 1u;
-            for (var q = 0u; q < NS; q++) {
-                st[q] = s0[q];
-            }
-            let p = pen(j);
-            if (phase[j] == OPEN) {
-                if (contact_c(j) * max(p.x, 0.0) + contact_d(j) * p.y > 0.0) {
-                    phase[j] = PRESSING;
-                } else {
-                    phase[j] = CLAMPED;
-                }
-                if (j == 0u) {
-                    count_impact();
-                    if (phase[0] == PRESSING) {
-                        resolve_friction(false);
-                    }
-                }
-            } else if (phase[j] == PRESSING) {
-                phase[j] = CLAMPED;
-                if (j == 0u) {
-                    fric = FREE;
-                }
-            } else if (!second) {
-                phase[j] = OPEN;
-            } else {
-                phase[j] = PRESSING;
-                if (j == 0u) {
-                    resolve_friction(false);
-                }
-            }
-        }
-    } else if (i == EV_FR) {
-        if (fric == STICK) {
-            fric = SLIDE;
-            sigma = select(1.0, -1.0, ax_star > 0.0);
-        } else {
-            resolve_friction(true);
-        }
-    } else if (i == EV_GAP) {
-        halt(S_GAP_CLOSED);
-    } else if (i == EV_FLUX) {
-        if (flux_blocked()) {
-            flags &= ~F_FLUX_BLOCKED;
-        } else {
-            flags |= F_FLUX_BLOCKED;
-            s0[I_PHI] = 0.0;
-        }
-    } else if (i == EV_KX) {
-        kink_x = -kink_x;
-    } else if (i == EV_KY) {
-        kink_y = -kink_y;
-    }
-    if ((status & S_DONE) == 0u) {
-        eval_s0();
-        sync_flight();
-    }
-}
-
-fn apply_impulse() {
-    flags |= F_IMPULSE_DONE;
-    let j = P.imp_j;
-    var vb = 0.0;
-    var va = 0.0;
-    var dvy = 0.0;
-    if (MACHINE == 1u) {
-        let m = P.mach0.x;
-        vb = s0[I_M + 1u] * P.cb + s0[I_M + 3u] * P.sb;
-        s0[I_M + 1u] += j / m * P.cb;
-        s0[I_M + 3u] += j / m * P.sb;
-        va = vb + j / m;
-        dvy = j / m * P.sb;
-    } else if (MACHINE == 2u) {
-        vb = s0[I_M + 1u];
-        s0[I_M + 1u] += j / P.mach0.x;
-        va = s0[I_M + 1u];
-        dvy = j / P.mach0.x * P.sb;
-    }
-    if (started()) {
-        acc[A_IMPULSE_WORK] += j * 0.5 * (vb + va);
-    }
-    if (KMAX > 0u) {
-        // Absolute layer velocities are unchanged: the relative ones jump.
-        for (var l = 0u; l < KMAX; l++) {
-            if (l < P.layers) {
-                s0[I_RV + l] -= dvy;
-            }
-        }
-        if (CONTACT == 2u && rigid_contact()) {
-            let v_n = s0[I_RV];
-            if (v_n < 0.0) {
-                flags &= ~F_RIGID_CONTACT;
-                eval_s0();
-                touchdown();
-                if (!rigid_contact() && (status & S_DONE) == 0u) {
-                    fric = FREE;
-                }
-            } else if (v_n > 0.0) {
-                flags &= ~F_RIGID_CONTACT;
-                fric = FREE;
-            } else {
-                settle_contact(false);
-            }
-        }
-    }
-    if ((status & S_DONE) == 0u) {
-        eval_s0();
-        sync_flight();
-    }
-}
-
-/// How close two times in a cycle must be to count as one: MERGE steps, but never below a
-/// few f32 ulps of the cycle length.
 fn time_tol() -> f32 {
     return max(MERGE * P.dt, 5e-7 * P.period);
 }
 
-/// A pending mark of this cycle at time tt is due at the current time.
+/// A pending mark is due at the current time: it belongs to this cycle and its time has come,
+/// or to an earlier cycle (a mark at the very end of a cycle, processed at the next start).
 fn due(kt: u32, tt: f32) -> bool {
-    return kt == cyc && tt <= tau + time_tol();
+    return kt < cyc || (kt == cyc && tt <= tau + time_tol());
 }
 
 /// Process the marks due now, in order: window start, cycle boundary (`at_start`, the time
-/// cyc / f), impulse, end.
+/// cyc / f), impulse, end. The aux are at s0.
 fn marks(at_start: bool) {
-    eval_s0();
     if ((flags & F_SETTLE_DONE) == 0u && due(P.settle_k, P.settle_tau)) {
         window_start();
     }
@@ -1215,12 +1014,9 @@ fn marks(at_start: bool) {
     }
     if (IMPULSE && P.has_imp == 1u && (flags & F_IMPULSE_DONE) == 0u && due(P.imp_k, P.imp_tau)) {
         apply_impulse();
-        if ((status & S_DONE) != 0u) {
-            return;
-        }
+        need_eval = true;
     }
-    if (due(P.end_k, P.end_tau)) {
-        eval_s0();
+    if ((status & S_DONE) == 0u && due(P.end_k, P.end_tau)) {
         finish_window();
     }
 }
@@ -1260,108 +1056,10 @@ fn end_cycle() {
     a_hi = a.x;
     a_lo = a.y;
     i_next = select(0u, 1u, a_hi + a_lo <= MERGE);
-    flags |= F_CYCLE_START;
 }
 
 /// Integrate from tau over h towards a target; stops early at the first event.
 /// Returns the fraction of h covered.
-fn take_step(h: f32, t1: f32) -> f32 {
-    var pl = advance(h);
-    copy_s1_st();
-    rhs(t1);
-    pl = pl || ax_pl;
-    if (pl) {
-        halt(S_PAINLEVE);
-        return 1.0;
-    }
-    if (nonfinite(sum_s1())) {
-        halt(S_NONFINITE);
-        return 1.0;
-    }
-    events();
-    var best = 2.0;
-    var bi = NEV;
-    for (var i = 0u; i < NEV; i++) {
-        var armed = g0[i] > 0.0;
-        if (CONTACT == 2u && i == 0u && !rigid_contact()) {
-            // Right after a rebound the gap is 0 and opening.
-            armed = armed || (g0[0] == 0.0 && k1[I_R] > 0.0);
-        }
-        if (armed && gev[i] <= 0.0) {
-            let est = g0[i] / (g0[i] - gev[i]);
-            if (est < best) {
-                best = est;
-                bi = i;
-            }
-        }
-    }
-    if (bi == NEV) {
-        copy_s1_s0();
-        copy_dv_k1();
-        for (var i = 0u; i < NEV; i++) {
-            g0[i] = gev[i];
-        }
-        // Constrained coordinates stay on their constraint.
-        if (KMAX > 0u) {
-            if (fric == STICK) {
-                s0[I_VU] = ax_vx;
-            }
-            if (CONTACT == 2u && rigid_contact()) {
-                s0[I_R] = 0.0;
-                s0[I_RV] = 0.0;
-            }
-        }
-        segment(h);
-        return 1.0;
-    }
-    // Locate the root of event bi (Illinois), re-integrating from the start of the step.
-    var a = 0.0;
-    var ga = g0[bi];
-    var b = 1.0;
-    var gb = gev[bi];
-    var side = 0;
-    for (var it = 0; it < 16; it++) {
-        if (b - a <= 1e-6) {
-            break;
-        }
-        var c = b - gb * (b - a) / (gb - ga);
-        if (!(c > a && c < b)) {
-            c = 0.5 * (a + b);
-        }
-        advance(c * h);
-        locate_work += WORK_STEP;
-        for (var i = 0u; i < NS; i++) {
-            st[i] = s1[i];
-        }
-        rhs(tau + c * h);
-        events();
-        let gc = gev[bi];
-        if (gc > 0.0) {
-            a = c;
-            ga = gc;
-            if (side == -1) {
-                gb *= 0.5;
-            }
-            side = -1;
-        } else {
-            b = c;
-            gb = gc;
-            if (side == 1) {
-                ga *= 0.5;
-            }
-            side = 1;
-        }
-    }
-    advance(b * h);
-    for (var i = 0u; i < NS; i++) {
-        s0[i] = s1[i];
-    }
-    tau += b * h;
-    eval_s0();
-    segment(b * h);
-    transition(bi);
-    return b;
-}
 
 fn load() {
     let s = &states[idx];
@@ -1404,9 +1102,8 @@ fn load() {
     if (HAS_Q_COPPER) {
         s0[Q_COPPER] = (*s).y[SL_Q + QQ_COPPER];
     }
-    for (var i = 0u; i < ACC_SLOTS; i++) {
-        acc[i] = (*s).acc[i];
-    }
+    // Whole-array copies: every element gets a constant index (registers, not scratch).
+    acc = (*s).acc;
     cyc = (*s).cyc;
     i_next = (*s).i_next;
     tau = (*s).tau;
@@ -1469,9 +1166,7 @@ fn store() {
     if (HAS_Q_COPPER) {
         (*s).y[SL_Q + QQ_COPPER] = s0[Q_COPPER];
     }
-    for (var i = 0u; i < ACC_SLOTS; i++) {
-        (*s).acc[i] = acc[i];
-    }
+    (*s).acc = acc;
     (*s).cyc = cyc;
     (*s).i_next = i_next;
     (*s).tau = tau;
@@ -1496,6 +1191,643 @@ fn store() {
     (*s).n_points = n_points;
 }
 
+
+/// Tray velocity (x', y') at s0. The kinematic tray's comes from the aux, which are at s0's
+/// time wherever this is called (after an evaluation at s0 or at the end of the trial that
+/// became s0); a machine's comes from its state, so it sees an impact's or impulse's jump.
+fn tray_v() -> vec2<f32> {
+    if (MACHINE == 1u) {
+        return vec2<f32>(s0[I_M + 1u], s0[I_M + 3u]);
+    }
+    if (MACHINE == 2u) {
+        return vec2<f32>(s0[I_M + 1u] * P.cb, s0[I_M + 1u] * P.sb);
+    }
+    return vec2<f32>(ax_vx, ax_vy);
+}
+
+/// Choose stick or slide once the bottom layer carries a normal force (s0, tau). Sliding is
+/// decided here; sticking is tentative and confirmed by the next evaluation (PD_STICK).
+fn resolve_friction(stuck: bool) {
+    let v_r = s0[I_VU] - tray_v().x;
+    if (!stuck && v_r != 0.0) {
+        fric = SLIDE;
+        sigma = sgn(v_r);
+        if (settle_next) {
+            pend = PD_SETTLE;
+            settle_next = false;
+        }
+    } else {
+        fric = STICK;
+        pend = PD_STICK;
+    }
+}
+
+/// Persistent contact begins: friction, then (rigid) the Painleve and N < 0 checks.
+fn settle_contact(stuck: bool) {
+    settle_next = CONTACT == 2u;
+    resolve_friction(stuck);
+}
+
+/// A rigid lump comes to rest on the tray (plastic impact or chatter run out).
+fn plastic() {
+    flags |= F_RIGID_CONTACT;
+    s0[I_R] = 0.0;
+    s0[I_RV] = 0.0;
+    settle_contact(last_stuck);
+}
+
+/// Rigid touchdown at s0: impact law; with restitution, the chatter test is decided by the
+/// next evaluation (PD_CHATTER), made in the persistent contact it would end in.
+fn touchdown() {
+    // The flight that brought the lump here is over, whatever happens next.
+    flags &= ~F_FLIGHT;
+    s0[I_R] = 0.0;
+    let v_n = s0[I_RV];
+    if (v_n >= 0.0) {
+        return;
+    }
+    count_impact();
+    copy_s0_saved();
+    saved_imp = vec3<f32>(acc[A_IMP_FRIC], acc[A_IMP_CONT], acc[A_IMP_DRIVE]);
+    if (!impact(P.e)) {
+        halt(S_PAINLEVE);
+        return;
+    }
+    if (P.e == 0.0) {
+        plastic();
+        return;
+    }
+    td_vn = v_n;
+    flags |= F_RIGID_CONTACT;
+    let vx = tray_v().x;
+    if (last_stuck || s0[I_VU] == vx) {
+        fric = STICK;
+    } else {
+        fric = SLIDE;
+        sigma = sgn(s0[I_VU] - vx);
+    }
+    pend = PD_CHATTER;
+}
+
+/// The state after the event in slot i fired at s0 (aux at s0, mode before the event).
+fn transition(i: u32) {
+    events_here += 1u;
+    if (events_here > 1000u) {
+        halt(S_NONFINITE);
+        return;
+    }
+    var resolve = false;
+    var resolve_stuck = false;
+    if (i < EV_FR) {
+        if (CONTACT == 2u) {
+            if (rigid_contact()) {
+                flags &= ~F_RIGID_CONTACT;
+                fric = FREE;
+            } else {
+                touchdown();
+            }
+        } else {
+            let jsel = i / 2u;
+            let second = (i & 1u) == 1u;
+            copy_s0_st();
+            // Layer jsel changes phase; the loop gives every access a constant index.
+            for (var j = 0u; j < KMAX; j++) {
+                if (j != jsel) {
+                    continue;
+                }
+                let p = pen(j);
+                if (phase[j] == OPEN) {
+                    if (contact_c(j) * max(p.x, 0.0) + contact_d(j) * p.y > 0.0) {
+                        phase[j] = PRESSING;
+                    } else {
+                        phase[j] = CLAMPED;
+                    }
+                    if (j == 0u) {
+                        count_impact();
+                        resolve = phase[0] == PRESSING;
+                    }
+                } else if (phase[j] == PRESSING) {
+                    phase[j] = CLAMPED;
+                    if (j == 0u) {
+                        fric = FREE;
+                    }
+                } else if (!second) {
+                    phase[j] = OPEN;
+                } else {
+                    phase[j] = PRESSING;
+                    resolve = j == 0u;
+                }
+            }
+        }
+    } else if (i == EV_FR) {
+        if (fric == STICK) {
+            fric = SLIDE;
+            sigma = select(1.0, -1.0, ax_star > 0.0);
+        } else {
+            resolve = true;
+            resolve_stuck = true;
+        }
+    } else if (i == EV_GAP) {
+        halt(S_GAP_CLOSED);
+    } else if (i == EV_FLUX) {
+        if (flux_blocked()) {
+            flags &= ~F_FLUX_BLOCKED;
+        } else {
+            flags |= F_FLUX_BLOCKED;
+            s0[I_PHI] = 0.0;
+        }
+    } else if (i == EV_KX) {
+        kink_x = -kink_x;
+    } else if (i == EV_KY) {
+        kink_y = -kink_y;
+    }
+    if (resolve) {
+        resolve_friction(resolve_stuck);
+    }
+}
+
+fn apply_impulse() {
+    flags |= F_IMPULSE_DONE;
+    let j = P.imp_j;
+    var vb = 0.0;
+    var va = 0.0;
+    var dvy = 0.0;
+    if (MACHINE == 1u) {
+        let m = P.mach0.x;
+        vb = s0[I_M + 1u] * P.cb + s0[I_M + 3u] * P.sb;
+        s0[I_M + 1u] += j / m * P.cb;
+        s0[I_M + 3u] += j / m * P.sb;
+        va = vb + j / m;
+        dvy = j / m * P.sb;
+    } else if (MACHINE == 2u) {
+        vb = s0[I_M + 1u];
+        s0[I_M + 1u] += j / P.mach0.x;
+        va = s0[I_M + 1u];
+        dvy = j / P.mach0.x * P.sb;
+    }
+    if (started()) {
+        acc[A_IMPULSE_WORK] += j * 0.5 * (vb + va);
+    }
+    if (KMAX > 0u) {
+        // Absolute layer velocities are unchanged: the relative ones jump.
+        for (var l = 0u; l < KMAX; l++) {
+            if (l < P.layers) {
+                s0[I_RV + l] -= dvy;
+            }
+        }
+        if (CONTACT == 2u && rigid_contact()) {
+            let v_n = s0[I_RV];
+            if (v_n < 0.0) {
+                // Driven into the lump: a touchdown, run as this iteration's transition.
+                flags &= ~F_RIGID_CONTACT;
+                imp_td = true;
+            } else if (v_n > 0.0) {
+                flags &= ~F_RIGID_CONTACT;
+                fric = FREE;
+            } else {
+                settle_contact(false);
+            }
+        }
+    }
+}
+
+/// The piece reached its end t_piece: grid point, cycle end, marks.
+fn complete_piece() {
+    events_here = 0u;
+    tau = t_piece;
+    if (pc_grid) {
+        i_next += 1u;
+        steps += 1u;
+    }
+    do_marks = pc_mark || pc_end;
+    at_start = pc_end;
+    if (pc_end) {
+        end_cycle();
+    }
+}
+
+/// The next piece from (tau, s0): to the next grid point, mark or end of the cycle.
+fn plan() {
+    let df = (P.cyc_frac_hi - a_hi) + (P.cyc_frac_lo - a_lo);
+    let d = f32(i32(P.cyc_int) - i32(i_next)) + df;
+    var t_next = P.period;
+    var on_grid = d >= -MERGE && d <= MERGE;
+    var cyc_end = d <= MERGE;
+    if (d > MERGE) {
+        t_next = (f32(i_next) + a_hi) * P.dt + a_lo * P.dt;
+        on_grid = true;
+    }
+    var on_mark = false;
+    let m = next_mark();
+    if (m <= tau + time_tol()) {
+        // A mark is due right here (e.g. just after an event piece ended next to it).
+        rare = R_MARK_NOW;
+        return;
+    }
+    if (m < 1.0e38) {
+        if (abs(m - t_next) <= time_tol()) {
+            t_next = m;
+            on_mark = true;
+        } else if (m < t_next) {
+            t_next = m;
+            on_mark = true;
+            on_grid = false;
+            cyc_end = false;
+        }
+    }
+    t_piece = t_next;
+    pc_grid = on_grid;
+    pc_mark = on_mark;
+    pc_end = cyc_end;
+    h_piece = t_next - tau;
+    if (h_piece > 0.0) {
+        trial_req = h_piece;
+    } else {
+        rare = R_ZERO;
+    }
+}
+
+/// Start a trial from (tau, s0) over h (the piece, or a fraction of it while locating).
+fn start_trial(h: f32) {
+    h_trial = h;
+    trial_pl = false;
+    t_end = select(tau + h, t_piece, !loc);
+    if (CF && MACHINE == 0u && (flags & F_FLIGHT) != 0u) {
+        // Closed-form flight over a kinematic tray: straight to the end (rhs patches st).
+        copy_s0_st();
+        cf_patch = true;
+        op = OP_END;
+        t_eval = t_end;
+    } else {
+        rk_stage1(h);
+        op = OP_K2;
+        t_eval = tau + 0.5 * h;
+    }
+}
+
+/// The next trial of the event location, or the final one at the bracket's end lb.
+fn loc_next() -> f32 {
+    if (lb - la <= 1e-6 || lit >= 16u) {
+        loc_final = true;
+        return lb * h_piece;
+    }
+    var c = lb - lgb * (lb - la) / (lgb - lga);
+    if (!(c > la && c < lb)) {
+        c = 0.5 * (la + lb);
+    }
+    lc = c;
+    return c * h_piece;
+}
+
+/// A machine with dynamics in closed-form flight: the lump's state at the trial end from its
+/// lift-off state, relative to the tray state s1 that RK4 gave.
+fn flight_fix_s1() {
+    var y = 0.0;
+    var vy = 0.0;
+    if (MACHINE == 1u) {
+        y = s1[I_M + 2u];
+        vy = s1[I_M + 3u];
+    } else {
+        y = s1[I_M] * P.sb;
+        vy = s1[I_M + 1u] * P.sb;
+    }
+    let tf = f32(cyc - fl_k) * P.period + (t_end - fl_tau);
+    s1[I_R] = fl_w0 + tf * (fl_vw0 + 0.5 * P.g_w * tf) - y;
+    s1[I_RV] = fl_vw0 + P.g_w * tf - vy;
+    s1[I_U] = fl_u0 + tf * (fl_vu0 + 0.5 * P.g_u * tf);
+    s1[I_VU] = fl_vu0 + P.g_u * tf;
+}
+
+/// The rare part of deciding an OP_EVAL result (k1, g0 and the aux are those of s0 in the
+/// current mode): the first settle, the rigid checks. Returns true when the mode changed and
+/// s0 must be evaluated again.
+fn decide_rare() -> bool {
+    if (pend == PD_INIT) {
+        pend = PD_NONE;
+        if (KMAX > 0u) {
+            // Material placed on the tray moves with it (v_r = 0) unless given a velocity.
+            settle_contact((flags & F_INIT_STUCK) != 0u);
+        }
+        return true;
+    }
+    var again = false;
+    if (CONTACT == 2u) {
+        if (pend == PD_SETTLE) {
+            pend = PD_NONE;
+            if (ax_pl) {
+                halt(S_PAINLEVE);
+            } else if (ax_n[0] < 0.0) {
+                flags &= ~F_RIGID_CONTACT;
+                fric = FREE;
+                again = true;
+            }
+        }
+        if (pend == PD_CHATTER) {
+            pend = PD_NONE;
+            let a_n = ax_n[0] / P.m_t;
+            flags &= ~F_RIGID_CONTACT;
+            fric = FREE;
+            if (a_n > 0.0 && 2.0 * P.e * abs(td_vn) / ((1.0 - P.e) * a_n) < P.chatter_t) {
+                // The chatter would run out: a plastic impact instead.
+                copy_saved_s0();
+                acc[A_IMP_FRIC] = saved_imp.x;
+                acc[A_IMP_CONT] = saved_imp.y;
+                acc[A_IMP_DRIVE] = saved_imp.z;
+                if (!impact(0.0)) {
+                    halt(S_PAINLEVE);
+                } else {
+                    plastic();
+                }
+            }
+            // Otherwise a rebound: a new flight from here (sync_flight records it).
+            again = true;
+        }
+    }
+    return again;
+}
+
+// Rare work a lane waits for (`rare`): done in the rare phase of the main loop, which runs once
+// per HOT_ITERS integration iterations for all lanes of a SIMD group.
+const R_NONE: u32 = 0u;
+/// An evaluation to decide: the first settle, the rigid Painleve/N < 0 and chatter checks.
+const R_DECIDE: u32 = 1u;
+/// A rigid touchdown (impact law).
+const R_TOUCHDOWN: u32 = 2u;
+/// A piece ended at a mark or at the cycle end (tau, grid already advanced).
+const R_COMPLETE: u32 = 3u;
+/// A piece of zero length: complete it.
+const R_ZERO: u32 = 4u;
+/// A mark is due right now.
+const R_MARK_NOW: u32 = 5u;
+/// The marks of the run's first instant.
+const R_START: u32 = 6u;
+
+var<private> rare: u32;
+var<private> ready: bool;
+
+/// One integration iteration: plan a piece if ready, start a trial if one is asked for, then
+/// the iteration's one rhs evaluation and what it is for.
+fn hot() {
+    if (ready) {
+        ready = false;
+        if (steps >= disp.budget || work >= stop_at) {
+            stop = true;
+            return;
+        }
+        plan();
+    }
+    if (rare != R_NONE) {
+        return;
+    }
+    if (trial_req >= 0.0) {
+        start_trial(trial_req);
+        trial_req = -1.0;
+    }
+    rhs(t_eval);
+    trial_pl = trial_pl || ax_pl;
+    events();
+    need_eval = false;
+    if (op == OP_K2) {
+        rk_stage2(h_trial);
+        op = OP_K3;
+        t_eval = tau + 0.5 * h_trial;
+    } else if (op == OP_K3) {
+        rk_stage3(h_trial);
+        op = OP_K4;
+        t_eval = tau + h_trial;
+    } else if (op == OP_K4) {
+        rk_final(h_trial);
+        if (CF && MACHINE != 0u && (flags & F_FLIGHT) != 0u) {
+            flight_fix_s1();
+        }
+        copy_s1_st();
+        op = OP_END;
+        t_eval = t_end;
+    } else if (op == OP_END) {
+        end_of_trial();
+    } else {
+        // OP_EVAL: k1, g0 and the aux are now those of s0 in the current mode.
+        copy_dv_k1();
+        copy_gev_g0();
+        var again = false;
+        if (KMAX > 0u && pend == PD_STICK) {
+            pend = select(PD_NONE, PD_SETTLE, settle_next);
+            settle_next = false;
+            if (abs(ax_star) <= P.f_k * ax_n[0]) {
+                s0[I_VU] = ax_vx;
+            } else {
+                fric = SLIDE;
+                sigma = select(1.0, -1.0, ax_star > 0.0);
+                again = true;
+            }
+        }
+        if (again) {
+            need_eval = true;
+        } else if (pend != PD_NONE) {
+            rare = R_DECIDE;
+        } else {
+            sync_flight();
+            if ((flags & F_CYCLE_START) != 0u) {
+                flags &= ~F_CYCLE_START;
+                rare = R_START;
+            } else {
+                ready = true;
+            }
+        }
+    }
+    if (need_eval) {
+        op = OP_EVAL;
+        copy_s0_st();
+        t_eval = tau;
+    }
+}
+
+/// OP_END: the trial reached its end s1 (events there in gev).
+fn end_of_trial() {
+    if (cf_patch) {
+        copy_st_s1();
+        cf_patch = false;
+    }
+    if (!loc) {
+        if (trial_pl) {
+            halt(S_PAINLEVE);
+            return;
+        }
+        if (nonfinite(sum_s1())) {
+            halt(S_NONFINITE);
+            return;
+        }
+        // The first event of the trial, by the linear estimate of its crossing.
+        var best = 2.0;
+        var bi = NEV;
+        var ga = 0.0;
+        var gb = 0.0;
+        for (var i = 0u; i < NEV; i++) {
+            var armed = g0[i] > 0.0;
+            if (CONTACT == 2u && i == 0u && !rigid_contact()) {
+                // Right after a rebound the gap is 0 and opening.
+                armed = armed || (g0[0] == 0.0 && k1[I_R] > 0.0);
+            }
+            if (armed && gev[i] <= 0.0) {
+                let est = g0[i] / (g0[i] - gev[i]);
+                if (est < best) {
+                    best = est;
+                    bi = i;
+                    ga = g0[i];
+                    gb = gev[i];
+                }
+            }
+        }
+        if (bi == NEV) {
+            // No event: the piece is done.
+            copy_s1_s0();
+            copy_dv_k1();
+            copy_gev_g0();
+            // Constrained coordinates stay on their constraint.
+            if (KMAX > 0u) {
+                if (fric == STICK) {
+                    s0[I_VU] = ax_vx;
+                }
+                if (CONTACT == 2u && rigid_contact()) {
+                    s0[I_R] = 0.0;
+                    s0[I_RV] = 0.0;
+                }
+            }
+            segment(h_trial);
+            events_here = 0u;
+            tau = t_piece;
+            if (pc_grid) {
+                i_next += 1u;
+                steps += 1u;
+            }
+            if (pc_mark || pc_end) {
+                rare = R_COMPLETE;
+            } else {
+                ready = true;
+            }
+            return;
+        }
+        // Locate the root of event bi (Illinois), re-integrating from s0.
+        loc = true;
+        loc_final = false;
+        lbi = bi;
+        la = 0.0;
+        lga = ga;
+        lb = 1.0;
+        lgb = gb;
+        lside = 0;
+        lit = 0u;
+        trial_req = loc_next();
+        return;
+    }
+    if (!loc_final) {
+        var gc = 0.0;
+        for (var i = 0u; i < NEV; i++) {
+            if (i == lbi) {
+                gc = gev[i];
+            }
+        }
+        if (gc > 0.0) {
+            la = lc;
+            lga = gc;
+            if (lside == -1) {
+                lgb *= 0.5;
+            }
+            lside = -1;
+        } else {
+            lb = lc;
+            lgb = gc;
+            if (lside == 1) {
+                lga *= 0.5;
+            }
+            lside = 1;
+        }
+        lit += 1u;
+        trial_req = loc_next();
+        return;
+    }
+    // The event's time: s0 moves there (aux at the new s0, mode before the event).
+    copy_s1_s0();
+    let h = lb * h_piece;
+    tau += h;
+    segment(h);
+    loc = false;
+    loc_final = false;
+    events_here += 1u;
+    if (events_here > 1000u) {
+        halt(S_NONFINITE);
+        return;
+    }
+    if (CONTACT == 2u && lbi == 0u && !rigid_contact()) {
+        rare = R_TOUCHDOWN;
+        return;
+    }
+    transition(lbi);
+    need_eval = true;
+}
+
+/// The rare phase of a lane: what `rare` asks for, then marks; ends ready or evaluating.
+fn rare_phase() {
+    need_eval = false;
+    do_marks = false;
+    at_start = false;
+    var td = rare == R_TOUCHDOWN;
+    if (rare == R_DECIDE) {
+        if (decide_rare()) {
+            need_eval = true;
+        } else if ((status & S_DONE) == 0u) {
+            sync_flight();
+            if ((flags & F_CYCLE_START) != 0u) {
+                flags &= ~F_CYCLE_START;
+                do_marks = true;
+                at_start = true;
+            }
+        }
+    } else if (rare == R_COMPLETE || rare == R_ZERO) {
+        if (rare == R_ZERO) {
+            events_here = 0u;
+            tau = t_piece;
+            if (pc_grid) {
+                i_next += 1u;
+                steps += 1u;
+            }
+        }
+        do_marks = pc_mark || pc_end;
+        at_start = pc_end;
+        if (pc_end) {
+            end_cycle();
+        }
+    } else if (rare == R_MARK_NOW) {
+        do_marks = true;
+    } else if (rare == R_START) {
+        do_marks = true;
+        at_start = true;
+    }
+    rare = R_NONE;
+    if (do_marks && (status & S_DONE) == 0u) {
+        marks(at_start);
+        td = td || imp_td;
+        imp_td = false;
+    }
+    if (td && (status & S_DONE) == 0u) {
+        touchdown();
+        need_eval = true;
+    }
+    if ((status & S_DONE) != 0u) {
+        return;
+    }
+    if (need_eval) {
+        op = OP_EVAL;
+        copy_s0_st();
+        t_eval = tau;
+    } else {
+        ready = true;
+    }
+}
+
+var<private> stop: bool;
+var<private> stop_at: u32;
+
 @compute @workgroup_size(WG_SIZE)
 fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     idx = gid.x;
@@ -1507,95 +1839,58 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     if ((status & S_DONE) != 0u) {
         return;
     }
+    pend = PD_NONE;
     if ((flags & F_NEED_SETTLE) != 0u) {
         flags &= ~F_NEED_SETTLE;
-        // Material placed on the tray moves with it (v_r = 0) unless given a velocity.
-        settle_contact((flags & F_INIT_STUCK) != 0u);
+        pend = PD_INIT;
     }
-    eval_s0();
-    sync_flight();
-    var steps = 0u;
-    var events_here = 0u;
+    // Every submission starts with an evaluation at s0: k1, g0 and the aux are functions of
+    // (s0, tau, mode) alone (constrained coordinates are taken from their constraint), so a
+    // run resumes bit for bit where the last submission stopped.
+    op = OP_EVAL;
+    copy_s0_st();
+    t_eval = tau;
+    settle_next = false;
+    cf_patch = false;
+    trial_pl = false;
+    trial_req = -1.0;
+    loc = false;
+    loc_final = false;
+    imp_td = false;
+    rare = R_NONE;
+    ready = false;
+    events_here = 0u;
+    steps = 0u;
+    work = 0u;
+    stop = false;
     // llvmpipe ends an invocation's loops after 65,535 iterations in all; the host sets a
-    // limit below that on software adapters (0 = none) and each piece counts its loops.
-    var work = 0u;
-    let disp_work_limit = select(disp.work_limit, 0xffffffffu, disp.work_limit == 0u);
+    // limit below that on software adapters (0 = none). A lane stops only where it is ready
+    // to plan a piece, which is never more than STRETCH iterations away.
+    let limit = select(disp.work_limit, 0xffffffffu, disp.work_limit == 0u);
+    stop_at = select(0u, limit - STRETCH * WORK_ITER, limit > STRETCH * WORK_ITER);
     loop {
-        // A submission may end between any two pieces: k1, g0 and the aux are functions of
-        // (s0, tau, mode) alone, so the next one resumes bit for bit where this one stopped.
-        if ((status & S_DONE) != 0u || steps >= disp.budget || work >= disp_work_limit) {
+        if ((status & S_DONE) != 0u || stop) {
             break;
         }
-        work += WORK_STEP + locate_work;
-        locate_work = 0u;
-        if ((flags & F_CYCLE_START) != 0u) {
-            flags &= ~F_CYCLE_START;
-            marks(true);
-            eval_s0();
-            continue;
-        }
-        // The next point to reach: grid point, mark or end of the cycle.
-        let df = (P.cyc_frac_hi - a_hi) + (P.cyc_frac_lo - a_lo);
-        let d = f32(i32(P.cyc_int) - i32(i_next)) + df;
-        var t_next = P.period;
-        var on_grid = d >= -MERGE && d <= MERGE;
-        var cyc_end = d <= MERGE;
-        if (d > MERGE) {
-            t_next = (f32(i_next) + a_hi) * P.dt + a_lo * P.dt;
-            on_grid = true;
-        }
-        var on_mark = false;
-        let m = next_mark();
-        if (m <= tau + time_tol()) {
-            // A mark is due right here (e.g. just after an event piece ended next to it).
-            marks(false);
-            if ((status & S_DONE) == 0u) {
-                eval_s0();
-            }
-            continue;
-        }
-        if (m < 1.0e38) {
-            if (abs(m - t_next) <= time_tol()) {
-                t_next = m;
-                on_mark = true;
-            } else if (m < t_next) {
-                t_next = m;
-                on_mark = true;
-                on_grid = false;
-                cyc_end = false;
-            }
-        }
-        let h = t_next - tau;
-        if (h > 0.0) {
-            let frac = take_step(h, t_next);
-            if ((status & S_DONE) != 0u) {
+        // The hot loop: integration only. A lane that needs rare work leaves it and waits;
+        // the loop ends when every lane waits or after hot_iters iterations.
+        var it = 0u;
+        loop {
+            if (rare != R_NONE || stop || (status & S_DONE) != 0u || it >= disp.hot_iters) {
                 break;
             }
-            if (frac < 1.0) {
-                events_here += 1u;
-                if (events_here > 1000u) {
-                    halt(S_NONFINITE);
-                    break;
-                }
-                continue;
-            }
+            it += 1u;
+            work += WORK_ITER;
+            hot();
         }
-        events_here = 0u;
-        tau = t_next;
-        if (on_grid) {
-            i_next += 1u;
-            steps += 1u;
+        work += WORK_ITER;
+        if (rare != R_NONE && (status & S_DONE) == 0u) {
+            rare_phase();
         }
-        if (on_mark) {
-            marks(false);
-            if ((status & S_DONE) != 0u) {
-                break;
-            }
-            eval_s0();
-        }
-        if (cyc_end) {
-            end_cycle();
-        }
+    }
+    if (!stop && (status & S_DONE) == 0u) {
+        // The loop ended neither at a stop nor at the end: the adapter's loop limiter cut it.
+        status |= S_CUT;
     }
     store();
 }

@@ -27,6 +27,12 @@ pub(crate) struct Buffers {
 /// LP_MAX_TGSI_LOOP_ITERATIONS, shared by all loops), so a submission stops well before.
 pub(crate) const WORK_LIMIT: u32 = 60_000;
 
+/// Integration iterations of the shader's hot loop between two of its rare phases. A lane
+/// that needs rare work (a mark, a cycle end, a rigid impact) waits for the next rare phase,
+/// and every lane of a SIMD group pays for the rare phase's code once per phase: on llvmpipe
+/// (which runs every branch, masked) this trades waiting against that code's cost.
+pub(crate) const HOT_ITERS: u32 = 32;
+
 const STATE_BYTES: u64 = std::mem::size_of::<GpuState>() as u64;
 const PARAMS_BYTES: u64 = std::mem::size_of::<GpuParams>() as u64;
 
@@ -205,6 +211,7 @@ pub(crate) fn run_chunk(
             ring_stride: b.ring_stride as u32,
             ring_lags,
             work_limit,
+            hot_iters: HOT_ITERS,
             ..GpuDispatch::default()
         };
         queue.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&d));
@@ -239,6 +246,13 @@ pub(crate) fn run_chunk(
         if secs > 1e-3 && taken > 0.0 {
             let rate = taken / secs;
             pacer.rate = Some(pacer.rate.map_or(rate, |r| 0.5 * (r + rate)));
+        }
+        let cut_bit = bit(STATUS, "CUT");
+        if let Some(k) = st.iter().position(|s| s.status & cut_bit != 0) {
+            return Err(Error::Run(format!(
+                "GPU submission cut short by the adapter's loop limit (instance {k} of the chunk); \
+                 WORK_ITER in src/gpu/shaders.rs underestimates the shader's loops"
+            )));
         }
         let all_done = st.iter().all(|s| s.status & done_bit != 0);
         if all_done || passes > max_passes {

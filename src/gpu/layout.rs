@@ -147,6 +147,8 @@ pub const STATUS: &[(&str, u32)] = &[
     ("GAP_CLOSED", 1 << 1),
     ("NONFINITE", 1 << 2),
     ("PAINLEVE", 1 << 3),
+    // The adapter's loop limiter ended a submission early (a bug in the work estimate).
+    ("CUT", 1 << 4),
 ];
 
 /// Value of a named bit in one of the tables above.
@@ -318,8 +320,8 @@ pub struct GpuDispatch {
     pub ring_lags: u32,
     /// Loop-iteration budget of one invocation (llvmpipe's limit; 0 = none).
     pub work_limit: u32,
-    /// Padding.
-    pub _pad0: u32,
+    /// Integration iterations between two rare phases (marks, cycle ends, rigid impacts).
+    pub hot_iters: u32,
     /// Padding.
     pub _pad1: u32,
     /// Padding.
@@ -369,7 +371,7 @@ pub fn field_offsets() -> Vec<StructOffsets> {
         (
             "Dispatch",
             size_of::<GpuDispatch>(),
-            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, _pad0, _pad1, _pad2),
+            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, _pad1, _pad2),
         ),
     ]
 }

@@ -8,6 +8,10 @@ use super::layout::{self, quad, slot};
 /// Threads per workgroup of the integrator (the shader's `@workgroup_size`).
 pub const WORKGROUP_SIZE: u32 = 64;
 
+/// Loop iterations llvmpipe may count against its limit per iteration of the integrator's
+/// main loop (an upper estimate; the shader flags `CUT` if the limiter ever ends a submission).
+pub const WORK_ITER: u32 = 16;
+
 /// An embedded shader: its file name (for messages), entry point and source body.
 #[derive(Clone, Copy, Debug)]
 pub struct Shader {
@@ -195,8 +199,12 @@ impl Variant {
         c(&mut h, "NSARR", i.max(8));
         let nev = 2 * kmax.max(1) + 5;
         c(&mut h, "NEV", nev);
-        // Loop iterations one piece may cost (upper estimate; see WORK_LIMIT in dispatch.rs).
-        c(&mut h, "WORK_STEP", 8 * i.max(1) + 5 * nev + 20 * kmax + 16);
+        // Loop iterations llvmpipe may count per iteration of the main loop (upper estimate:
+        // the main loop plus every inner loop that Mesa does not unroll; see WORK_LIMIT in
+        // dispatch.rs), and the most iterations from any point to the next place a lane can
+        // stop (a trial, 16 locating trials, the final one, a few evaluations).
+        c(&mut h, "WORK_ITER", WORK_ITER);
+        c(&mut h, "STRETCH", 100);
         c(&mut h, "PD", self.poincare_dim());
         c(&mut h, "PDARR", self.poincare_dim().max(1));
         // Fixed slots of the storage state.
@@ -240,6 +248,21 @@ impl Variant {
         h.push_str(&unrolled("copy_s1_s0", "", &|k| {
             format!("s0[{k}] = s1[{k}];")
         }));
+        h.push_str(&unrolled("copy_st_s1", "", &|k| {
+            format!("s1[{k}] = st[{k}];")
+        }));
+        h.push_str(&unrolled("copy_s0_saved", "", &|k| {
+            format!("saved[{k}] = s0[{k}];")
+        }));
+        h.push_str(&unrolled("copy_saved_s0", "", &|k| {
+            format!("s0[{k}] = saved[{k}];")
+        }));
+        h.push_str(&format!(
+            "fn copy_gev_g0() {{\n{}}}\n",
+            (0..nev)
+                .map(|k| format!("    g0[{k}] = gev[{k}];\n"))
+                .collect::<String>()
+        ));
         h.push_str(&unrolled("rk_stage1", "h: f32", &|k| {
             format!("st[{k}] = s0[{k}] + 0.5 * h * k1[{k}];")
         }));
