@@ -8,9 +8,8 @@
 // Host-shared structs (layout checked by tests/gpu.rs against src/gpu/layout.rs):
 //   `Params`   <-> `GpuParams`,   `State` <-> `GpuState`,   `Dispatch` <-> `GpuDispatch`.
 //
-// Control: every iteration of the main loop makes exactly one rhs evaluation (see OP_*), so
-// the loop body holds one copy of the model's right-hand side; a lane in closed-form flight
-// advances a step per iteration, a lane in contact one RK4 stage.
+// Control: each iteration of the hot loop integrates one trial in straight-line code (see
+// `hot`); rare work (marks, cycle ends, rigid impacts) runs in a phase of its own (`rare_phase`).
 //
 // f32 hazards handled here:
 // - time is never accumulated: the clock is (cycle index, time into the cycle); grid points
@@ -131,17 +130,12 @@ const EV_KX: u32 = EV_FR + 3u;
 const EV_KY: u32 = EV_FR + 4u;
 
 
-// What the rhs evaluation of a loop iteration is for. The integrator is a small micro-program:
-// every iteration of the main loop makes exactly one rhs evaluation, and `op` says which. On
-// a SIMD adapter (llvmpipe executes both sides of every branch, masked) this keeps one copy of
-// rhs in the loop instead of one per call site, and every lane advances at its own pace: a
-// lane in closed-form flight takes one iteration per step, a lane in contact four.
-const OP_EVAL: u32 = 0u;
-const OP_K2: u32 = 1u;
-const OP_K3: u32 = 2u;
-const OP_K4: u32 = 3u;
-const OP_END: u32 = 4u;
-// What an OP_EVAL at s0 has to decide once it has the forces of the tentative mode.
+// The integrator is a small program run by a loop: each iteration of its hot loop integrates
+// one trial (a piece of the grid, a fraction of one while an event is located, or length 0 to
+// evaluate s0 after a change of mode); rare work waits for a phase of its own. On a SIMD
+// adapter that runs both sides of every branch (llvmpipe) the loop body then holds one copy of
+// the stages, and every lane advances at its own pace.
+// What an evaluation at s0 has to decide once it has the forces of the tentative mode.
 const PD_NONE: u32 = 0u;
 /// Friction tentatively STICK: kept if the needed friction is within f_k N.
 const PD_STICK: u32 = 1u;
@@ -203,11 +197,9 @@ var<private> td_vn: f32;
 
 // The micro-program (never live across submissions: a lane stops only where it is ready to
 // plan its next piece).
-var<private> op: u32;
 var<private> pend: u32;
 var<private> settle_next: bool;
 var<private> need_eval: bool;
-var<private> t_eval: f32;
 var<private> cf_patch: bool;
 var<private> trial_pl: bool;
 var<private> trial_req: f32;
@@ -1447,24 +1439,6 @@ fn plan() {
     }
 }
 
-/// Start a trial from (tau, s0) over h (the piece, or a fraction of it while locating).
-fn start_trial(h: f32) {
-    h_trial = h;
-    trial_pl = false;
-    t_end = select(tau + h, t_piece, !loc);
-    if (CF && MACHINE == 0u && (flags & F_FLIGHT) != 0u) {
-        // Closed-form flight over a kinematic tray: straight to the end (rhs patches st).
-        copy_s0_st();
-        cf_patch = true;
-        op = OP_END;
-        t_eval = t_end;
-    } else {
-        rk_stage1(h);
-        op = OP_K2;
-        t_eval = tau + 0.5 * h;
-    }
-}
-
 /// The next trial of the event location, or the final one at the bracket's end lb.
 fn loc_next() -> f32 {
     if (lb - la <= 1e-6 || lit >= 16u) {
@@ -1498,7 +1472,7 @@ fn flight_fix_s1() {
     s1[I_VU] = fl_vu0 + P.g_u * tf;
 }
 
-/// The rare part of deciding an OP_EVAL result (k1, g0 and the aux are those of s0 in the
+/// The rare part of deciding an evaluation at s0 (k1, g0 and the aux are those of s0 in the
 /// current mode): the first settle, the rigid checks. Returns true when the mode changed and
 /// s0 must be evaluated again.
 fn decide_rare() -> bool {
@@ -1565,8 +1539,11 @@ const R_START: u32 = 6u;
 var<private> rare: u32;
 var<private> ready: bool;
 
-/// One integration iteration: plan a piece if ready, start a trial if one is asked for, then
-/// the iteration's one rhs evaluation and what it is for.
+/// One integration iteration: plan a piece if ready, then one whole trial in straight-line
+/// code (RK4 stages, the end evaluation, what it means). An evaluation at s0 after a change of
+/// mode is a trial of length 0. Straight-line stages keep their values out of loop-carried
+/// variables (every store to one costs a masked read-modify-write on llvmpipe), and stages at
+/// equal times share their sin/cos.
 fn hot() {
     if (ready) {
         ready = false;
@@ -1580,33 +1557,48 @@ fn hot() {
         return;
     }
     if (trial_req >= 0.0) {
-        start_trial(trial_req);
+        h_trial = trial_req;
+        t_end = select(tau + trial_req, t_piece, !loc);
         trial_req = -1.0;
     }
-    rhs(t_eval);
-    trial_pl = trial_pl || ax_pl;
+    let ev = need_eval;
+    let h = select(h_trial, 0.0, ev);
+    let te = select(t_end, tau, ev);
+    // A lump in closed-form flight over a kinematic tray needs no stages: its end comes from
+    // the lift-off state (rhs patches st); the stages below are then discarded.
+    let fly = CF && (flags & F_FLIGHT) != 0u && !ev;
+    cf_patch = false;
+    rk_stage1(h);
+    rhs(tau + 0.5 * h);
+    var pl = ax_pl;
+    rk_stage2(h);
+    rhs(tau + 0.5 * h);
+    pl = pl || ax_pl;
+    rk_stage3(h);
+    rhs(te);
+    pl = pl || ax_pl;
+    rk_final(h);
+    if (CF && MACHINE != 0u && fly) {
+        flight_fix_s1();
+    }
+    if (ev) {
+        copy_s0_st();
+    } else {
+        copy_s1_st();
+    }
+    cf_patch = MACHINE == 0u && fly;
+    rhs(te);
+    if (cf_patch) {
+        copy_st_s1();
+        cf_patch = false;
+    }
+    trial_pl = (pl && !fly) || ax_pl;
     events();
     need_eval = false;
-    if (op == OP_K2) {
-        rk_stage2(h_trial);
-        op = OP_K3;
-        t_eval = tau + 0.5 * h_trial;
-    } else if (op == OP_K3) {
-        rk_stage3(h_trial);
-        op = OP_K4;
-        t_eval = tau + h_trial;
-    } else if (op == OP_K4) {
-        rk_final(h_trial);
-        if (CF && MACHINE != 0u && (flags & F_FLIGHT) != 0u) {
-            flight_fix_s1();
-        }
-        copy_s1_st();
-        op = OP_END;
-        t_eval = t_end;
-    } else if (op == OP_END) {
+    if (!ev) {
         end_of_trial();
     } else {
-        // OP_EVAL: k1, g0 and the aux are now those of s0 in the current mode.
+        // k1, g0 and the aux are now those of s0 in the current mode.
         copy_dv_k1();
         copy_gev_g0();
         var again = false;
@@ -1635,19 +1627,10 @@ fn hot() {
             }
         }
     }
-    if (need_eval) {
-        op = OP_EVAL;
-        copy_s0_st();
-        t_eval = tau;
-    }
 }
 
-/// OP_END: the trial reached its end s1 (events there in gev).
+/// The trial reached its end s1 (events there in gev).
 fn end_of_trial() {
-    if (cf_patch) {
-        copy_st_s1();
-        cf_patch = false;
-    }
     if (!loc) {
         if (trial_pl) {
             halt(S_PAINLEVE);
@@ -1816,11 +1799,7 @@ fn rare_phase() {
     if ((status & S_DONE) != 0u) {
         return;
     }
-    if (need_eval) {
-        op = OP_EVAL;
-        copy_s0_st();
-        t_eval = tau;
-    } else {
+    if (!need_eval) {
         ready = true;
     }
 }
@@ -1847,9 +1826,7 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     // Every submission starts with an evaluation at s0: k1, g0 and the aux are functions of
     // (s0, tau, mode) alone (constrained coordinates are taken from their constraint), so a
     // run resumes bit for bit where the last submission stopped.
-    op = OP_EVAL;
-    copy_s0_st();
-    t_eval = tau;
+    need_eval = true;
     settle_next = false;
     cf_patch = false;
     trial_pl = false;
