@@ -120,12 +120,44 @@ pub struct Integrator<'a, O: Observer> {
 }
 
 /// Copy the active part of a state in whole blocks of 4 (inline vector moves; a library memcpy
-/// call costs more than the copy at these lengths).
+/// call costs more than the copy at these lengths). A loop over the blocks is turned into a
+/// memcpy call by the optimiser, so the copy is written as fixed-size pieces: the first 16
+/// components (every machine without material or with one layer fits in 20), then one
+/// conditional block of 4 at a time.
 #[inline(always)]
 fn copy_active(dst: &mut State, src: &State, len: usize) {
-    let n = len.div_ceil(4) * 4;
-    for (d, s) in dst[..n].chunks_exact_mut(4).zip(src[..n].chunks_exact(4)) {
+    const HEAD: usize = 16;
+    const _: () = assert!(NS == HEAD + 4 * 8, "copy_active covers NS in blocks of 4");
+    #[inline(always)]
+    fn block(dst: &mut State, src: &State, i: usize) {
+        let (d, s) = (&mut dst[i..i + 4], &src[i..i + 4]);
         d.copy_from_slice(s);
+    }
+    dst[..HEAD].copy_from_slice(&src[..HEAD]);
+    // Not a loop: the optimiser would turn a loop back into a memcpy call.
+    if len > 16 {
+        block(dst, src, 16);
+        if len > 20 {
+            block(dst, src, 20);
+            if len > 24 {
+                block(dst, src, 24);
+                if len > 28 {
+                    block(dst, src, 28);
+                    if len > 32 {
+                        block(dst, src, 32);
+                        if len > 36 {
+                            block(dst, src, 36);
+                            if len > 40 {
+                                block(dst, src, 40);
+                                if len > 44 {
+                                    block(dst, src, 44);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
     }
 }
 
