@@ -610,6 +610,17 @@ impl Ctx {
         with_kinds!(self, |B, C| self.eval_gen::<B, C>(clk, s, mode, d, aux))
     }
 
+    /// The forces and kinematics that [`Ctx::eval_into`] writes into `aux`, bit for bit, without
+    /// the derivatives (they go to a local buffer that the optimiser removes with the work
+    /// that only feeds them). Returns the painleve flag as `eval_into` does.
+    #[inline]
+    pub fn aux_into(&self, clk: &Clock, s: &State, mode: &Mode, aux: &mut Aux) -> bool {
+        with_kinds!(self, |B, C| {
+            let mut d = [0.0; NS];
+            self.eval_gen::<B, C>(clk, s, mode, &mut d, aux)
+        })
+    }
+
     /// The machine code of this instance.
     #[inline]
     pub fn body_code(&self) -> u8 {

@@ -462,7 +462,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let f = self.ctx.inst.frequency;
         let mut grid: u64 = 0; // index of the last grid point reached
         let mut next_cycle: u64 = 1;
-        let mut k1 = [0.0; NS];
+        // Boxed: handing the end derivatives to the next step is a pointer swap.
+        let mut k1 = Box::new([0.0; NS]);
         // Boxed: handing the end forces to the next step is a pointer swap.
         let mut aux0 = Box::new(self.eval(0.0, &self.s, &self.mode, &mut k1));
         let mut aux1 = Box::new(Aux::default());
@@ -489,7 +490,21 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let rot_full = Rot::by(f, dt);
         let mut clk0 = Clock::at(f, 0.0);
         let mut s1 = [0.0; NS];
-        let mut k_end = [0.0; NS];
+        let mut k_end = Box::new([0.0; NS]);
+        // In free flight the start derivatives k1 are needed only when an event is located in
+        // the step, so the end of a flight step leaves them unevaluated: `k1_at` holds the drive
+        // phase they belong to (with the current state and mode, exactly the inputs the end
+        // evaluation would have had), and `k1_ready!` evaluates them on demand.
+        let mut k1_at: Option<Clock> = None;
+        let mut aux_tmp = Aux::default();
+        macro_rules! k1_ready {
+            () => {
+                if let Some(clk) = k1_at.take() {
+                    self.ctx
+                        .eval_into(&clk, &self.s, &self.mode, &mut k1, &mut aux_tmp);
+                }
+            };
+        }
         let mut events_here = 0u32;
         while self.stop.is_none() {
             // Next time to reach: the grid point or a mark, whichever comes first.
@@ -521,6 +536,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     if self.stop.is_some() {
                         break;
                     }
+                    k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     ev_fresh = false;
                 }
@@ -536,7 +552,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         clk0.rotate(&Rot::by(f, h)),
                     )
                 };
-                if self.ballistic() {
+                let flying = self.ballistic();
+                if flying {
                     // A lump in free flight over a prescribed tray: the parabola in closed form
                     // (what RK4 would give up to rounding, for a quarter of the work); its
                     // power integrands are all zero, so the quadratures stand still.
@@ -547,23 +564,33 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     s1[VU] = self.s[VU] + h * gu;
                     s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
                     s1[vw(0)] = self.s[vw(0)] + h * gw;
-                } else if rk4(
-                    &self.ctx,
-                    &mid,
-                    &end,
-                    &self.s,
-                    &k1,
-                    &self.mode,
-                    h,
-                    &mut s1,
-                    &mut scratch,
-                ) {
+                } else if {
+                    k1_ready!();
+                    rk4(
+                        &self.ctx,
+                        &mid,
+                        &end,
+                        &self.s,
+                        &k1,
+                        &self.mode,
+                        h,
+                        &mut s1,
+                        &mut scratch,
+                    )
+                } {
                     self.stop = Some(Stop::Painleve);
                     break;
                 }
-                let pl = self
-                    .ctx
-                    .eval_into(&end, &s1, &self.mode, &mut k_end, &mut aux1);
+                // A flight step needs only the end forces (for events and the window) unless
+                // the state would be snapped after it: then the end derivatives now.
+                let lazy =
+                    flying && self.mode.friction != Friction::Stick && !self.mode.rigid_contact;
+                let pl = if lazy {
+                    self.ctx.aux_into(&end, &s1, &self.mode, &mut aux1)
+                } else {
+                    self.ctx
+                        .eval_into(&end, &s1, &self.mode, &mut k_end, &mut aux1)
+                };
                 if pl {
                     self.stop = Some(Stop::Painleve);
                     break;
@@ -587,6 +614,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     }
                     let (g0, g1) = (ev0.val[i], ev1.val[i]);
                     let (n0, n1) = (ev0.noise[i], ev1.noise[i]);
+                    if g1 <= 0.0 {
+                        // Locating or probing needs the start derivatives.
+                        k1_ready!();
+                    }
                     let theta = if g0 > n0 && g1 <= 0.0 {
                         Some(self.locate(&k1, h, ev0.kind[i], 0.0, g0, g1))
                     } else if g0 <= n0 && g1 <= 0.0 && (events_here > 0 || g1 < -n1) {
@@ -640,6 +671,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         break;
                     }
                     clk0 = Clock::at(f, self.t);
+                    k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     self.obs.sample(&Sample {
                         t: self.t,
@@ -655,7 +687,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 let n = self.ctx.len;
                 copy_active(&mut self.s, &s1, n);
                 self.t = t_next;
-                copy_active(&mut k1, &k_end, n);
+                if lazy {
+                    k1_at = Some(end);
+                } else {
+                    std::mem::swap(&mut k1, &mut k_end);
+                }
                 std::mem::swap(&mut aux0, &mut aux1);
                 clk0 = end;
                 self.snap(&aux0);
@@ -689,6 +725,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     }
                 }
                 if changed {
+                    k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     ev_fresh = false;
                 }
