@@ -21,6 +21,28 @@ enum Class {
     Phi,
 }
 
+/// `acc.min(v)` for an accumulator that is never NaN, as one compare-select (`minsd`): the same
+/// result as `f64::min` there, including a NaN `v` (ignored) and ties of signed zeros (`acc`
+/// kept), without `f64::min`'s NaN test on `acc`.
+#[inline(always)]
+fn lower(acc: f64, v: f64) -> f64 {
+    if v < acc {
+        v
+    } else {
+        acc
+    }
+}
+
+/// `acc.max(v)` for an accumulator that is never NaN; see [`lower`].
+#[inline(always)]
+fn higher(acc: f64, v: f64) -> f64 {
+    if v > acc {
+        v
+    } else {
+        acc
+    }
+}
+
 /// Running extremes of one coordinate.
 #[derive(Clone, Copy, Debug)]
 struct Range {
@@ -34,8 +56,8 @@ impl Range {
     };
     #[inline]
     fn add(&mut self, v: f64) {
-        self.lo = self.lo.min(v);
-        self.hi = self.hi.max(v);
+        self.lo = lower(self.lo, v);
+        self.hi = higher(self.hi, v);
     }
     fn half(&self) -> f64 {
         if self.hi >= self.lo {
@@ -164,11 +186,11 @@ impl Window {
             self.cyc_y.add(aux.y);
             self.cyc_dir.add(Self::along_drive(ctx, s, aux));
         }
-        self.max_neg_ay = self.max_neg_ay.max(-aux.ay);
-        self.phi_max = self.phi_max.max(s[PHI].abs());
+        self.max_neg_ay = higher(self.max_neg_ay, -aux.ay);
+        self.phi_max = higher(self.phi_max, s[PHI].abs());
         if ctx.k > 0 {
-            self.max_lift = self.max_lift.max(s[w(0)] - aux.y);
-            self.peak_n = self.peak_n.max(aux.n[0]);
+            self.max_lift = higher(self.max_lift, s[w(0)] - aux.y);
+            self.peak_n = higher(self.peak_n, aux.n[0]);
         }
     }
 
