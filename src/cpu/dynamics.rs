@@ -161,13 +161,18 @@ pub const CON_NONE: u8 = 0;
 pub const CON_RIGID: u8 = 1;
 /// Compliant contacts.
 pub const CON_COMPLIANT: u8 = 2;
+/// Rigid contact without drag.
+pub const CON_RIGID_PLAIN: u8 = 3;
+/// One compliant layer (a lump) without drag.
+pub const CON_LUMP: u8 = 4;
 
 /// Evaluate `$body` with the consts `$b` and `$c` set to the instance's machine and contact
 /// codes: the one place that maps an instance to its monomorphised code.
 macro_rules! with_kinds {
     ($ctx:expr, |$b:ident, $c:ident| $body:expr) => {{
         use $crate::cpu::dynamics::{
-            BODY_KIN, BODY_ONE, BODY_TWO, CON_COMPLIANT, CON_NONE, CON_RIGID,
+            BODY_KIN, BODY_ONE, BODY_TWO, CON_COMPLIANT, CON_LUMP, CON_NONE, CON_RIGID,
+            CON_RIGID_PLAIN,
         };
         macro_rules! arm {
             ($bb:expr, $cc:expr) => {{
@@ -179,12 +184,18 @@ macro_rules! with_kinds {
         match ($ctx.body_code(), $ctx.contact_code()) {
             (BODY_KIN, CON_NONE) => arm!(BODY_KIN, CON_NONE),
             (BODY_KIN, CON_RIGID) => arm!(BODY_KIN, CON_RIGID),
+            (BODY_KIN, CON_RIGID_PLAIN) => arm!(BODY_KIN, CON_RIGID_PLAIN),
+            (BODY_KIN, CON_LUMP) => arm!(BODY_KIN, CON_LUMP),
             (BODY_KIN, _) => arm!(BODY_KIN, CON_COMPLIANT),
             (BODY_ONE, CON_NONE) => arm!(BODY_ONE, CON_NONE),
             (BODY_ONE, CON_RIGID) => arm!(BODY_ONE, CON_RIGID),
+            (BODY_ONE, CON_RIGID_PLAIN) => arm!(BODY_ONE, CON_RIGID_PLAIN),
+            (BODY_ONE, CON_LUMP) => arm!(BODY_ONE, CON_LUMP),
             (BODY_ONE, _) => arm!(BODY_ONE, CON_COMPLIANT),
             (_, CON_NONE) => arm!(BODY_TWO, CON_NONE),
             (_, CON_RIGID) => arm!(BODY_TWO, CON_RIGID),
+            (_, CON_RIGID_PLAIN) => arm!(BODY_TWO, CON_RIGID_PLAIN),
+            (_, CON_LUMP) => arm!(BODY_TWO, CON_LUMP),
             _ => arm!(BODY_TWO, CON_COMPLIANT),
         }
     }};
@@ -634,17 +645,26 @@ impl Ctx {
     /// The contact code of this instance.
     #[inline]
     pub fn contact_code(&self) -> u8 {
+        let plain = self.kappa_l == 0.0;
         if self.k == 0 {
             CON_NONE
         } else if self.rigid {
-            CON_RIGID
+            if plain {
+                CON_RIGID_PLAIN
+            } else {
+                CON_RIGID
+            }
+        } else if plain && self.k == 1 {
+            CON_LUMP
         } else {
             CON_COMPLIANT
         }
     }
 
     /// The right-hand side monomorphised for a machine and a contact kind, so that a sweep
-    /// pays only for the options it uses (the branches on them fold away).
+    /// pays only for the options it uses (the branches on them fold away; the plain kinds fix
+    /// one layer and no drag, so that the layer loops and the drag terms fold away too, with
+    /// the same arithmetic).
     #[inline(always)]
     pub fn eval_gen<const B: u8, const C: u8>(
         &self,
@@ -665,10 +685,12 @@ impl Ctx {
         // Contact forces on the bottom layer.
         let (mut ft, mut n1) = (0.0, 0.0);
         if C != CON_NONE {
+            let plain = C == CON_RIGID_PLAIN || C == CON_LUMP;
+            let layers = if plain { 1 } else { self.k };
             let vu = s[VU];
             d[U] = vu;
             // Drag on each layer, from its absolute velocity: -kappa_l |v_j| v_j.
-            let drag = self.kappa_l > 0.0;
+            let drag = !plain && self.kappa_l > 0.0;
             let drag_w = |j: usize| {
                 let vwj = s[vw(j)];
                 -self.kappa_l * (vu * vu + vwj * vwj).sqrt() * vwj
@@ -676,7 +698,7 @@ impl Ctx {
             let mut d_u = 0.0;
             if drag {
                 let mut p_drag = 0.0;
-                for j in 0..self.k {
+                for j in 0..layers {
                     let vwj = s[vw(j)];
                     let sp = (vu * vu + vwj * vwj).sqrt();
                     d_u -= self.kappa_l * sp * vu;
@@ -687,7 +709,7 @@ impl Ctx {
                 d[quad::DRAG] = 0.0;
             }
             let g_ut = self.m_t * self.g_u + d_u;
-            if C == CON_RIGID {
+            if C == CON_RIGID || C == CON_RIGID_PLAIN {
                 let g_wt = self.m_t * self.g_w + if drag { drag_w(0) } else { 0.0 };
                 let b = Vector2::new(g_ut * self.inv_mt - a0x, g_wt * self.inv_mt - a0y);
                 let (f_t, n, star, pl) = self.bottom_forces(b, None, mode);
@@ -702,7 +724,7 @@ impl Ctx {
             } else {
                 // Compliant contacts from the mode's phases.
                 let mut p_contact = 0.0;
-                for j in 0..self.k {
+                for j in 0..layers {
                     let (c, dd) = self.contact_coeffs(j);
                     let (p, pd) = self.penetration(s, j, y, vy);
                     aux.n[j] = match mode.phase[j] {
@@ -723,8 +745,8 @@ impl Ctx {
                 let (f_t, _, star, _) = self.bottom_forces(b, Some(n1), mode);
                 ft = f_t;
                 aux.f_t_star = star;
-                for j in 0..self.k {
-                    let above = if j + 1 < self.k { aux.n[j + 1] } else { 0.0 };
+                for j in 0..layers {
+                    let above = if j + 1 < layers { aux.n[j + 1] } else { 0.0 };
                     d[w(j)] = s[vw(j)];
                     let dw = if drag { drag_w(j) } else { 0.0 };
                     d[vw(j)] = (aux.n[j] - above + dw) * self.inv_ml + self.g_w;
