@@ -626,10 +626,20 @@ impl Ctx {
     /// that only feeds them). Returns the painleve flag as `eval_into` does.
     #[inline]
     pub fn aux_into(&self, clk: &Clock, s: &State, mode: &Mode, aux: &mut Aux) -> bool {
-        with_kinds!(self, |B, C| {
-            let mut d = [0.0; NS];
-            self.eval_gen::<B, C>(clk, s, mode, &mut d, aux)
-        })
+        with_kinds!(self, |B, C| self.aux_gen::<B, C>(clk, s, mode, aux))
+    }
+
+    /// [`Ctx::aux_into`] for a machine and contact kind known at compile time.
+    #[inline(always)]
+    pub fn aux_gen<const B: u8, const C: u8>(
+        &self,
+        clk: &Clock,
+        s: &State,
+        mode: &Mode,
+        aux: &mut Aux,
+    ) -> bool {
+        let mut d = [0.0; NS];
+        self.eval_gen::<B, C>(clk, s, mode, &mut d, aux)
     }
 
     /// The machine code of this instance.

@@ -382,10 +382,24 @@ impl<'a, O: Observer> Integrator<'a, O> {
 
     /// Event functions of `mode` at a state.
     fn events(&self, s: &State, aux: &Aux, mode: &Mode, ev: &mut Events) {
+        super::dynamics::with_kinds!(self.ctx, |B, C| self.events_gen::<B, C>(s, aux, mode, ev))
+    }
+
+    /// [`Self::events`] for a machine and contact kind known at compile time.
+    #[inline(always)]
+    fn events_gen<const B: u8, const C: u8>(
+        &self,
+        s: &State,
+        aux: &Aux,
+        mode: &Mode,
+        ev: &mut Events,
+    ) {
+        use super::dynamics::{BODY_ONE, CON_LUMP, CON_NONE, CON_RIGID, CON_RIGID_PLAIN};
         ev.n = 0;
         let c = &self.ctx;
-        if c.k > 0 {
-            if c.rigid {
+        let layers = if C == CON_LUMP { 1 } else { c.k };
+        if C != CON_NONE {
+            if C == CON_RIGID || C == CON_RIGID_PLAIN {
                 if mode.rigid_contact {
                     ev.push(
                         Ev::Lift,
@@ -396,7 +410,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     ev.push(Ev::Touch, s[w(0)] - aux.y, s[w(0)].abs() + aux.y.abs());
                 }
             } else {
-                for j in 0..c.k {
+                for j in 0..layers {
                     let (cc, dd) = c.contact_coeffs(j);
                     let (p, pd) = c.penetration(s, j, aux.y, aux.vy);
                     // Magnitudes behind p and c p + d p', for the rounding noise.
@@ -445,6 +459,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 }
             }
         }
+        if B != BODY_ONE {
+            return;
+        }
         if let Machine::OneMass { x, y, .. } = c.inst.machine {
             if x.is_bilinear() {
                 ev.push(Ev::KinkX, self.kink[0] * s[MACH], s[MACH].abs());
@@ -456,7 +473,13 @@ impl<'a, O: Observer> Integrator<'a, O> {
     }
 
     /// Run to the end of the window and return the metrics.
-    pub fn run(mut self) -> Metrics {
+    pub fn run(self) -> Metrics {
+        super::dynamics::with_kinds!(self.ctx, |B, C| self.run_gen::<B, C>())
+    }
+
+    /// [`Self::run`] for a machine and contact kind known at compile time: the whole step loop
+    /// (right-hand side, RK4, event functions) is specialised.
+    fn run_gen<const B: u8, const C: u8>(mut self) -> Metrics {
         let dt = self.timing.dt;
         let t_end = self.timing.t_end;
         let f = self.ctx.inst.frequency;
@@ -552,7 +575,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         clk0.rotate(&Rot::by(f, h)),
                     )
                 };
-                let flying = self.ballistic();
+                let flying = self.ballistic_gen::<B, C>();
                 if flying {
                     // A lump in free flight over a prescribed tray: the parabola in closed form
                     // (what RK4 would give up to rounding, for a quarter of the work); its
@@ -566,7 +589,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     s1[vw(0)] = self.s[vw(0)] + h * gw;
                 } else if {
                     k1_ready!();
-                    rk4(
+                    rk4_gen::<B, C>(
                         &self.ctx,
                         &mid,
                         &end,
@@ -586,10 +609,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 let lazy =
                     flying && self.mode.friction != Friction::Stick && !self.mode.rigid_contact;
                 let pl = if lazy {
-                    self.ctx.aux_into(&end, &s1, &self.mode, &mut aux1)
+                    self.ctx.aux_gen::<B, C>(&end, &s1, &self.mode, &mut aux1)
                 } else {
                     self.ctx
-                        .eval_into(&end, &s1, &self.mode, &mut k_end, &mut aux1)
+                        .eval_gen::<B, C>(&end, &s1, &self.mode, &mut k_end, &mut aux1)
                 };
                 if pl {
                     self.stop = Some(Stop::Painleve);
@@ -603,9 +626,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 // The start's event values are the last step's end values unless a transition
                 // or a mark changed the state since.
                 if !ev_fresh {
-                    self.events(&self.s, &aux0, &self.mode, &mut ev0);
+                    self.events_gen::<B, C>(&self.s, &aux0, &self.mode, &mut ev0);
                 }
-                self.events(&s1, &aux1, &self.mode, &mut ev1);
+                self.events_gen::<B, C>(&s1, &aux1, &self.mode, &mut ev1);
                 // Earliest event inside the step.
                 let mut first: Option<(f64, usize)> = None;
                 for i in 0..ev0.n {
@@ -787,10 +810,13 @@ impl<'a, O: Observer> Integrator<'a, O> {
     }
 
     /// True while a drag-free lump flies over a kinematic tray: its motion is a parabola.
-    #[inline]
-    fn ballistic(&self) -> bool {
+    #[inline(always)]
+    fn ballistic_gen<const B: u8, const C: u8>(&self) -> bool {
+        use super::dynamics::{BODY_KIN, CON_NONE};
         let c = &self.ctx;
-        matches!(c.body, Body::Kinematic { .. })
+        B == BODY_KIN
+            && C != CON_NONE
+            && matches!(c.body, Body::Kinematic { .. })
             && c.k == 1
             && c.kappa_l == 0.0
             && if c.rigid {
