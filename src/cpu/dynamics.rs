@@ -659,7 +659,7 @@ impl Ctx {
         if self.k == 0 {
             CON_NONE
         } else if self.rigid {
-            if plain {
+            if plain && self.k == 1 {
                 CON_RIGID_PLAIN
             } else {
                 CON_RIGID

@@ -222,9 +222,21 @@ fn rk4_gen<const B: u8, const C: u8>(
     out: &mut State,
     sc: &mut Scratch,
 ) -> bool {
+    use super::dynamics::{BODY_KIN, CON_LUMP, CON_NONE, CON_RIGID_PLAIN};
     // Whole blocks of 4 over the active length (the padding lanes are never read): fixed-size
-    // inner loops that compile to vector operations.
-    let n = ctx.len.div_ceil(4) * 4;
+    // inner loops that compile to vector operations; for a lump the length is a constant.
+    let n = match C {
+        CON_NONE => w(0).div_ceil(4) * 4,
+        CON_LUMP | CON_RIGID_PLAIN => w(1).div_ceil(4) * 4,
+        _ => ctx.len.div_ceil(4) * 4,
+    };
+    debug_assert_eq!(n, ctx.len.div_ceil(4) * 4);
+    // The stages' states feed only the right-hand side, which reads no quadrature and, for a
+    // kinematic tray, no machine coordinate: their combinations start after those blocks.
+    // A kinematic tray's machine block is zero throughout (no derivative is ever written to
+    // it), so the final combination skips it too: it would write the zeros it holds.
+    const _: () = assert!(MACH % 4 == 0 && PHI % 4 == 0 && PHI == MACH + 4);
+    let lo = if B == BODY_KIN { PHI } else { MACH };
     let (hh, h6) = (0.5 * h, h / 6.0);
     #[inline(always)]
     fn axpy(t: &mut [f64], a: &[f64], k: &[f64], c: f64) {
@@ -238,23 +250,48 @@ fn rk4_gen<const B: u8, const C: u8>(
             }
         }
     }
-    axpy(&mut sc.tmp[..n], &s[..n], &k1[..n], hh);
+    axpy(&mut sc.tmp[lo..n], &s[lo..n], &k1[lo..n], hh);
     let p2 = ctx.eval_gen::<B, C>(mid, &sc.tmp, mode, &mut sc.k2, &mut sc.aux);
-    axpy(&mut sc.tmp[..n], &s[..n], &sc.k2[..n], hh);
+    axpy(&mut sc.tmp[lo..n], &s[lo..n], &sc.k2[lo..n], hh);
     let p3 = ctx.eval_gen::<B, C>(mid, &sc.tmp, mode, &mut sc.k3, &mut sc.aux);
-    axpy(&mut sc.tmp[..n], &s[..n], &sc.k3[..n], h);
+    axpy(&mut sc.tmp[lo..n], &s[lo..n], &sc.k3[lo..n], h);
     let p4 = ctx.eval_gen::<B, C>(end, &sc.tmp, mode, &mut sc.k4, &mut sc.aux);
-    let blocks = out[..n]
-        .chunks_exact_mut(4)
-        .zip(s[..n].chunks_exact(4))
-        .zip(k1[..n].chunks_exact(4))
-        .zip(sc.k2[..n].chunks_exact(4))
-        .zip(sc.k3[..n].chunks_exact(4))
-        .zip(sc.k4[..n].chunks_exact(4));
-    for (((((o, a), q1), q2), q3), q4) in blocks {
-        for l in 0..4 {
-            o[l] = a[l] + h6 * (q1[l] + 2.0 * (q2[l] + q3[l]) + q4[l]);
+    #[inline(always)]
+    fn combine(o: &mut [f64], a: &[f64], k: [&[f64]; 4], h6: f64) {
+        let blocks = o
+            .chunks_exact_mut(4)
+            .zip(a.chunks_exact(4))
+            .zip(k[0].chunks_exact(4))
+            .zip(k[1].chunks_exact(4))
+            .zip(k[2].chunks_exact(4))
+            .zip(k[3].chunks_exact(4));
+        for (((((o, a), q1), q2), q3), q4) in blocks {
+            for l in 0..4 {
+                o[l] = a[l] + h6 * (q1[l] + 2.0 * (q2[l] + q3[l]) + q4[l]);
+            }
         }
+    }
+    let (k2, k3, k4) = (&sc.k2, &sc.k3, &sc.k4);
+    if B == BODY_KIN {
+        combine(
+            &mut out[..MACH],
+            &s[..MACH],
+            [&k1[..MACH], &k2[..MACH], &k3[..MACH], &k4[..MACH]],
+            h6,
+        );
+        combine(
+            &mut out[PHI..n],
+            &s[PHI..n],
+            [&k1[PHI..n], &k2[PHI..n], &k3[PHI..n], &k4[PHI..n]],
+            h6,
+        );
+    } else {
+        combine(
+            &mut out[..n],
+            &s[..n],
+            [&k1[..n], &k2[..n], &k3[..n], &k4[..n]],
+            h6,
+        );
     }
     p2 || p3 || p4
 }
