@@ -839,3 +839,86 @@ impl Ctx {
         painleve
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::Sweep;
+    use std::path::Path;
+
+    /// The bundled sweeps, and the bench case as bulk with drag.
+    fn sweeps() -> Vec<Sweep> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps");
+        let mut all: Vec<Sweep> = ["bench", "default", "kinematic", "one_mass", "two_mass"]
+            .iter()
+            .map(|n| Sweep::load(&dir.join(format!("{n}.toml"))).unwrap())
+            .collect();
+        let text = std::fs::read_to_string(dir.join("bench.toml")).unwrap();
+        let bulk = text.replace("layers = 1", "layers = 3\ndrag = 0.5");
+        assert_ne!(bulk, text);
+        all.push(Sweep::from_toml(&bulk, Path::new("bulk.toml")).unwrap());
+        all
+    }
+
+    /// Every mode the right-hand side distinguishes, for an instance with `k` layers.
+    fn modes(k: usize) -> Vec<Mode> {
+        let mut out = Vec::new();
+        for rigid_contact in [false, true] {
+            for friction in [
+                Friction::Free,
+                Friction::Stick,
+                Friction::Slide(1),
+                Friction::Slide(-1),
+            ] {
+                for phase in [Phase::Open, Phase::Pressing, Phase::Clamped] {
+                    for flux_blocked in [false, true] {
+                        let mut m = Mode {
+                            rigid_contact,
+                            friction,
+                            phase: [Phase::Open; MAX_LAYERS],
+                            flux_blocked,
+                        };
+                        m.phase[..k].fill(phase);
+                        if k > 1 {
+                            m.phase[k - 1] = Phase::Pressing;
+                        }
+                        out.push(m);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn aux_into_writes_what_eval_into_writes_bit_for_bit() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for sweep in sweeps() {
+            let n = sweep.instance_count();
+            for idx in [0, n / 3, n / 2, n - 1] {
+                let (inst, _) = sweep.instance(idx).unwrap();
+                let ctx = Ctx::new(&inst);
+                for trial in 0..20 {
+                    let mut s = [0.0; NS];
+                    for v in s[..ctx.len].iter_mut() {
+                        *v = 4e-3 * next();
+                    }
+                    let clk = Clock::at(inst.frequency, trial as f64 * 1.234e-3);
+                    for mode in modes(ctx.k) {
+                        let (mut d, mut a, mut b) = ([0.0; NS], Aux::default(), Aux::default());
+                        let pa = ctx.eval_into(&clk, &s, &mode, &mut d, &mut a);
+                        let pb = ctx.aux_into(&clk, &s, &mode, &mut b);
+                        assert_eq!(pa, pb);
+                        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{mode:?}");
+                    }
+                }
+            }
+        }
+    }
+}

@@ -557,11 +557,28 @@ impl<'a, O: Observer> Integrator<'a, O> {
         // evaluation would have had), and `k1_ready!` evaluates them on demand.
         let mut k1_at: Option<Clock> = None;
         let mut aux_tmp = Aux::default();
+        // Debug builds also evaluate them at the step end, as before, and check that the
+        // deferred evaluation gives the same bits.
+        let mut k1_expect: Option<Box<State>> = if cfg!(debug_assertions) {
+            Some(Box::new([0.0; NS]))
+        } else {
+            None
+        };
         macro_rules! k1_ready {
             () => {
                 if let Some(clk) = k1_at.take() {
                     self.ctx
                         .eval_into(&clk, &self.s, &self.mode, &mut k1, &mut aux_tmp);
+                    if let Some(e) = &k1_expect {
+                        let n = self.ctx.len;
+                        assert!(
+                            k1[..n]
+                                .iter()
+                                .zip(&e[..n])
+                                .all(|(a, b)| a.to_bits() == b.to_bits()),
+                            "deferred start derivatives differ from the step-end ones"
+                        );
+                    }
                 }
             };
         }
@@ -749,6 +766,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 self.t = t_next;
                 if lazy {
                     k1_at = Some(end);
+                    if let Some(e) = &mut k1_expect {
+                        let mut a = Aux::default();
+                        self.ctx.eval_gen::<B, C>(&end, &s1, &self.mode, e, &mut a);
+                    }
                 } else {
                     std::mem::swap(&mut k1, &mut k_end);
                 }
