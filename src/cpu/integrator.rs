@@ -235,7 +235,7 @@ fn rk4_gen<const B: u8, const C: u8>(
     // kinematic tray, no machine coordinate: their combinations start after those blocks.
     // A kinematic tray's machine block is zero throughout (no derivative is ever written to
     // it), so the final combination skips it too: it would write the zeros it holds.
-    const _: () = assert!(MACH % 4 == 0 && PHI % 4 == 0 && PHI == MACH + 4);
+    const _: () = assert!(MACH.is_multiple_of(4) && PHI == MACH + 4);
     let lo = if B == BODY_KIN { PHI } else { MACH };
     let (hh, h6) = (0.5 * h, h / 6.0);
     #[inline(always)]
@@ -641,9 +641,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     s1[VU] = self.s[VU] + h * gu;
                     s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
                     s1[vw(0)] = self.s[vw(0)] + h * gw;
-                } else if {
+                } else {
                     k1_ready!();
-                    rk4_gen::<B, C>(
+                    let pl = rk4_gen::<B, C>(
                         &self.ctx,
                         &mid,
                         &end,
@@ -653,10 +653,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         h,
                         &mut s1,
                         &mut scratch,
-                    )
-                } {
-                    self.stop = Some(Stop::Painleve);
-                    break;
+                    );
+                    if pl {
+                        self.stop = Some(Stop::Painleve);
+                        break;
+                    }
                 }
                 // A flight step needs only the end forces (for events and the window) unless
                 // the state would be snapped after it: then the end derivatives now.
