@@ -161,13 +161,18 @@ pub const CON_NONE: u8 = 0;
 pub const CON_RIGID: u8 = 1;
 /// Compliant contacts.
 pub const CON_COMPLIANT: u8 = 2;
+/// Rigid contact without drag.
+pub const CON_RIGID_PLAIN: u8 = 3;
+/// One compliant layer (a lump) without drag.
+pub const CON_LUMP: u8 = 4;
 
 /// Evaluate `$body` with the consts `$b` and `$c` set to the instance's machine and contact
 /// codes: the one place that maps an instance to its monomorphised code.
 macro_rules! with_kinds {
     ($ctx:expr, |$b:ident, $c:ident| $body:expr) => {{
         use $crate::cpu::dynamics::{
-            BODY_KIN, BODY_ONE, BODY_TWO, CON_COMPLIANT, CON_NONE, CON_RIGID,
+            BODY_KIN, BODY_ONE, BODY_TWO, CON_COMPLIANT, CON_LUMP, CON_NONE, CON_RIGID,
+            CON_RIGID_PLAIN,
         };
         macro_rules! arm {
             ($bb:expr, $cc:expr) => {{
@@ -179,12 +184,18 @@ macro_rules! with_kinds {
         match ($ctx.body_code(), $ctx.contact_code()) {
             (BODY_KIN, CON_NONE) => arm!(BODY_KIN, CON_NONE),
             (BODY_KIN, CON_RIGID) => arm!(BODY_KIN, CON_RIGID),
+            (BODY_KIN, CON_RIGID_PLAIN) => arm!(BODY_KIN, CON_RIGID_PLAIN),
+            (BODY_KIN, CON_LUMP) => arm!(BODY_KIN, CON_LUMP),
             (BODY_KIN, _) => arm!(BODY_KIN, CON_COMPLIANT),
             (BODY_ONE, CON_NONE) => arm!(BODY_ONE, CON_NONE),
             (BODY_ONE, CON_RIGID) => arm!(BODY_ONE, CON_RIGID),
+            (BODY_ONE, CON_RIGID_PLAIN) => arm!(BODY_ONE, CON_RIGID_PLAIN),
+            (BODY_ONE, CON_LUMP) => arm!(BODY_ONE, CON_LUMP),
             (BODY_ONE, _) => arm!(BODY_ONE, CON_COMPLIANT),
             (_, CON_NONE) => arm!(BODY_TWO, CON_NONE),
             (_, CON_RIGID) => arm!(BODY_TWO, CON_RIGID),
+            (_, CON_RIGID_PLAIN) => arm!(BODY_TWO, CON_RIGID_PLAIN),
+            (_, CON_LUMP) => arm!(BODY_TWO, CON_LUMP),
             _ => arm!(BODY_TWO, CON_COMPLIANT),
         }
     }};
@@ -610,6 +621,27 @@ impl Ctx {
         with_kinds!(self, |B, C| self.eval_gen::<B, C>(clk, s, mode, d, aux))
     }
 
+    /// The forces and kinematics that [`Ctx::eval_into`] writes into `aux`, bit for bit, without
+    /// the derivatives (they go to a local buffer that the optimiser removes with the work
+    /// that only feeds them). Returns the painleve flag as `eval_into` does.
+    #[inline]
+    pub fn aux_into(&self, clk: &Clock, s: &State, mode: &Mode, aux: &mut Aux) -> bool {
+        with_kinds!(self, |B, C| self.aux_gen::<B, C>(clk, s, mode, aux))
+    }
+
+    /// [`Ctx::aux_into`] for a machine and contact kind known at compile time.
+    #[inline(always)]
+    pub fn aux_gen<const B: u8, const C: u8>(
+        &self,
+        clk: &Clock,
+        s: &State,
+        mode: &Mode,
+        aux: &mut Aux,
+    ) -> bool {
+        let mut d = [0.0; NS];
+        self.eval_gen::<B, C>(clk, s, mode, &mut d, aux)
+    }
+
     /// The machine code of this instance.
     #[inline]
     pub fn body_code(&self) -> u8 {
@@ -623,17 +655,26 @@ impl Ctx {
     /// The contact code of this instance.
     #[inline]
     pub fn contact_code(&self) -> u8 {
+        let plain = self.kappa_l == 0.0;
         if self.k == 0 {
             CON_NONE
         } else if self.rigid {
-            CON_RIGID
+            if plain && self.k == 1 {
+                CON_RIGID_PLAIN
+            } else {
+                CON_RIGID
+            }
+        } else if plain && self.k == 1 {
+            CON_LUMP
         } else {
             CON_COMPLIANT
         }
     }
 
     /// The right-hand side monomorphised for a machine and a contact kind, so that a sweep
-    /// pays only for the options it uses (the branches on them fold away).
+    /// pays only for the options it uses (the branches on them fold away; the plain kinds fix
+    /// one layer and no drag, so that the layer loops and the drag terms fold away too, with
+    /// the same arithmetic).
     #[inline(always)]
     pub fn eval_gen<const B: u8, const C: u8>(
         &self,
@@ -654,10 +695,12 @@ impl Ctx {
         // Contact forces on the bottom layer.
         let (mut ft, mut n1) = (0.0, 0.0);
         if C != CON_NONE {
+            let plain = C == CON_RIGID_PLAIN || C == CON_LUMP;
+            let layers = if plain { 1 } else { self.k };
             let vu = s[VU];
             d[U] = vu;
             // Drag on each layer, from its absolute velocity: -kappa_l |v_j| v_j.
-            let drag = self.kappa_l > 0.0;
+            let drag = !plain && self.kappa_l > 0.0;
             let drag_w = |j: usize| {
                 let vwj = s[vw(j)];
                 -self.kappa_l * (vu * vu + vwj * vwj).sqrt() * vwj
@@ -665,7 +708,7 @@ impl Ctx {
             let mut d_u = 0.0;
             if drag {
                 let mut p_drag = 0.0;
-                for j in 0..self.k {
+                for j in 0..layers {
                     let vwj = s[vw(j)];
                     let sp = (vu * vu + vwj * vwj).sqrt();
                     d_u -= self.kappa_l * sp * vu;
@@ -676,7 +719,7 @@ impl Ctx {
                 d[quad::DRAG] = 0.0;
             }
             let g_ut = self.m_t * self.g_u + d_u;
-            if C == CON_RIGID {
+            if C == CON_RIGID || C == CON_RIGID_PLAIN {
                 let g_wt = self.m_t * self.g_w + if drag { drag_w(0) } else { 0.0 };
                 let b = Vector2::new(g_ut * self.inv_mt - a0x, g_wt * self.inv_mt - a0y);
                 let (f_t, n, star, pl) = self.bottom_forces(b, None, mode);
@@ -691,7 +734,7 @@ impl Ctx {
             } else {
                 // Compliant contacts from the mode's phases.
                 let mut p_contact = 0.0;
-                for j in 0..self.k {
+                for j in 0..layers {
                     let (c, dd) = self.contact_coeffs(j);
                     let (p, pd) = self.penetration(s, j, y, vy);
                     aux.n[j] = match mode.phase[j] {
@@ -712,8 +755,8 @@ impl Ctx {
                 let (f_t, _, star, _) = self.bottom_forces(b, Some(n1), mode);
                 ft = f_t;
                 aux.f_t_star = star;
-                for j in 0..self.k {
-                    let above = if j + 1 < self.k { aux.n[j + 1] } else { 0.0 };
+                for j in 0..layers {
+                    let above = if j + 1 < layers { aux.n[j + 1] } else { 0.0 };
                     d[w(j)] = s[vw(j)];
                     let dw = if drag { drag_w(j) } else { 0.0 };
                     d[vw(j)] = (aux.n[j] - above + dw) * self.inv_ml + self.g_w;
@@ -794,5 +837,88 @@ impl Ctx {
         aux.ax = ax;
         aux.ay = ay;
         painleve
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::Sweep;
+    use std::path::Path;
+
+    /// The bundled sweeps, and the bench case as bulk with drag.
+    fn sweeps() -> Vec<Sweep> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps");
+        let mut all: Vec<Sweep> = ["bench", "default", "kinematic", "one_mass", "two_mass"]
+            .iter()
+            .map(|n| Sweep::load(&dir.join(format!("{n}.toml"))).unwrap())
+            .collect();
+        let text = std::fs::read_to_string(dir.join("bench.toml")).unwrap();
+        let bulk = text.replace("layers = 1", "layers = 3\ndrag = 0.5");
+        assert_ne!(bulk, text);
+        all.push(Sweep::from_toml(&bulk, Path::new("bulk.toml")).unwrap());
+        all
+    }
+
+    /// Every mode the right-hand side distinguishes, for an instance with `k` layers.
+    fn modes(k: usize) -> Vec<Mode> {
+        let mut out = Vec::new();
+        for rigid_contact in [false, true] {
+            for friction in [
+                Friction::Free,
+                Friction::Stick,
+                Friction::Slide(1),
+                Friction::Slide(-1),
+            ] {
+                for phase in [Phase::Open, Phase::Pressing, Phase::Clamped] {
+                    for flux_blocked in [false, true] {
+                        let mut m = Mode {
+                            rigid_contact,
+                            friction,
+                            phase: [Phase::Open; MAX_LAYERS],
+                            flux_blocked,
+                        };
+                        m.phase[..k].fill(phase);
+                        if k > 1 {
+                            m.phase[k - 1] = Phase::Pressing;
+                        }
+                        out.push(m);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn aux_into_writes_what_eval_into_writes_bit_for_bit() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for sweep in sweeps() {
+            let n = sweep.instance_count();
+            for idx in [0, n / 3, n / 2, n - 1] {
+                let (inst, _) = sweep.instance(idx).unwrap();
+                let ctx = Ctx::new(&inst);
+                for trial in 0..20 {
+                    let mut s = [0.0; NS];
+                    for v in s[..ctx.len].iter_mut() {
+                        *v = 4e-3 * next();
+                    }
+                    let clk = Clock::at(inst.frequency, trial as f64 * 1.234e-3);
+                    for mode in modes(ctx.k) {
+                        let (mut d, mut a, mut b) = ([0.0; NS], Aux::default(), Aux::default());
+                        let pa = ctx.eval_into(&clk, &s, &mode, &mut d, &mut a);
+                        let pb = ctx.aux_into(&clk, &s, &mode, &mut b);
+                        assert_eq!(pa, pb);
+                        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{mode:?}");
+                    }
+                }
+            }
+        }
     }
 }

@@ -120,12 +120,44 @@ pub struct Integrator<'a, O: Observer> {
 }
 
 /// Copy the active part of a state in whole blocks of 4 (inline vector moves; a library memcpy
-/// call costs more than the copy at these lengths).
+/// call costs more than the copy at these lengths). A loop over the blocks is turned into a
+/// memcpy call by the optimiser, so the copy is written as fixed-size pieces: the first 16
+/// components (every machine without material or with one layer fits in 20), then one
+/// conditional block of 4 at a time.
 #[inline(always)]
 fn copy_active(dst: &mut State, src: &State, len: usize) {
-    let n = len.div_ceil(4) * 4;
-    for (d, s) in dst[..n].chunks_exact_mut(4).zip(src[..n].chunks_exact(4)) {
+    const HEAD: usize = 16;
+    const _: () = assert!(NS == HEAD + 4 * 8, "copy_active covers NS in blocks of 4");
+    #[inline(always)]
+    fn block(dst: &mut State, src: &State, i: usize) {
+        let (d, s) = (&mut dst[i..i + 4], &src[i..i + 4]);
         d.copy_from_slice(s);
+    }
+    dst[..HEAD].copy_from_slice(&src[..HEAD]);
+    // Not a loop: the optimiser would turn a loop back into a memcpy call.
+    if len > 16 {
+        block(dst, src, 16);
+        if len > 20 {
+            block(dst, src, 20);
+            if len > 24 {
+                block(dst, src, 24);
+                if len > 28 {
+                    block(dst, src, 28);
+                    if len > 32 {
+                        block(dst, src, 32);
+                        if len > 36 {
+                            block(dst, src, 36);
+                            if len > 40 {
+                                block(dst, src, 40);
+                                if len > 44 {
+                                    block(dst, src, 44);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -190,9 +222,21 @@ fn rk4_gen<const B: u8, const C: u8>(
     out: &mut State,
     sc: &mut Scratch,
 ) -> bool {
+    use super::dynamics::{BODY_KIN, CON_LUMP, CON_NONE, CON_RIGID_PLAIN};
     // Whole blocks of 4 over the active length (the padding lanes are never read): fixed-size
-    // inner loops that compile to vector operations.
-    let n = ctx.len.div_ceil(4) * 4;
+    // inner loops that compile to vector operations; for a lump the length is a constant.
+    let n = match C {
+        CON_NONE => w(0).div_ceil(4) * 4,
+        CON_LUMP | CON_RIGID_PLAIN => w(1).div_ceil(4) * 4,
+        _ => ctx.len.div_ceil(4) * 4,
+    };
+    debug_assert_eq!(n, ctx.len.div_ceil(4) * 4);
+    // The stages' states feed only the right-hand side, which reads no quadrature and, for a
+    // kinematic tray, no machine coordinate: their combinations start after those blocks.
+    // A kinematic tray's machine block is zero throughout (no derivative is ever written to
+    // it), so the final combination skips it too: it would write the zeros it holds.
+    const _: () = assert!(MACH.is_multiple_of(4) && PHI == MACH + 4);
+    let lo = if B == BODY_KIN { PHI } else { MACH };
     let (hh, h6) = (0.5 * h, h / 6.0);
     #[inline(always)]
     fn axpy(t: &mut [f64], a: &[f64], k: &[f64], c: f64) {
@@ -206,23 +250,48 @@ fn rk4_gen<const B: u8, const C: u8>(
             }
         }
     }
-    axpy(&mut sc.tmp[..n], &s[..n], &k1[..n], hh);
+    axpy(&mut sc.tmp[lo..n], &s[lo..n], &k1[lo..n], hh);
     let p2 = ctx.eval_gen::<B, C>(mid, &sc.tmp, mode, &mut sc.k2, &mut sc.aux);
-    axpy(&mut sc.tmp[..n], &s[..n], &sc.k2[..n], hh);
+    axpy(&mut sc.tmp[lo..n], &s[lo..n], &sc.k2[lo..n], hh);
     let p3 = ctx.eval_gen::<B, C>(mid, &sc.tmp, mode, &mut sc.k3, &mut sc.aux);
-    axpy(&mut sc.tmp[..n], &s[..n], &sc.k3[..n], h);
+    axpy(&mut sc.tmp[lo..n], &s[lo..n], &sc.k3[lo..n], h);
     let p4 = ctx.eval_gen::<B, C>(end, &sc.tmp, mode, &mut sc.k4, &mut sc.aux);
-    let blocks = out[..n]
-        .chunks_exact_mut(4)
-        .zip(s[..n].chunks_exact(4))
-        .zip(k1[..n].chunks_exact(4))
-        .zip(sc.k2[..n].chunks_exact(4))
-        .zip(sc.k3[..n].chunks_exact(4))
-        .zip(sc.k4[..n].chunks_exact(4));
-    for (((((o, a), q1), q2), q3), q4) in blocks {
-        for l in 0..4 {
-            o[l] = a[l] + h6 * (q1[l] + 2.0 * (q2[l] + q3[l]) + q4[l]);
+    #[inline(always)]
+    fn combine(o: &mut [f64], a: &[f64], k: [&[f64]; 4], h6: f64) {
+        let blocks = o
+            .chunks_exact_mut(4)
+            .zip(a.chunks_exact(4))
+            .zip(k[0].chunks_exact(4))
+            .zip(k[1].chunks_exact(4))
+            .zip(k[2].chunks_exact(4))
+            .zip(k[3].chunks_exact(4));
+        for (((((o, a), q1), q2), q3), q4) in blocks {
+            for l in 0..4 {
+                o[l] = a[l] + h6 * (q1[l] + 2.0 * (q2[l] + q3[l]) + q4[l]);
+            }
         }
+    }
+    let (k2, k3, k4) = (&sc.k2, &sc.k3, &sc.k4);
+    if B == BODY_KIN {
+        combine(
+            &mut out[..MACH],
+            &s[..MACH],
+            [&k1[..MACH], &k2[..MACH], &k3[..MACH], &k4[..MACH]],
+            h6,
+        );
+        combine(
+            &mut out[PHI..n],
+            &s[PHI..n],
+            [&k1[PHI..n], &k2[PHI..n], &k3[PHI..n], &k4[PHI..n]],
+            h6,
+        );
+    } else {
+        combine(
+            &mut out[..n],
+            &s[..n],
+            [&k1[..n], &k2[..n], &k3[..n], &k4[..n]],
+            h6,
+        );
     }
     p2 || p3 || p4
 }
@@ -350,10 +419,24 @@ impl<'a, O: Observer> Integrator<'a, O> {
 
     /// Event functions of `mode` at a state.
     fn events(&self, s: &State, aux: &Aux, mode: &Mode, ev: &mut Events) {
+        super::dynamics::with_kinds!(self.ctx, |B, C| self.events_gen::<B, C>(s, aux, mode, ev))
+    }
+
+    /// [`Self::events`] for a machine and contact kind known at compile time.
+    #[inline(always)]
+    fn events_gen<const B: u8, const C: u8>(
+        &self,
+        s: &State,
+        aux: &Aux,
+        mode: &Mode,
+        ev: &mut Events,
+    ) {
+        use super::dynamics::{BODY_ONE, CON_LUMP, CON_NONE, CON_RIGID, CON_RIGID_PLAIN};
         ev.n = 0;
         let c = &self.ctx;
-        if c.k > 0 {
-            if c.rigid {
+        let layers = if C == CON_LUMP { 1 } else { c.k };
+        if C != CON_NONE {
+            if C == CON_RIGID || C == CON_RIGID_PLAIN {
                 if mode.rigid_contact {
                     ev.push(
                         Ev::Lift,
@@ -364,7 +447,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     ev.push(Ev::Touch, s[w(0)] - aux.y, s[w(0)].abs() + aux.y.abs());
                 }
             } else {
-                for j in 0..c.k {
+                for j in 0..layers {
                     let (cc, dd) = c.contact_coeffs(j);
                     let (p, pd) = c.penetration(s, j, aux.y, aux.vy);
                     // Magnitudes behind p and c p + d p', for the rounding noise.
@@ -413,6 +496,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 }
             }
         }
+        if B != BODY_ONE {
+            return;
+        }
         if let Machine::OneMass { x, y, .. } = c.inst.machine {
             if x.is_bilinear() {
                 ev.push(Ev::KinkX, self.kink[0] * s[MACH], s[MACH].abs());
@@ -424,13 +510,20 @@ impl<'a, O: Observer> Integrator<'a, O> {
     }
 
     /// Run to the end of the window and return the metrics.
-    pub fn run(mut self) -> Metrics {
+    pub fn run(self) -> Metrics {
+        super::dynamics::with_kinds!(self.ctx, |B, C| self.run_gen::<B, C>())
+    }
+
+    /// [`Self::run`] for a machine and contact kind known at compile time: the whole step loop
+    /// (right-hand side, RK4, event functions) is specialised.
+    fn run_gen<const B: u8, const C: u8>(mut self) -> Metrics {
         let dt = self.timing.dt;
         let t_end = self.timing.t_end;
         let f = self.ctx.inst.frequency;
         let mut grid: u64 = 0; // index of the last grid point reached
         let mut next_cycle: u64 = 1;
-        let mut k1 = [0.0; NS];
+        // Boxed: handing the end derivatives to the next step is a pointer swap.
+        let mut k1 = Box::new([0.0; NS]);
         // Boxed: handing the end forces to the next step is a pointer swap.
         let mut aux0 = Box::new(self.eval(0.0, &self.s, &self.mode, &mut k1));
         let mut aux1 = Box::new(Aux::default());
@@ -457,7 +550,38 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let rot_full = Rot::by(f, dt);
         let mut clk0 = Clock::at(f, 0.0);
         let mut s1 = [0.0; NS];
-        let mut k_end = [0.0; NS];
+        let mut k_end = Box::new([0.0; NS]);
+        // In free flight the start derivatives k1 are needed only when an event is located in
+        // the step, so the end of a flight step leaves them unevaluated: `k1_at` holds the drive
+        // phase they belong to (with the current state and mode, exactly the inputs the end
+        // evaluation would have had), and `k1_ready!` evaluates them on demand.
+        let mut k1_at: Option<Clock> = None;
+        let mut aux_tmp = Aux::default();
+        // Debug builds also evaluate them at the step end, as before, and check that the
+        // deferred evaluation gives the same bits.
+        let mut k1_expect: Option<Box<State>> = if cfg!(debug_assertions) {
+            Some(Box::new([0.0; NS]))
+        } else {
+            None
+        };
+        macro_rules! k1_ready {
+            () => {
+                if let Some(clk) = k1_at.take() {
+                    self.ctx
+                        .eval_into(&clk, &self.s, &self.mode, &mut k1, &mut aux_tmp);
+                    if let Some(e) = &k1_expect {
+                        let n = self.ctx.len;
+                        assert!(
+                            k1[..n]
+                                .iter()
+                                .zip(&e[..n])
+                                .all(|(a, b)| a.to_bits() == b.to_bits()),
+                            "deferred start derivatives differ from the step-end ones"
+                        );
+                    }
+                }
+            };
+        }
         let mut events_here = 0u32;
         while self.stop.is_none() {
             // Next time to reach: the grid point or a mark, whichever comes first.
@@ -489,6 +613,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     if self.stop.is_some() {
                         break;
                     }
+                    k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     ev_fresh = false;
                 }
@@ -504,7 +629,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         clk0.rotate(&Rot::by(f, h)),
                     )
                 };
-                if self.ballistic() {
+                let flying = self.ballistic_gen::<B, C>();
+                if flying {
                     // A lump in free flight over a prescribed tray: the parabola in closed form
                     // (what RK4 would give up to rounding, for a quarter of the work); its
                     // power integrands are all zero, so the quadratures stand still.
@@ -515,23 +641,34 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     s1[VU] = self.s[VU] + h * gu;
                     s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
                     s1[vw(0)] = self.s[vw(0)] + h * gw;
-                } else if rk4(
-                    &self.ctx,
-                    &mid,
-                    &end,
-                    &self.s,
-                    &k1,
-                    &self.mode,
-                    h,
-                    &mut s1,
-                    &mut scratch,
-                ) {
-                    self.stop = Some(Stop::Painleve);
-                    break;
+                } else {
+                    k1_ready!();
+                    let pl = rk4_gen::<B, C>(
+                        &self.ctx,
+                        &mid,
+                        &end,
+                        &self.s,
+                        &k1,
+                        &self.mode,
+                        h,
+                        &mut s1,
+                        &mut scratch,
+                    );
+                    if pl {
+                        self.stop = Some(Stop::Painleve);
+                        break;
+                    }
                 }
-                let pl = self
-                    .ctx
-                    .eval_into(&end, &s1, &self.mode, &mut k_end, &mut aux1);
+                // A flight step needs only the end forces (for events and the window) unless
+                // the state would be snapped after it: then the end derivatives now.
+                let lazy =
+                    flying && self.mode.friction != Friction::Stick && !self.mode.rigid_contact;
+                let pl = if lazy {
+                    self.ctx.aux_gen::<B, C>(&end, &s1, &self.mode, &mut aux1)
+                } else {
+                    self.ctx
+                        .eval_gen::<B, C>(&end, &s1, &self.mode, &mut k_end, &mut aux1)
+                };
                 if pl {
                     self.stop = Some(Stop::Painleve);
                     break;
@@ -544,9 +681,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 // The start's event values are the last step's end values unless a transition
                 // or a mark changed the state since.
                 if !ev_fresh {
-                    self.events(&self.s, &aux0, &self.mode, &mut ev0);
+                    self.events_gen::<B, C>(&self.s, &aux0, &self.mode, &mut ev0);
                 }
-                self.events(&s1, &aux1, &self.mode, &mut ev1);
+                self.events_gen::<B, C>(&s1, &aux1, &self.mode, &mut ev1);
                 // Earliest event inside the step.
                 let mut first: Option<(f64, usize)> = None;
                 for i in 0..ev0.n {
@@ -555,6 +692,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     }
                     let (g0, g1) = (ev0.val[i], ev1.val[i]);
                     let (n0, n1) = (ev0.noise[i], ev1.noise[i]);
+                    if g1 <= 0.0 {
+                        // Locating or probing needs the start derivatives.
+                        k1_ready!();
+                    }
                     let theta = if g0 > n0 && g1 <= 0.0 {
                         Some(self.locate(&k1, h, ev0.kind[i], 0.0, g0, g1))
                     } else if g0 <= n0 && g1 <= 0.0 && (events_here > 0 || g1 < -n1) {
@@ -608,6 +749,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         break;
                     }
                     clk0 = Clock::at(f, self.t);
+                    k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     self.obs.sample(&Sample {
                         t: self.t,
@@ -623,7 +765,15 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 let n = self.ctx.len;
                 copy_active(&mut self.s, &s1, n);
                 self.t = t_next;
-                copy_active(&mut k1, &k_end, n);
+                if lazy {
+                    k1_at = Some(end);
+                    if let Some(e) = &mut k1_expect {
+                        let mut a = Aux::default();
+                        self.ctx.eval_gen::<B, C>(&end, &s1, &self.mode, e, &mut a);
+                    }
+                } else {
+                    std::mem::swap(&mut k1, &mut k_end);
+                }
                 std::mem::swap(&mut aux0, &mut aux1);
                 clk0 = end;
                 self.snap(&aux0);
@@ -657,6 +807,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     }
                 }
                 if changed {
+                    k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     ev_fresh = false;
                 }
@@ -718,10 +869,13 @@ impl<'a, O: Observer> Integrator<'a, O> {
     }
 
     /// True while a drag-free lump flies over a kinematic tray: its motion is a parabola.
-    #[inline]
-    fn ballistic(&self) -> bool {
+    #[inline(always)]
+    fn ballistic_gen<const B: u8, const C: u8>(&self) -> bool {
+        use super::dynamics::{BODY_KIN, CON_NONE};
         let c = &self.ctx;
-        matches!(c.body, Body::Kinematic { .. })
+        B == BODY_KIN
+            && C != CON_NONE
+            && matches!(c.body, Body::Kinematic { .. })
             && c.k == 1
             && c.kappa_l == 0.0
             && if c.rigid {
