@@ -1643,6 +1643,7 @@ fn end_of_trial() {
         // The first event of the trial, by the linear estimate of its crossing.
         var best = 2.0;
         var bi = NEV;
+        var now = false;
         var ga = 0.0;
         var gb = 0.0;
         for (var i = 0u; i < NEV; i++) {
@@ -1651,14 +1652,24 @@ fn end_of_trial() {
                 // Right after a rebound the gap is 0 and opening.
                 armed = armed || (g0[0] == 0.0 && k1[I_R] > 0.0);
             }
+            var est = 2.0;
+            var due_now = false;
             if (armed && gev[i] <= 0.0) {
-                let est = g0[i] / (g0[i] - gev[i]);
-                if (est < best) {
-                    best = est;
-                    bi = i;
-                    ga = g0[i];
-                    gb = gev[i];
-                }
+                est = g0[i] / (g0[i] - gev[i]);
+            } else if (CONTACT == 1u && i < EV_FR && !armed && g0[i] <= 0.0
+                && gev[i] < min(g0[i], 0.0)) {
+                // A layer contact already past zero at s0 and moving further (another event
+                // of the same step was located first and this one's crossing came before
+                // it): due now. Without this, a layer can fall through the one below.
+                est = 0.0;
+                due_now = true;
+            }
+            if (est < best) {
+                best = est;
+                now = due_now;
+                bi = i;
+                ga = g0[i];
+                gb = gev[i];
             }
         }
         if (bi == NEV) {
@@ -1694,6 +1705,13 @@ fn end_of_trial() {
         loc = true;
         loc_final = false;
         lbi = bi;
+        if (now) {
+            // Due now: the final trial is of length 0.
+            loc_final = true;
+            lb = 0.0;
+            trial_req = 0.0;
+            return;
+        }
         la = 0.0;
         lga = ga;
         lb = 1.0;
