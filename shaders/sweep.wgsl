@@ -114,6 +114,8 @@ const PI: f32 = 3.14159265358979;
 const TWO_PI: f32 = 6.28318530717959;
 /// Grid points, marks and cycle ends closer than this (in steps) are one point.
 const MERGE: f32 = 1e-4;
+/// Rounding noise of an event function, in f32 ulps of the values it is computed from.
+const EV_ULPS: f32 = 4.8e-7;
 /// Friction states.
 const FREE: u32 = 0u;
 const STICK: u32 = 1u;
@@ -162,6 +164,9 @@ var<private> saved_imp: vec3<f32>;
 // Event functions at s0 and at the argument of the last rhs.
 var<private> g0: array<f32, NEV>;
 var<private> gev: array<f32, NEV>;
+// The rounding noise of each event function at the argument of the last rhs: a function within
+// it of zero is on its boundary, neither side.
+var<private> gno: array<f32, NEV>;
 
 // Mode.
 var<private> fric: u32;
@@ -546,6 +551,7 @@ fn rhs(t: f32) {
 fn events() {
     for (var i = 0u; i < NEV; i++) {
         gev[i] = 1.0;
+        gno[i] = 0.0;
     }
     if (KMAX > 0u) {
         if (CONTACT == 2u) {
@@ -558,20 +564,40 @@ fn events() {
                 }
                 let p = pen(j);
                 let f = contact_c(j) * p.x + contact_d(j) * p.y;
+                // Rounding scale of the penetration and of the force: a few f32 ulps of the
+                // coordinates it is the difference of (layer 0 against the tray, whose
+                // absolute position enters after a closed-form flight).
+                var ps = abs(st[I_R + j]);
+                var vs = abs(st[I_RV + j]);
+                if (j == 0u) {
+                    ps += abs(ax_y);
+                    vs += abs(ax_vy);
+                } else {
+                    ps += abs(st[I_R + j - 1u]);
+                    vs += abs(st[I_RV + j - 1u]);
+                }
+                let np = EV_ULPS * ps;
+                let nf = EV_ULPS * (contact_c(j) * ps + contact_d(j) * vs);
                 if (phase[j] == OPEN) {
                     gev[2u * j] = -p.x;
+                    gno[2u * j] = np;
                 } else if (phase[j] == PRESSING) {
                     gev[2u * j] = f;
+                    gno[2u * j] = nf;
                 } else {
                     gev[2u * j] = p.x;
                     gev[2u * j + 1u] = -f;
+                    gno[2u * j] = np;
+                    gno[2u * j + 1u] = nf;
                 }
             }
         }
         if (fric == STICK) {
             gev[EV_FR] = P.f_k * ax_n[0] - abs(ax_star);
+            gno[EV_FR] = EV_ULPS * (P.f_k * abs(ax_n[0]) + abs(ax_star));
         } else if (fric == SLIDE) {
             gev[EV_FR] = sigma * ax_vr;
+            gno[EV_FR] = EV_ULPS * (abs(ax_vr + ax_vx) + abs(ax_vx));
         }
     }
     if (EM) {
@@ -586,7 +612,6 @@ fn events() {
     }
 }
 
-/// rhs and events at s0: refreshes k1, g0 and the aux.
 
 fn ballistic() -> bool {
     if (CONTACT == 2u) {
@@ -1263,11 +1288,6 @@ fn touchdown() {
 
 /// The state after the event in slot i fired at s0 (aux at s0, mode before the event).
 fn transition(i: u32) {
-    events_here += 1u;
-    if (events_here > 1000u) {
-        halt(S_NONFINITE);
-        return;
-    }
     var resolve = false;
     var resolve_stuck = false;
     if (i < EV_FR) {
@@ -1647,20 +1667,21 @@ fn end_of_trial() {
         var ga = 0.0;
         var gb = 0.0;
         for (var i = 0u; i < NEV; i++) {
-            var armed = g0[i] > 0.0;
+            // Armed: clearly positive at the start (beyond the rounding noise of the end).
+            var armed = g0[i] > gno[i];
             if (CONTACT == 2u && i == 0u && !rigid_contact()) {
                 // Right after a rebound the gap is 0 and opening.
-                armed = armed || (g0[0] == 0.0 && k1[I_R] > 0.0);
+                armed = g0[0] > 0.0 || (g0[0] == 0.0 && k1[I_R] > 0.0);
             }
             var est = 2.0;
             var due_now = false;
             if (armed && gev[i] <= 0.0) {
                 est = g0[i] / (g0[i] - gev[i]);
-            } else if (CONTACT == 1u && i < EV_FR && !armed && g0[i] <= 0.0
-                && gev[i] < min(g0[i], 0.0)) {
-                // A layer contact already past zero at s0 and moving further (another event
-                // of the same step was located first and this one's crossing came before
-                // it): due now. Without this, a layer can fall through the one below.
+            } else if (CONTACT == 1u && i <= EV_FR && !armed && gev[i] < -gno[i]
+                && gev[i] < g0[i]) {
+                // A contact or friction function that starts on or past its boundary and
+                // ends clearly past it: due now (e.g. another event of the same step was
+                // located first; without this a layer can fall through the one below).
                 est = 0.0;
                 due_now = true;
             }
