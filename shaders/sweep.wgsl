@@ -1678,10 +1678,12 @@ fn end_of_trial() {
             if (armed && gev[i] <= 0.0) {
                 est = g0[i] / (g0[i] - gev[i]);
             } else if (CONTACT == 1u && i <= EV_FR && !armed && gev[i] < -gno[i]
-                && gev[i] < g0[i]) {
+                && gev[i] < g0[i] && events_here < 4u) {
                 // A contact or friction function that starts on or past its boundary and
                 // ends clearly past it: due now (e.g. another event of the same step was
-                // located first; without this a layer can fall through the one below).
+                // located first; without this a layer can fall through the one below). Not
+                // after several events at one point: a stick/slip pair on its boundary would
+                // fire each other without end (the reference's repeat guard).
                 est = 0.0;
                 due_now = true;
             }
