@@ -1261,6 +1261,11 @@ fn touchdown() {
     s0[I_R] = 0.0;
     let v_n = s0[I_RV];
     if (v_n >= 0.0) {
+        // A grazing touchdown, without approach speed (a rebound too small to leave the step
+        // it started in): the lump rests on the tray unless the tray pulls away from it (the
+        // settle's N < 0 check). Flying on would find the same touchdown again at once.
+        last_stuck = false;
+        plastic();
         return;
     }
     count_impact();

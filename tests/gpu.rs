@@ -646,6 +646,149 @@ values = [0.05e-3, 0.3e-3]
 }
 
 #[test]
+fn bulk_of_many_layers_keeps_its_layers_apart() {
+    // Five to eight layers thrown off a vertical tray: layer contacts close within the same
+    // steps as other events. One missed that way let a layer fall through the one below it
+    // (seen as an energy residual of -1); the balance must hold as it does on the reference.
+    // (The hopping stack is chaotic: its flight fractions are `check`'s business, not this.)
+    let text = r#"
+[run]
+settle_time = 0.5
+measure_time = 0.3
+steps_per_cycle = 400
+step_check = "refine"
+[machine]
+kind = "kinematic"
+vibration_angle = 90.0
+amplitude = 1.5e-4
+[drive]
+frequency = 49.5
+[material]
+mass = 0.25
+layers = 8
+contact = "compliant"
+stiffness = 2.0e6
+restitution = 0.5
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "material.layers"
+values = [4, 5, 6, 7, 8]
+"#;
+    with_gpu("bulk_of_many_layers_keeps_its_layers_apart", |gpu| {
+        let s = sweep(text);
+        let b = batch(&s);
+        let g = gpu.run_batch(&b).unwrap();
+        let c = cpu(&b);
+        show(&s, &g, &c);
+        for (i, (g, c)) in g.iter().zip(&c).enumerate() {
+            assert!(!g.nonfinite, "instance {i}: flagged nonfinite");
+            assert!(
+                g.energy_residual.abs() < 1e-3,
+                "instance {i}: energy residual {} (reference {})",
+                g.energy_residual,
+                c.energy_residual
+            );
+        }
+    });
+}
+
+#[test]
+fn lift_off_and_stick_slip_on_their_boundaries_finish() {
+    // Two instances of bench.toml that once came back flagged nonfinite: a lump thrown so hard
+    // that its contact function sat within rounding of zero at lift-off (the contact phases
+    // fired each other without end), and a stick/slip pair on its boundary doing the same.
+    let bench =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/sweeps/bench.toml")).unwrap();
+    let head = &bench[..bench.find("[[axis]]").unwrap()];
+    let text = format!(
+        r#"{head}
+[[axis]]
+zip = [
+  {{ key = "material.friction.sliding", values = [0.2, 0.6] }},
+  {{ key = "material.friction.static", values = [0.24, 0.72] }},
+  {{ key = "drive.frequency", values = [28.0, 28.0] }},
+  {{ key = "machine.amplitude", values = [0.002806666666666667, 0.0010666666666666667] }},
+  {{ key = "machine.vibration_angle", values = [52.857142857142854, 24.285714285714285] }},
+]
+"#
+    );
+    with_gpu(
+        "lift_off_and_stick_slip_on_their_boundaries_finish",
+        |gpu| {
+            let s = sweep(&text);
+            let b = batch(&s);
+            let g = gpu.run_batch(&b).unwrap();
+            let c = cpu(&b);
+            show(&s, &g, &c);
+            for (i, (g, c)) in g.iter().zip(&c).enumerate() {
+                assert!(
+                    !g.nonfinite && !c.nonfinite,
+                    "instance {i}: flagged nonfinite"
+                );
+                assert!(
+                    (g.transport_speed - c.transport_speed).abs() <= 0.02 * c.transport_speed.abs(),
+                    "instance {i}: speed {} vs {}",
+                    g.transport_speed,
+                    c.transport_speed
+                );
+            }
+        },
+    );
+}
+
+#[test]
+fn grazing_rigid_touchdown_rests_or_flies_on() {
+    // Instances of scripts/ten_million.sh (rigid lump, e = 0.3, 50 steps per cycle) that once
+    // never finished: a rebound too small to leave its step landed again at once with no
+    // approach speed, over and over, without the clock moving on.
+    let text = r#"
+[run]
+settle_cycles = 2
+measure_cycles = 2
+steps_per_cycle = 50
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+amplitude = 1.0e-3
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.3
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+zip = [
+  { key = "drive.frequency", values = [30.90909090909091, 30.90909090909091, 30.90909090909091] },
+  { key = "machine.amplitude", values = [0.0024434343434343434, 0.0024434343434343434, 0.0024434343434343434] },
+  { key = "machine.vibration_angle", values = [58.33333333333333, 58.33333333333333, 58.33333333333333] },
+  { key = "material.friction.sliding", values = [0.25, 0.3500000000000001, 0.4] },
+  { key = "material.friction.static", values = [0.3, 0.42000000000000004, 0.48] }
+]
+"#;
+    with_gpu("grazing_rigid_touchdown_rests_or_flies_on", |gpu| {
+        let s = sweep(text);
+        let b = batch(&s);
+        let g = gpu.run_batch(&b).unwrap();
+        let c = cpu(&b);
+        show(&s, &g, &c);
+        for (i, (g, c)) in g.iter().zip(&c).enumerate() {
+            assert!(!g.nonfinite, "instance {i}: did not finish");
+            assert!(
+                (g.transport_speed - c.transport_speed).abs() <= 0.02 * c.transport_speed.abs(),
+                "instance {i}: speed {} vs {}",
+                g.transport_speed,
+                c.transport_speed
+            );
+        }
+    });
+}
+
+#[test]
 fn runs_are_deterministic_and_chunking_does_not_change_rows() {
     with_gpu(
         "runs_are_deterministic_and_chunking_does_not_change_rows",
