@@ -97,6 +97,10 @@ enum Command {
         /// Worker threads of the reference ensembles (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
+        /// Check the reference itself, run on inputs perturbed at the f32 scale with seeds of
+        /// its own, instead of --backend: the rates an ideal f32 backend would reach here.
+        #[arg(long)]
+        calibrate: bool,
     },
     /// List the metric columns with their units.
     Metrics,
@@ -371,9 +375,18 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             backend,
             adapter,
             threads,
+            calibrate,
         } => {
             let sw = load(&sweep)?;
-            let mut checked = make_backend(backend, threads, adapter.as_deref())?;
+            let mut checked: Box<dyn Backend> = if calibrate {
+                Box::new(vibrosweep::check::Perturbed::new(
+                    CpuBackend::new(threads)?,
+                    seed,
+                    vibrosweep::check::F32_EPS,
+                ))
+            } else {
+                make_backend(backend, threads, adapter.as_deref())?
+            };
             let mut reference = CpuBackend::new(threads)?;
             let opts = vibrosweep::check::CheckOptions {
                 sample,

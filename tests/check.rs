@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use vibrosweep::backend::{Backend, CpuBackend};
 use vibrosweep::check::{
     check, judge, point_mismatches, random_candidates, range_mismatches, rate_threshold,
-    required_passes, sample_sweep, Candidate, CheckOptions, RangeTable, Tolerances, Verdict,
+    required_passes, sample_sweep, Candidate, CheckOptions, Perturbed, RangeTable, Tolerances,
+    Verdict, F32_EPS,
 };
 use vibrosweep::metrics::{Metrics, Regime};
 use vibrosweep::model::{Contact, Drive, Machine, MachineKind, Supply};
@@ -97,6 +98,31 @@ fn reference_checked_against_itself_passes_with_full_robust_agreement() {
         assert!(d.n == 0 || d.max == 0.0, "{}: {}", d.name, d.max);
     }
     assert!(report.to_string().contains("check PASSED"));
+}
+
+#[test]
+fn perturbed_reference_calibrates_the_thresholds() {
+    // `check --calibrate`: the reference on inputs perturbed at the f32 scale (seeds of its
+    // own) stands in for an ideal f32 backend. Robust instances must match it point by point;
+    // it must really be perturbed (not the unperturbed member 0 again) and be reproducible.
+    let cands = small_set();
+    let opts = CheckOptions::default();
+    let mut a = Perturbed::new(cpu(), 5, F32_EPS);
+    let report = check(&cands, &mut a, &mut cpu(), &opts).unwrap();
+    println!("{report}");
+    let (passes, n) = rate(&report.verdicts[0]);
+    assert!(n > 10 && passes == n, "robust agreement {passes}/{n}");
+    let inputs: Vec<_> = cands.iter().map(|c| (c.instance, c.timing)).collect();
+    let plain = cpu().run_batch(&inputs).unwrap();
+    let once = Perturbed::new(cpu(), 5, F32_EPS).run_batch(&inputs).unwrap();
+    let twice = Perturbed::new(cpu(), 5, F32_EPS).run_batch(&inputs).unwrap();
+    assert_eq!(format!("{once:?}"), format!("{twice:?}"), "not reproducible");
+    let moved = plain
+        .iter()
+        .zip(&once)
+        .filter(|(p, q)| p.transport_speed.to_bits() != q.transport_speed.to_bits())
+        .count();
+    assert!(moved > cands.len() / 2, "only {moved} rows moved: not perturbed");
 }
 
 #[test]

@@ -412,6 +412,58 @@ pub fn ensemble_inputs(cands: &[Candidate], opts: &CheckOptions) -> Vec<(Instanc
     v
 }
 
+/// A backend's results on instances perturbed like the ensemble members, with seeds of their
+/// own: with the reference inside, a stand-in for an ideal f32 backend, one that differs from
+/// the reference by rounding-sized changes alone. `check` against it (`vibrosweep check
+/// --calibrate`) measures what the thresholds ask of any backend on a given sweep.
+pub struct Perturbed<B: Backend> {
+    inner: B,
+    seed: u64,
+    eps: f64,
+    done: u64,
+}
+
+impl<B: Backend> Perturbed<B> {
+    /// Wrap `inner`; `seed` keeps its perturbations apart from the ensembles'.
+    pub fn new(inner: B, seed: u64, eps: f64) -> Perturbed<B> {
+        Perturbed {
+            inner,
+            seed,
+            eps,
+            done: 0,
+        }
+    }
+}
+
+impl<B: Backend> Backend for Perturbed<B> {
+    fn name(&self) -> &'static str {
+        "perturbed"
+    }
+
+    fn device(&self) -> String {
+        format!("{}, inputs perturbed by {:.1e}", self.inner.device(), self.eps)
+    }
+
+    fn run_batch(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<Metrics>> {
+        let inputs: Vec<(Instance, Timing)> = batch
+            .iter()
+            .enumerate()
+            .map(|(i, (inst, timing))| {
+                // A key space of its own: the ensembles use splitmix(seed ^ splitmix(c << 16 | m)).
+                let key = splitmix(!self.seed ^ splitmix(self.done + i as u64 + (1 << 62)));
+                let mut rng = ChaCha8Rng::seed_from_u64(key);
+                (perturb(inst, &mut rng, self.eps), *timing)
+            })
+            .collect();
+        self.done += batch.len() as u64;
+        self.inner.run_batch(&inputs)
+    }
+
+    fn preferred_batch(&self) -> usize {
+        self.inner.preferred_batch()
+    }
+}
+
 /// Run `inputs` through a backend in chunks of its preferred batch size.
 fn run_chunked(backend: &mut dyn Backend, inputs: &[(Instance, Timing)]) -> Result<Vec<Metrics>> {
     let chunk = backend.preferred_batch().max(1);
