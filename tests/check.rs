@@ -114,15 +114,26 @@ fn perturbed_reference_calibrates_the_thresholds() {
     assert!(n > 10 && passes == n, "robust agreement {passes}/{n}");
     let inputs: Vec<_> = cands.iter().map(|c| (c.instance, c.timing)).collect();
     let plain = cpu().run_batch(&inputs).unwrap();
-    let once = Perturbed::new(cpu(), 5, F32_EPS).run_batch(&inputs).unwrap();
-    let twice = Perturbed::new(cpu(), 5, F32_EPS).run_batch(&inputs).unwrap();
-    assert_eq!(format!("{once:?}"), format!("{twice:?}"), "not reproducible");
+    let once = Perturbed::new(cpu(), 5, F32_EPS)
+        .run_batch(&inputs)
+        .unwrap();
+    let twice = Perturbed::new(cpu(), 5, F32_EPS)
+        .run_batch(&inputs)
+        .unwrap();
+    assert_eq!(
+        format!("{once:?}"),
+        format!("{twice:?}"),
+        "not reproducible"
+    );
     let moved = plain
         .iter()
         .zip(&once)
         .filter(|(p, q)| p.transport_speed.to_bits() != q.transport_speed.to_bits())
         .count();
-    assert!(moved > cands.len() / 2, "only {moved} rows moved: not perturbed");
+    assert!(
+        moved > cands.len() / 2,
+        "only {moved} rows moved: not perturbed"
+    );
 }
 
 #[test]

@@ -441,7 +441,11 @@ impl<B: Backend> Backend for Perturbed<B> {
     }
 
     fn device(&self) -> String {
-        format!("{}, inputs perturbed by {:.1e}", self.inner.device(), self.eps)
+        format!(
+            "{}, inputs perturbed by {:.1e}",
+            self.inner.device(),
+            self.eps
+        )
     }
 
     fn run_batch(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<Metrics>> {

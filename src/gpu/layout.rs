@@ -304,6 +304,9 @@ pub struct GpuState {
     pub n_cycles: u32,
     /// Poincare points taken.
     pub n_points: u32,
+    /// Compensation of the integrated state in the slots of [`slot`]: the low-order part
+    /// each step's f32 update lost (Kahan), carried so the rounding does not accumulate.
+    pub comp: [f32; STATE_SLOTS],
 }
 
 /// One submission: WGSL `Dispatch` in shaders/sweep.wgsl (uniform).
@@ -322,8 +325,9 @@ pub struct GpuDispatch {
     pub work_limit: u32,
     /// Integration iterations between two rare phases (marks, cycle ends, rigid impacts).
     pub hot_iters: u32,
-    /// Padding.
-    pub _pad1: u32,
+    /// Always 0, but unknown to the shader compiler: it keeps compensated sums (Kahan, two-sum)
+    /// from being simplified away by the algebraic optimisations of fast-math compilers.
+    pub opaque_zero: u32,
     /// Padding.
     pub _pad2: u32,
 }
@@ -335,7 +339,8 @@ const _: () = {
     assert!(offset_of!(GpuParams, drv) == 112);
     assert!(offset_of!(GpuParams, m_t) == 128);
     assert!(offset_of!(GpuParams, chatter_t) == 180);
-    assert!(size_of::<GpuState>() == 4 * (STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 22));
+    assert!(size_of::<GpuState>() == 4 * (2 * STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 22));
+    assert!(offset_of!(GpuState, comp) == 4 * (STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 22));
     assert!(offset_of!(GpuState, phase) == 4 * STATE_SLOTS);
     assert!(offset_of!(GpuState, acc) == 4 * (STATE_SLOTS + MAX_LAYERS));
     assert!(offset_of!(GpuState, cyc) == 4 * (STATE_SLOTS + MAX_LAYERS + ACC_SLOTS));
@@ -366,12 +371,12 @@ pub fn field_offsets() -> Vec<StructOffsets> {
             size_of::<GpuState>(),
             fields!(GpuState; y, phase, acc, cyc, i_next, tau, a_hi, a_lo, flags, status, fric,
                 sigma, kink_x, kink_y, u_hi, u_lo, fl_k, fl_tau, fl_w0, fl_vw0, fl_u0, fl_vu0,
-                impacts, n_cycles, n_points),
+                impacts, n_cycles, n_points, comp),
         ),
         (
             "Dispatch",
             size_of::<GpuDispatch>(),
-            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, _pad1, _pad2),
+            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, opaque_zero, _pad2),
         ),
     ]
 }
