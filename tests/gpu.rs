@@ -821,6 +821,10 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
                 a, chunked,
                 "chunked (3 per dispatch) and unchunked rows differ"
             );
+            // Many more submissions, each ending wherever its lanes are ready to plan.
+            gpu.set_work_limit(3_000);
+            let short = bits(&gpu.run_batch(&b).unwrap());
+            assert_eq!(a, short, "rows differ with shorter submissions");
         },
     );
 }

@@ -304,9 +304,8 @@ pub struct GpuState {
     pub n_cycles: u32,
     /// Poincare points taken.
     pub n_points: u32,
-    /// Compensation of the integrated state in the slots of [`slot`]: the low-order part
-    /// each step's f32 update lost (Kahan), carried so the rounding does not accumulate.
-    pub comp: [f32; STATE_SLOTS],
+    /// Events located since the last completed piece (a submission may end between two).
+    pub events_here: u32,
 }
 
 /// One submission: WGSL `Dispatch` in shaders/sweep.wgsl (uniform).
@@ -339,8 +338,7 @@ const _: () = {
     assert!(offset_of!(GpuParams, drv) == 112);
     assert!(offset_of!(GpuParams, m_t) == 128);
     assert!(offset_of!(GpuParams, chatter_t) == 180);
-    assert!(size_of::<GpuState>() == 4 * (2 * STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 22));
-    assert!(offset_of!(GpuState, comp) == 4 * (STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 22));
+    assert!(size_of::<GpuState>() == 4 * (STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 23));
     assert!(offset_of!(GpuState, phase) == 4 * STATE_SLOTS);
     assert!(offset_of!(GpuState, acc) == 4 * (STATE_SLOTS + MAX_LAYERS));
     assert!(offset_of!(GpuState, cyc) == 4 * (STATE_SLOTS + MAX_LAYERS + ACC_SLOTS));
@@ -371,7 +369,7 @@ pub fn field_offsets() -> Vec<StructOffsets> {
             size_of::<GpuState>(),
             fields!(GpuState; y, phase, acc, cyc, i_next, tau, a_hi, a_lo, flags, status, fric,
                 sigma, kink_x, kink_y, u_hi, u_lo, fl_k, fl_tau, fl_w0, fl_vw0, fl_u0, fl_vu0,
-                impacts, n_cycles, n_points, comp),
+                impacts, n_cycles, n_points, events_here),
         ),
         (
             "Dispatch",

@@ -38,6 +38,7 @@ pub struct GpuBackend {
     buffers: Option<dispatch::Buffers>,
     pacer: dispatch::Pacer,
     max_chunk: usize,
+    work_limit: Option<u32>,
     raw: Option<Vec<layout::GpuState>>,
 }
 
@@ -62,6 +63,7 @@ impl GpuBackend {
                 target_s: 0.5,
             },
             max_chunk: usize::MAX,
+            work_limit: None,
             raw: None,
         })
     }
@@ -74,6 +76,12 @@ impl GpuBackend {
     /// Cap on instances per dispatch chunk (tests use it to prove chunked == unchunked).
     pub fn set_max_chunk(&mut self, n: usize) {
         self.max_chunk = n.max(1);
+    }
+
+    /// Loop-iteration budget of one submission in place of the adapter's (tests use a small
+    /// one to put many more submission boundaries into a run: the rows must not change).
+    pub fn set_work_limit(&mut self, n: u32) {
+        self.work_limit = Some(n);
     }
 
     /// Largest chunk for a Poincare stride: dispatch, binding and memory limits.
@@ -183,11 +191,11 @@ impl GpuBackend {
                 &params,
                 &states,
                 lags as u32,
-                if self.summary.is_software {
+                self.work_limit.unwrap_or(if self.summary.is_software {
                     dispatch::WORK_LIMIT
                 } else {
                     0
-                },
+                }),
                 max_steps,
             )?;
             if let Some(r) = self.raw.as_mut() {

@@ -273,13 +273,7 @@ impl Variant {
             format!("kacc[{k}] += 2.0 * dv[{k}]; st[{k}] = s0[{k}] + h * dv[{k}];")
         }));
         h.push_str(&unrolled("rk_final", "h: f32", &|k| {
-            format!("inc[{k}] = h / 6.0 * (kacc[{k}] + dv[{k}]); s1[{k}] = s0[{k}] + inc[{k}];")
-        }));
-        // Kahan: s0 += inc with the rounding of the previous additions carried in cmp.
-        h.push_str(&unrolled("accept_comp", "", &|k| {
-            format!(
-                "{{ let y = inc[{k}] - cmp[{k}]; let t = opaque(s0[{k}] + y); cmp[{k}] = (t - s0[{k}]) - y; s0[{k}] = t; }}"
-            )
+            format!("s1[{k}] = s0[{k}] + h / 6.0 * (kacc[{k}] + dv[{k}]);")
         }));
         h.push_str(&format!(
             "fn sum_s1() -> f32 {{\n    return {};\n}}\n",
