@@ -91,7 +91,10 @@ struct State {
     impacts: u32,
     n_cycles: u32,
     n_points: u32,
+    comp: array<f32, 48>,
     events_here: u32,
+    k1: array<f32, 48>,
+    g0: array<f32, 40>,
 }
 
 /// Mirror of src/gpu/layout.rs `GpuDispatch`.
@@ -161,6 +164,11 @@ var<private> dv: array<f32, NSARR>;
 var<private> k1: array<f32, NSARR>;
 var<private> kacc: array<f32, NSARR>;
 var<private> saved: array<f32, NSARR>;
+// The RK4 increment of the last trial, and the compensation of s0 (Kahan): accepted steps add
+// the increment with its rounding carried over, so f32 rounding does not accumulate over the
+// tens of thousands of steps of a run (it would act as noise on sensitive trajectories).
+var<private> inc: array<f32, NSARR>;
+var<private> cmp: array<f32, NSARR>;
 var<private> saved_imp: vec3<f32>;
 // Event functions at s0 and at the argument of the last rhs.
 var<private> g0: array<f32, NEV>;
@@ -789,23 +797,30 @@ fn window_start() {
 
 fn zero_cycle_quads() {
     s0[Q_DRIVE] = 0.0;
+    cmp[Q_DRIVE] = 0.0;
     if (HAS_Q_DAMPING) {
         s0[Q_DAMPING] = 0.0;
+        cmp[Q_DAMPING] = 0.0;
     }
     if (HAS_Q_FRICTION) {
         s0[Q_FRICTION] = 0.0;
+        cmp[Q_FRICTION] = 0.0;
     }
     if (HAS_Q_CONTACT) {
         s0[Q_CONTACT] = 0.0;
+        cmp[Q_CONTACT] = 0.0;
     }
     if (HAS_Q_DRAG) {
         s0[Q_DRAG] = 0.0;
+        cmp[Q_DRAG] = 0.0;
     }
     if (HAS_Q_ELECTRICAL) {
         s0[Q_ELECTRICAL] = 0.0;
+        cmp[Q_ELECTRICAL] = 0.0;
     }
     if (HAS_Q_COPPER) {
         s0[Q_COPPER] = 0.0;
+        cmp[Q_COPPER] = 0.0;
     }
 }
 
@@ -1069,6 +1084,7 @@ fn end_cycle() {
         u_lo = u.y;
         fl_u0 -= s0[I_U];
         s0[I_U] = 0.0;
+        cmp[I_U] = 0.0;
     }
     cyc += 1u;
     tau = 0.0;
@@ -1090,6 +1106,7 @@ fn load() {
     let s = &states[idx];
     for (var i = 0u; i < NS; i++) {
         s0[i] = 0.0;
+        cmp[i] = 0.0;
     }
     if (MACHINE != 0u) {
         for (var i = 0u; i < 4u; i++) {
@@ -1126,6 +1143,41 @@ fn load() {
     }
     if (HAS_Q_COPPER) {
         s0[Q_COPPER] = (*s).y[SL_Q + QQ_COPPER];
+    }
+    if (MACHINE != 0u) {
+        for (var i = 0u; i < 4u; i++) {
+            cmp[I_M + i] = (*s).comp[SL_M + i];
+        }
+    }
+    if (EM) {
+        cmp[I_PHI] = (*s).comp[SL_PHI];
+    }
+    if (KMAX > 0u) {
+        cmp[I_U] = (*s).comp[SL_U];
+        cmp[I_VU] = (*s).comp[SL_VU];
+        for (var j = 0u; j < KMAX; j++) {
+            cmp[I_R + j] = (*s).comp[SL_R + j];
+            cmp[I_RV + j] = (*s).comp[SL_RV + j];
+        }
+    }
+    cmp[Q_DRIVE] = (*s).comp[SL_Q + QQ_DRIVE];
+    if (HAS_Q_DAMPING) {
+        cmp[Q_DAMPING] = (*s).comp[SL_Q + QQ_DAMPING];
+    }
+    if (HAS_Q_FRICTION) {
+        cmp[Q_FRICTION] = (*s).comp[SL_Q + QQ_FRICTION];
+    }
+    if (HAS_Q_CONTACT) {
+        cmp[Q_CONTACT] = (*s).comp[SL_Q + QQ_CONTACT];
+    }
+    if (HAS_Q_DRAG) {
+        cmp[Q_DRAG] = (*s).comp[SL_Q + QQ_DRAG];
+    }
+    if (HAS_Q_ELECTRICAL) {
+        cmp[Q_ELECTRICAL] = (*s).comp[SL_Q + QQ_ELECTRICAL];
+    }
+    if (HAS_Q_COPPER) {
+        cmp[Q_COPPER] = (*s).comp[SL_Q + QQ_COPPER];
     }
     // Whole-array copies: every element gets a constant index (registers, not scratch).
     acc = (*s).acc;
@@ -1192,6 +1244,41 @@ fn store() {
     if (HAS_Q_COPPER) {
         (*s).y[SL_Q + QQ_COPPER] = s0[Q_COPPER];
     }
+    if (MACHINE != 0u) {
+        for (var i = 0u; i < 4u; i++) {
+            (*s).comp[SL_M + i] = cmp[I_M + i];
+        }
+    }
+    if (EM) {
+        (*s).comp[SL_PHI] = cmp[I_PHI];
+    }
+    if (KMAX > 0u) {
+        (*s).comp[SL_U] = cmp[I_U];
+        (*s).comp[SL_VU] = cmp[I_VU];
+        for (var j = 0u; j < KMAX; j++) {
+            (*s).comp[SL_R + j] = cmp[I_R + j];
+            (*s).comp[SL_RV + j] = cmp[I_RV + j];
+        }
+    }
+    (*s).comp[SL_Q + QQ_DRIVE] = cmp[Q_DRIVE];
+    if (HAS_Q_DAMPING) {
+        (*s).comp[SL_Q + QQ_DAMPING] = cmp[Q_DAMPING];
+    }
+    if (HAS_Q_FRICTION) {
+        (*s).comp[SL_Q + QQ_FRICTION] = cmp[Q_FRICTION];
+    }
+    if (HAS_Q_CONTACT) {
+        (*s).comp[SL_Q + QQ_CONTACT] = cmp[Q_CONTACT];
+    }
+    if (HAS_Q_DRAG) {
+        (*s).comp[SL_Q + QQ_DRAG] = cmp[Q_DRAG];
+    }
+    if (HAS_Q_ELECTRICAL) {
+        (*s).comp[SL_Q + QQ_ELECTRICAL] = cmp[Q_ELECTRICAL];
+    }
+    if (HAS_Q_COPPER) {
+        (*s).comp[SL_Q + QQ_COPPER] = cmp[Q_COPPER];
+    }
     (*s).acc = acc;
     (*s).cyc = cyc;
     (*s).i_next = i_next;
@@ -1216,6 +1303,10 @@ fn store() {
     (*s).n_cycles = n_cycles;
     (*s).n_points = n_points;
     (*s).events_here = events_here;
+    if ((flags & F_K1_VALID) != 0u) {
+        store_k1();
+        store_g0();
+    }
 }
 
 
@@ -1573,6 +1664,30 @@ const R_START: u32 = 6u;
 
 var<private> rare: u32;
 var<private> ready: bool;
+var<private> trial_fly: bool;
+
+/// s0 moves to the end of the trial: RK4's increment added with compensation, the coordinates
+/// of a closed-form flight taken as they are (their compensation void).
+fn accept_step() {
+    if (MACHINE == 0u && trial_fly) {
+        // Only the lump moved (the stages were not used): s1 is s0 with its closed-form state.
+        copy_s1_s0();
+    } else {
+        accept_comp();
+    }
+    if (trial_fly) {
+        s0[I_U] = s1[I_U];
+        s0[I_VU] = s1[I_VU];
+        s0[I_R] = s1[I_R];
+        s0[I_RV] = s1[I_RV];
+    }
+    if (KMAX > 0u && (trial_fly || fric == STICK)) {
+        cmp[I_U] = select(cmp[I_U], 0.0, trial_fly);
+        cmp[I_VU] = 0.0;
+        cmp[I_R] = select(cmp[I_R], 0.0, trial_fly);
+        cmp[I_RV] = select(cmp[I_RV], 0.0, trial_fly);
+    }
+}
 
 /// One integration iteration: plan a piece if ready, then one whole trial in straight-line
 /// code (RK4 stages, the end evaluation, what it means). An evaluation at s0 after a change of
@@ -1584,6 +1699,7 @@ fn hot() {
         ready = false;
         if (steps >= disp.budget || work >= stop_at) {
             stop = true;
+            flags |= F_K1_VALID;
             return;
         }
         plan();
@@ -1602,6 +1718,7 @@ fn hot() {
     // A lump in closed-form flight over a kinematic tray needs no stages: its end comes from
     // the lift-off state (rhs patches st); the stages below are then discarded.
     let fly = CF && (flags & F_FLIGHT) != 0u && !ev;
+    trial_fly = fly;
     cf_patch = false;
     rk_stage1(h);
     rhs(tau + 0.5 * h);
@@ -1642,6 +1759,7 @@ fn hot() {
             settle_next = false;
             if (abs(ax_star) <= P.f_k * ax_n[0]) {
                 s0[I_VU] = ax_vx;
+                cmp[I_VU] = 0.0;
             } else {
                 fric = SLIDE;
                 sigma = select(1.0, -1.0, ax_star > 0.0);
@@ -1712,7 +1830,7 @@ fn end_of_trial() {
         }
         if (bi == NEV) {
             // No event: the piece is done.
-            copy_s1_s0();
+            accept_step();
             copy_dv_k1();
             copy_gev_g0();
             // Constrained coordinates stay on their constraint.
@@ -1723,6 +1841,8 @@ fn end_of_trial() {
                 if (CONTACT == 2u && rigid_contact()) {
                     s0[I_R] = 0.0;
                     s0[I_RV] = 0.0;
+                    cmp[I_R] = 0.0;
+                    cmp[I_RV] = 0.0;
                 }
             }
             segment(h_trial);
@@ -1786,7 +1906,7 @@ fn end_of_trial() {
         return;
     }
     // The event's time: s0 moves there (aux at the new s0, mode before the event).
-    copy_s1_s0();
+    accept_step();
     let h = lb * h_piece;
     tau += h;
     segment(h);
@@ -1879,9 +1999,8 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
         flags &= ~F_NEED_SETTLE;
         pend = PD_INIT;
     }
-    // Every submission starts with an evaluation at s0: k1, g0 and the aux are functions of
-    // (s0, tau, mode) alone (constrained coordinates are taken from their constraint), so a
-    // run resumes bit for bit where the last submission stopped.
+    // A run starts with an evaluation at s0; a lane that stopped ready to plan resumes with the
+    // k1 and g0 it kept (below), so a run resumes bit for bit where a submission stopped.
     need_eval = true;
     settle_next = false;
     cf_patch = false;
@@ -1892,6 +2011,16 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     imp_td = false;
     rare = R_NONE;
     ready = false;
+    if ((flags & F_K1_VALID) != 0u) {
+        // Stopped where it was ready to plan: k1 and g0 are those it had (an evaluation at s0
+        // would not repeat them bit for bit: after a compensated step s0 is not where they
+        // were taken, and after a cycle end neither is the time).
+        flags &= ~F_K1_VALID;
+        load_k1();
+        load_g0();
+        need_eval = false;
+        ready = true;
+    }
     steps = 0u;
     work = 0u;
     stop = false;

@@ -11,6 +11,8 @@ pub const MAX_LAYERS: usize = crate::model::MAX_LAYERS;
 pub const STATE_SLOTS: usize = 48;
 /// Slots of [`GpuState::acc`].
 pub const ACC_SLOTS: usize = 48;
+/// Slots of [`GpuState::g0`] (event functions: two per layer and five more).
+pub const EV_SLOTS: usize = 40;
 /// The value that stands for an empty range's `lo` (and minus it for `hi`) in f32.
 pub const EMPTY: f32 = 3.4e38;
 
@@ -139,6 +141,8 @@ pub const FLAGS: &[(&str, u32)] = &[
     ("NEED_SETTLE", 1 << 7),
     ("CYCLE_START", 1 << 8),
     ("INIT_STUCK", 1 << 9),
+    // Stopped ready to plan: k1 and g0 are kept in the state, not evaluated again.
+    ("K1_VALID", 1 << 10),
 ];
 
 /// Bits of [`GpuState::status`] (emitted as `S_<NAME>`).
@@ -304,8 +308,16 @@ pub struct GpuState {
     pub n_cycles: u32,
     /// Poincare points taken.
     pub n_points: u32,
+    /// Compensation of the integrated state in the slots of [`slot`]: the low-order
+    /// part each step's f32 update lost (Kahan), carried so the rounding does not accumulate.
+    pub comp: [f32; STATE_SLOTS],
     /// Events located since the last completed piece (a submission may end between two).
     pub events_here: u32,
+    /// The rhs at s0 of a lane that stopped ready to plan (in the shader's packed order), see
+    /// `K1_VALID`.
+    pub k1: [f32; STATE_SLOTS],
+    /// Its event functions at s0, see `K1_VALID`.
+    pub g0: [f32; EV_SLOTS],
 }
 
 /// One submission: WGSL `Dispatch` in shaders/sweep.wgsl (uniform).
@@ -338,7 +350,9 @@ const _: () = {
     assert!(offset_of!(GpuParams, drv) == 112);
     assert!(offset_of!(GpuParams, m_t) == 128);
     assert!(offset_of!(GpuParams, chatter_t) == 180);
-    assert!(size_of::<GpuState>() == 4 * (STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 23));
+    assert!(
+        size_of::<GpuState>() == 4 * (3 * STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 23 + EV_SLOTS)
+    );
     assert!(offset_of!(GpuState, phase) == 4 * STATE_SLOTS);
     assert!(offset_of!(GpuState, acc) == 4 * (STATE_SLOTS + MAX_LAYERS));
     assert!(offset_of!(GpuState, cyc) == 4 * (STATE_SLOTS + MAX_LAYERS + ACC_SLOTS));
@@ -369,7 +383,7 @@ pub fn field_offsets() -> Vec<StructOffsets> {
             size_of::<GpuState>(),
             fields!(GpuState; y, phase, acc, cyc, i_next, tau, a_hi, a_lo, flags, status, fric,
                 sigma, kink_x, kink_y, u_hi, u_lo, fl_k, fl_tau, fl_w0, fl_vw0, fl_u0, fl_vu0,
-                impacts, n_cycles, n_points, events_here),
+                impacts, n_cycles, n_points, comp, events_here, k1, g0),
         ),
         (
             "Dispatch",

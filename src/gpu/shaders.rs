@@ -257,6 +257,22 @@ impl Variant {
         h.push_str(&unrolled("copy_saved_s0", "", &|k| {
             format!("s0[{k}] = saved[{k}];")
         }));
+        // k1 and g0 of a lane that stopped ready to plan, kept in its storage state.
+        h.push_str(&unrolled("store_k1", "", &|k| {
+            format!("states[idx].k1[{k}] = k1[{k}];")
+        }));
+        h.push_str(&unrolled("load_k1", "", &|k| {
+            format!("k1[{k}] = states[idx].k1[{k}];")
+        }));
+        h.push_str(&format!(
+            "fn store_g0() {{\n{}}}\nfn load_g0() {{\n{}}}\n",
+            (0..nev)
+                .map(|k| format!("    states[idx].g0[{k}] = g0[{k}];\n"))
+                .collect::<String>(),
+            (0..nev)
+                .map(|k| format!("    g0[{k}] = states[idx].g0[{k}];\n"))
+                .collect::<String>()
+        ));
         h.push_str(&format!(
             "fn copy_gev_g0() {{\n{}}}\n",
             (0..nev)
@@ -273,7 +289,13 @@ impl Variant {
             format!("kacc[{k}] += 2.0 * dv[{k}]; st[{k}] = s0[{k}] + h * dv[{k}];")
         }));
         h.push_str(&unrolled("rk_final", "h: f32", &|k| {
-            format!("s1[{k}] = s0[{k}] + h / 6.0 * (kacc[{k}] + dv[{k}]);")
+            format!("inc[{k}] = h / 6.0 * (kacc[{k}] + dv[{k}]); s1[{k}] = s0[{k}] + inc[{k}];")
+        }));
+        // Kahan: s0 += inc with the rounding of the previous additions carried in cmp.
+        h.push_str(&unrolled("accept_comp", "", &|k| {
+            format!(
+                "{{ let y = inc[{k}] - cmp[{k}]; let t = opaque(s0[{k}] + y); cmp[{k}] = (t - s0[{k}]) - y; s0[{k}] = t; }}"
+            )
         }));
         h.push_str(&format!(
             "fn sum_s1() -> f32 {{\n    return {};\n}}\n",
