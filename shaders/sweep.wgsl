@@ -1106,7 +1106,6 @@ fn load() {
     let s = &states[idx];
     for (var i = 0u; i < NS; i++) {
         s0[i] = 0.0;
-        cmp[i] = 0.0;
     }
     if (MACHINE != 0u) {
         for (var i = 0u; i < 4u; i++) {
@@ -1144,41 +1143,7 @@ fn load() {
     if (HAS_Q_COPPER) {
         s0[Q_COPPER] = (*s).y[SL_Q + QQ_COPPER];
     }
-    if (MACHINE != 0u) {
-        for (var i = 0u; i < 4u; i++) {
-            cmp[I_M + i] = (*s).comp[SL_M + i];
-        }
-    }
-    if (EM) {
-        cmp[I_PHI] = (*s).comp[SL_PHI];
-    }
-    if (KMAX > 0u) {
-        cmp[I_U] = (*s).comp[SL_U];
-        cmp[I_VU] = (*s).comp[SL_VU];
-        for (var j = 0u; j < KMAX; j++) {
-            cmp[I_R + j] = (*s).comp[SL_R + j];
-            cmp[I_RV + j] = (*s).comp[SL_RV + j];
-        }
-    }
-    cmp[Q_DRIVE] = (*s).comp[SL_Q + QQ_DRIVE];
-    if (HAS_Q_DAMPING) {
-        cmp[Q_DAMPING] = (*s).comp[SL_Q + QQ_DAMPING];
-    }
-    if (HAS_Q_FRICTION) {
-        cmp[Q_FRICTION] = (*s).comp[SL_Q + QQ_FRICTION];
-    }
-    if (HAS_Q_CONTACT) {
-        cmp[Q_CONTACT] = (*s).comp[SL_Q + QQ_CONTACT];
-    }
-    if (HAS_Q_DRAG) {
-        cmp[Q_DRAG] = (*s).comp[SL_Q + QQ_DRAG];
-    }
-    if (HAS_Q_ELECTRICAL) {
-        cmp[Q_ELECTRICAL] = (*s).comp[SL_Q + QQ_ELECTRICAL];
-    }
-    if (HAS_Q_COPPER) {
-        cmp[Q_COPPER] = (*s).comp[SL_Q + QQ_COPPER];
-    }
+    load_comp();
     // Whole-array copies: every element gets a constant index (registers, not scratch).
     acc = (*s).acc;
     cyc = (*s).cyc;
@@ -1244,41 +1209,7 @@ fn store() {
     if (HAS_Q_COPPER) {
         (*s).y[SL_Q + QQ_COPPER] = s0[Q_COPPER];
     }
-    if (MACHINE != 0u) {
-        for (var i = 0u; i < 4u; i++) {
-            (*s).comp[SL_M + i] = cmp[I_M + i];
-        }
-    }
-    if (EM) {
-        (*s).comp[SL_PHI] = cmp[I_PHI];
-    }
-    if (KMAX > 0u) {
-        (*s).comp[SL_U] = cmp[I_U];
-        (*s).comp[SL_VU] = cmp[I_VU];
-        for (var j = 0u; j < KMAX; j++) {
-            (*s).comp[SL_R + j] = cmp[I_R + j];
-            (*s).comp[SL_RV + j] = cmp[I_RV + j];
-        }
-    }
-    (*s).comp[SL_Q + QQ_DRIVE] = cmp[Q_DRIVE];
-    if (HAS_Q_DAMPING) {
-        (*s).comp[SL_Q + QQ_DAMPING] = cmp[Q_DAMPING];
-    }
-    if (HAS_Q_FRICTION) {
-        (*s).comp[SL_Q + QQ_FRICTION] = cmp[Q_FRICTION];
-    }
-    if (HAS_Q_CONTACT) {
-        (*s).comp[SL_Q + QQ_CONTACT] = cmp[Q_CONTACT];
-    }
-    if (HAS_Q_DRAG) {
-        (*s).comp[SL_Q + QQ_DRAG] = cmp[Q_DRAG];
-    }
-    if (HAS_Q_ELECTRICAL) {
-        (*s).comp[SL_Q + QQ_ELECTRICAL] = cmp[Q_ELECTRICAL];
-    }
-    if (HAS_Q_COPPER) {
-        (*s).comp[SL_Q + QQ_COPPER] = cmp[Q_COPPER];
-    }
+    store_comp();
     (*s).acc = acc;
     (*s).cyc = cyc;
     (*s).i_next = i_next;

@@ -308,7 +308,7 @@ pub struct GpuState {
     pub n_cycles: u32,
     /// Poincare points taken.
     pub n_points: u32,
-    /// Compensation of the integrated state in the slots of [`slot`]: the low-order
+    /// Compensation of the integrated state (in the shader's packed order): the low-order
     /// part each step's f32 update lost (Kahan), carried so the rounding does not accumulate.
     pub comp: [f32; STATE_SLOTS],
     /// Events located since the last completed piece (a submission may end between two).

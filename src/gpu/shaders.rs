@@ -257,7 +257,14 @@ impl Variant {
         h.push_str(&unrolled("copy_saved_s0", "", &|k| {
             format!("s0[{k}] = saved[{k}];")
         }));
-        // k1 and g0 of a lane that stopped ready to plan, kept in its storage state.
+        // The Kahan compensation, and k1 and g0 of a lane that stopped ready to plan, kept in
+        // its storage state in the packed order (only the shader reads them).
+        h.push_str(&unrolled("store_comp", "", &|k| {
+            format!("states[idx].comp[{k}] = cmp[{k}];")
+        }));
+        h.push_str(&unrolled("load_comp", "", &|k| {
+            format!("cmp[{k}] = states[idx].comp[{k}];")
+        }));
         h.push_str(&unrolled("store_k1", "", &|k| {
             format!("states[idx].k1[{k}] = k1[{k}];")
         }));
