@@ -253,7 +253,6 @@ var<private> ax_vy: f32;
 var<private> ax_ay: f32;
 var<private> ax_gap: f32;
 var<private> ax_u: f32;
-var<private> ax_ft: f32;
 var<private> ax_star: f32;
 var<private> ax_vr: f32;
 var<private> ax_n: array<f32, KARR>;
@@ -505,7 +504,6 @@ fn rhs(t: f32) {
             dv[Q_FRICTION] = 0.0;
         }
     }
-    ax_ft = ft;
 
     // The machine, loaded by minus the contact force.
     var ay = a0y;
@@ -1440,18 +1438,13 @@ fn apply_impulse() {
     }
 }
 
-/// The piece reached its end t_piece: grid point, cycle end, marks.
-fn complete_piece() {
+/// The piece reached its end t_piece (a grid point counts as a step).
+fn reach_piece_end() {
     events_here = 0u;
     tau = t_piece;
     if (pc_grid) {
         i_next += 1u;
         steps += 1u;
-    }
-    do_marks = pc_mark || pc_end;
-    at_start = pc_end;
-    if (pc_end) {
-        end_cycle();
     }
 }
 
@@ -1777,12 +1770,7 @@ fn end_of_trial() {
                 }
             }
             segment(h_trial);
-            events_here = 0u;
-            tau = t_piece;
-            if (pc_grid) {
-                i_next += 1u;
-                steps += 1u;
-            }
+            reach_piece_end();
             if (pc_mark || pc_end) {
                 rare = R_COMPLETE;
             } else {
@@ -1875,12 +1863,7 @@ fn rare_phase() {
         }
     } else if (rare == R_COMPLETE || rare == R_ZERO) {
         if (rare == R_ZERO) {
-            events_here = 0u;
-            tau = t_piece;
-            if (pc_grid) {
-                i_next += 1u;
-                steps += 1u;
-            }
+            reach_piece_end();
         }
         do_marks = pc_mark || pc_end;
         at_start = pc_end;
