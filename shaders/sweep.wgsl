@@ -62,6 +62,7 @@ struct Params {
     chatter_t: f32,
     _pad0: u32,
     _pad1: u32,
+    fly: vec4<f32>,
 }
 
 /// Mirror of src/gpu/layout.rs `GpuState`.
@@ -93,6 +94,7 @@ struct State {
     n_points: u32,
     comp: array<f32, 48>,
     events_here: u32,
+    pieces: u32,
     k1: array<f32, 48>,
     g0: array<f32, 40>,
 }
@@ -106,7 +108,7 @@ struct Dispatch {
     work_limit: u32,
     hot_iters: u32,
     opaque_zero: u32,
-    _pad2: u32,
+    skip_flight: u32,
 }
 
 @group(0) @binding(0) var<uniform> disp: Dispatch;
@@ -223,6 +225,8 @@ var<private> h_piece: f32;
 var<private> pc_grid: bool;
 var<private> pc_mark: bool;
 var<private> pc_end: bool;
+/// Grid steps the piece spans (more than 1 only for a flight that skips grid points).
+var<private> pc_n: u32;
 // The trial in progress: its length and end time.
 var<private> h_trial: f32;
 var<private> t_end: f32;
@@ -242,6 +246,7 @@ var<private> do_marks: bool;
 var<private> at_start: bool;
 var<private> imp_td: bool;
 var<private> events_here: u32;
+var<private> pieces: u32;
 var<private> steps: u32;
 var<private> work: u32;
 
@@ -1167,6 +1172,7 @@ fn load() {
     n_cycles = (*s).n_cycles;
     n_points = (*s).n_points;
     events_here = (*s).events_here;
+    pieces = (*s).pieces;
 }
 
 fn store() {
@@ -1232,6 +1238,7 @@ fn store() {
     (*s).n_cycles = n_cycles;
     (*s).n_points = n_points;
     (*s).events_here = events_here;
+    (*s).pieces = pieces;
     if ((flags & F_K1_VALID) != 0u) {
         store_k1();
         store_g0();
@@ -1441,15 +1448,167 @@ fn apply_impulse() {
 /// The piece reached its end t_piece (a grid point counts as a step).
 fn reach_piece_end() {
     events_here = 0u;
+    pieces += 1u;
     tau = t_piece;
     if (pc_grid) {
-        i_next += 1u;
-        steps += 1u;
+        i_next += pc_n;
+        steps += pc_n;
+    } else {
+        pass_grid_before(tau);
     }
+}
+
+/// Time in the cycle of grid point i.
+fn grid_time(i: u32) -> f32 {
+    return (f32(i) + a_hi) * P.dt + a_lo * P.dt;
+}
+
+/// A flight piece that skipped grid points ended before its last one (at an event or a
+/// mark): count the grid points it passed, those before t.
+fn pass_grid_before(t: f32) {
+    if (pc_n <= 1u) {
+        return;
+    }
+    var k = 0u;
+    let t_first = grid_time(i_next);
+    if (t > t_first) {
+        k = min(u32(ceil((t - t_first) / P.dt)), pc_n - 1u);
+        if (k > 0u && grid_time(i_next + k - 1u) >= t) {
+            k -= 1u;
+        }
+        if (k < pc_n - 1u && grid_time(i_next + k) < t) {
+            k += 1u;
+        }
+    }
+    i_next += k;
+    steps += k;
+}
+
+/// Grid points after the next one that a lump in closed-form flight over the kinematic tray
+/// may pass without looking: the gap z = w - y cannot close before tau + t_safe, because
+/// z'' = g_w - y'' >= -(g_w_abs + A_y omega^2) = -c_max, so z >= z0 + v0 t - c_max t^2 / 2.
+/// Every grid point skipped is one at which stepping would have found z > 0, so the flight
+/// (closed form from its lift-off state) is the same; the steps still count. `d` is the
+/// distance in steps from the next grid point (at t_next) to the cycle end, m the next mark.
+fn flight_skip(t_next: f32, d: f32, m: f32) -> u32 {
+    let om = TWO_PI * P.freq;
+    let c_max = abs(P.mach0.y) * om * om - P.g_w;
+    let z = max(s0[I_R], 0.0);
+    let v = s0[I_RV];
+    // The positive root of z + v t - c_max t^2 / 2, with a margin for rounding.
+    let t_safe = 0.99 * (v + sqrt(v * v + 2.0 * c_max * z)) / c_max;
+    let room = tau + t_safe - t_next;
+    if (!(room >= P.dt) || !(c_max > 0.0)) {
+        return 0u;
+    }
+    // Grid points strictly before the cycle end, not after the next mark (the piece then ends
+    // before it or merges with it), steps left in this submission, and at most 0.4 cycle (so
+    // a piece holds at most one extreme of each tray coordinate, see `skipped_samples`).
+    var n_safe = min(floor(room / P.dt), floor((m - t_next) / P.dt));
+    if (P.fly.w >= 0.0) {
+        // Not across a sign change of z'' (the ends of the arc around y's maximum where it is
+        // positive), so z' is monotone in the piece and an apex in it is its only one.
+        let fa = P.freq * tau;
+        let q1 = next_phase(fa, P.fly.x - P.fly.w);
+        let q2 = next_phase(fa, P.fly.x + P.fly.w);
+        let t_q = (fa + min(q1, q2)) / P.freq;
+        n_safe = min(n_safe, floor((t_q - t_next) / P.dt));
+    }
+    let n_cycle = ceil(d - MERGE) - 1.0;
+    let n_span = floor(0.4 * P.period / P.dt);
+    let n_budget = f32(disp.budget - steps - 1u);
+    return u32(max(min(min(n_safe, n_cycle), min(n_span, n_budget)), 0.0));
+}
+
+/// The samples a flight piece that skipped grid points would have taken: the tray's extremes
+/// where they fell inside it (exact values of the prescribed sinusoids; the grid samples
+/// them up to (omega dt)^2 / 8 relative), and the apex of the gap where z' changed sign
+/// (z' is monotone in such a piece, see `flight_skip`). ta..tb: the piece, times in the
+/// cycle; va, vb: z' at its ends.
+fn skipped_samples(ta: f32, tb: f32, va: f32, vb: f32) {
+    let fa = P.freq * ta;
+    let fb = P.freq * tb;
+    let om = TWO_PI * P.freq;
+    let in_cycle = (flags & F_IN_CYCLE) != 0u;
+    for (var k = 0u; k < 2u; k++) {
+        // k = 0: at the maxima of sin(2 pi f t), of y and of the along-tray displacement;
+        // k = 1: half a cycle later.
+        let sg = select(1.0, -1.0, k == 1u);
+        let half = 0.5 * f32(k);
+        if (contains_phase(fa, fb, 0.25 + half)) {
+            let x = sg * P.mach0.x;
+            acc[A_X_LO] = min(acc[A_X_LO], x);
+            acc[A_X_HI] = max(acc[A_X_HI], x);
+            if (in_cycle) {
+                acc[A_CX_LO] = min(acc[A_CX_LO], x);
+                acc[A_CX_HI] = max(acc[A_CX_HI], x);
+            }
+        }
+        if (contains_phase(fa, fb, P.fly.x + half)) {
+            let y = sg * abs(P.mach0.y);
+            acc[A_Y_LO] = min(acc[A_Y_LO], y);
+            acc[A_Y_HI] = max(acc[A_Y_HI], y);
+            if (in_cycle) {
+                acc[A_CY_LO] = min(acc[A_CY_LO], y);
+                acc[A_CY_HI] = max(acc[A_CY_HI], y);
+            }
+            // -y'' = omega^2 y.
+            acc[A_MAX_NEG_AY] = max(acc[A_MAX_NEG_AY], om * om * y);
+        }
+        if (in_cycle && contains_phase(fa, fb, P.fly.y + half)) {
+            let d = sg * P.fly.z;
+            acc[A_CD_LO] = min(acc[A_CD_LO], d);
+            acc[A_CD_HI] = max(acc[A_CD_HI], d);
+        }
+    }
+    if (va > 0.0 && vb < 0.0) {
+        // The apex: the root of z' by two Newton steps from the secant estimate, kept inside
+        // the piece, then z there raised to the vertex of its local parabola.
+        var t = ta + (tb - ta) * va / (va - vb);
+        let f0 = fly_gap(t);
+        t = clamp(t - f0.y / f0.z, ta, tb);
+        let f1 = fly_gap(t);
+        var top = f0.x;
+        if (f1.z < 0.0) {
+            top = max(top, f1.x - 0.5 * f1.y * f1.y / f1.z);
+        }
+        acc[A_MAX_LIFT] = max(acc[A_MAX_LIFT], top);
+    }
+}
+
+/// How far (in cycles, in (0, 1]) the phase fraction `off` (modulo 1) lies ahead of fa.
+fn next_phase(fa: f32, off: f32) -> f32 {
+    let d = off - fa;
+    let r = d - floor(d);
+    return select(r, 1.0, r <= 0.0);
+}
+
+/// Whether the cycle fraction `off` (taken modulo 1) falls in (fa, fb], 0 <= fa < fb <= 1.
+fn contains_phase(fa: f32, fb: f32, off: f32) -> bool {
+    let o = off - floor(off);
+    return (o > fa && o <= fb) || (o + 1.0 > fa && o + 1.0 <= fb);
+}
+
+/// The gap of a lump in closed-form flight over the kinematic tray at time t of the cycle:
+/// (z, z', z'') with z = w - y.
+fn fly_gap(t: f32) -> vec3<f32> {
+    let ph = P.freq * t;
+    let ang = TWO_PI * (ph - round(ph));
+    let sn = sin(ang);
+    let cs = cos(ang);
+    let om = TWO_PI * P.freq;
+    let sy = sn * P.mach0.w + cs * P.mach0.z;
+    let cy = cs * P.mach0.w - sn * P.mach0.z;
+    let tf = f32(cyc - fl_k) * P.period + (t - fl_tau);
+    let z = fl_w0 + tf * (fl_vw0 + 0.5 * P.g_w * tf) - P.mach0.y * sy;
+    let vz = fl_vw0 + P.g_w * tf - P.mach0.y * om * cy;
+    let az = P.g_w + P.mach0.y * om * om * sy;
+    return vec3<f32>(z, vz, az);
 }
 
 /// The next piece from (tau, s0): to the next grid point, mark or end of the cycle.
 fn plan() {
+    pc_n = 1u;
     let df = (P.cyc_frac_hi - a_hi) + (P.cyc_frac_lo - a_lo);
     let d = f32(i32(P.cyc_int) - i32(i_next)) + df;
     var t_next = P.period;
@@ -1465,6 +1624,13 @@ fn plan() {
         // A mark is due right here (e.g. just after an event piece ended next to it).
         rare = R_MARK_NOW;
         return;
+    }
+    if (CF && MACHINE == 0u && disp.skip_flight != 0u && d > MERGE && (flags & F_FLIGHT) != 0u) {
+        let extra = flight_skip(t_next, d, m);
+        if (extra > 0u) {
+            t_next = (f32(i_next + extra) + a_hi) * P.dt + a_lo * P.dt;
+            pc_n = 1u + extra;
+        }
     }
     if (m < 1.0e38) {
         if (abs(m - t_next) <= time_tol()) {
@@ -1752,53 +1918,28 @@ fn end_of_trial() {
                 gb = gev[i];
             }
         }
-        if (bi == NEV) {
-            // No event: the piece is done.
-            accept_step();
-            copy_dv_k1();
-            copy_gev_g0();
-            // Constrained coordinates stay on their constraint.
-            if (KMAX > 0u) {
-                if (fric == STICK) {
-                    s0[I_VU] = ax_vx;
-                }
-                if (CONTACT == 2u && rigid_contact()) {
-                    s0[I_R] = 0.0;
-                    s0[I_RV] = 0.0;
-                    cmp[I_R] = 0.0;
-                    cmp[I_RV] = 0.0;
-                }
+        if (bi != NEV) {
+            // Locate the root of event bi (Illinois), re-integrating from s0.
+            loc = true;
+            loc_final = false;
+            lbi = bi;
+            if (now) {
+                // Due now: the final trial is of length 0.
+                loc_final = true;
+                lb = 0.0;
+                trial_req = 0.0;
+                return;
             }
-            segment(h_trial);
-            reach_piece_end();
-            if (pc_mark || pc_end) {
-                rare = R_COMPLETE;
-            } else {
-                ready = true;
-            }
+            la = 0.0;
+            lga = ga;
+            lb = 1.0;
+            lgb = gb;
+            lside = 0;
+            lit = 0u;
+            trial_req = loc_next();
             return;
         }
-        // Locate the root of event bi (Illinois), re-integrating from s0.
-        loc = true;
-        loc_final = false;
-        lbi = bi;
-        if (now) {
-            // Due now: the final trial is of length 0.
-            loc_final = true;
-            lb = 0.0;
-            trial_req = 0.0;
-            return;
-        }
-        la = 0.0;
-        lga = ga;
-        lb = 1.0;
-        lgb = gb;
-        lside = 0;
-        lit = 0u;
-        trial_req = loc_next();
-        return;
-    }
-    if (!loc_final) {
+    } else if (!loc_final) {
         var gc = 0.0;
         for (var i = 0u; i < NEV; i++) {
             if (i == lbi) {
@@ -1824,11 +1965,47 @@ fn end_of_trial() {
         trial_req = loc_next();
         return;
     }
-    // The event's time: s0 moves there (aux at the new s0, mode before the event).
+    // s0 moves to the trial's end: the piece's end (no event), or the located event's time
+    // (aux at the new s0, mode before the event). One place for both: on llvmpipe every
+    // statement costs every iteration, whatever the branch.
+    let at_event = loc;
+    let skipped = CF && MACHINE == 0u && trial_fly && pc_n > 1u;
+    let ta = tau;
+    let va = s0[I_RV];
     accept_step();
-    let h = lb * h_piece;
-    tau += h;
+    let h = select(h_trial, lb * h_piece, at_event);
+    if (!at_event) {
+        copy_dv_k1();
+        copy_gev_g0();
+        // Constrained coordinates stay on their constraint.
+        if (KMAX > 0u) {
+            if (fric == STICK) {
+                s0[I_VU] = ax_vx;
+            }
+            if (CONTACT == 2u && rigid_contact()) {
+                s0[I_R] = 0.0;
+                s0[I_RV] = 0.0;
+                cmp[I_R] = 0.0;
+                cmp[I_RV] = 0.0;
+            }
+        }
+    }
     segment(h);
+    if (skipped && started()) {
+        skipped_samples(ta, select(t_piece, ta + h, at_event), va, s0[I_RV]);
+    }
+    if (!at_event) {
+        reach_piece_end();
+        if (pc_mark || pc_end) {
+            rare = R_COMPLETE;
+        } else {
+            ready = true;
+        }
+        return;
+    }
+    tau += h;
+    pass_grid_before(tau);
+    pc_n = 1u;
     loc = false;
     loc_final = false;
     events_here += 1u;

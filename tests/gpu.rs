@@ -120,6 +120,7 @@ fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
     match g.as_mut().unwrap() {
         Some(b) => {
             b.set_max_chunk(usize::MAX);
+            b.set_flight_skip(true);
             f(b)
         }
         None => {
@@ -827,4 +828,94 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
             assert_eq!(a, short, "rows differ with shorter submissions");
         },
     );
+}
+
+/// Long flights over a kinematic tray (straight and elliptic vibration, inclined), of a
+/// compliant and of a rigid lump with rebounds.
+const LONG_FLIGHTS: &str = r#"
+[run]
+settle_cycles = 10
+measure_cycles = 12
+steps_per_cycle = 500
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+phase_lead = 0.0
+[drive]
+frequency = 40.0
+[tray]
+inclination = 4.0
+[material]
+mass = 1.0
+contact = "compliant"
+stiffness = 4.0e6
+damping_ratio = 0.2
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.throw_number"
+values = [0.8, 1.5, 3.3, 6.0, 12.0]
+[[axis]]
+key = "machine.phase_lead"
+values = [0.0, 35.0]
+"#;
+
+#[test]
+fn flights_skip_grid_points_without_changing_rows() {
+    with_gpu("flights_skip_grid_points_without_changing_rows", |gpu| {
+        let rigid = LONG_FLIGHTS
+            .replace("contact = \"compliant\"", "contact = \"rigid\"\nrestitution = 0.4")
+            .replace("stiffness = 4.0e6\ndamping_ratio = 0.2\n", "");
+        for text in [LONG_FLIGHTS.to_string(), rigid] {
+            let s = sweep(&text);
+            let b = batch(&s);
+            let skip = gpu.run_batch(&b).unwrap();
+            let skip_raw = gpu.run_raw(&b).unwrap();
+            gpu.set_flight_skip(false);
+            let every = gpu.run_batch(&b).unwrap();
+            let every_raw = gpu.run_raw(&b).unwrap();
+            gpu.set_flight_skip(true);
+            // Skipping happened where the lump flies, and only there.
+            for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
+                let (fl, steps) = (every[k].flight, 22.0 * 500.0);
+                assert!(
+                    e.pieces as f64 >= steps,
+                    "instance {k}: {} pieces stepping every grid point of {steps}",
+                    e.pieces
+                );
+                if fl > 0.5 {
+                    assert!(
+                        (a.pieces as f64) < 0.5 * e.pieces as f64,
+                        "instance {k} flies {fl:.2} of the time but took {} pieces of {}",
+                        a.pieces,
+                        e.pieces
+                    );
+                } else if fl == 0.0 {
+                    assert_eq!(a.pieces, e.pieces, "instance {k} never flies");
+                }
+            }
+            // The flight is in closed form from its lift-off state either way: the same rows,
+            // but for sums of durations in another order and the samples between grid points.
+            for (k, (a, e)) in skip.iter().zip(&every).enumerate() {
+                let near = |x: f64, y: f64, rel: f64, abs: f64, what: &str| {
+                    assert!(
+                        (x - y).abs() <= rel * x.abs().max(y.abs()) + abs,
+                        "instance {k}: {what} {x:e} skipping, {y:e} stepping"
+                    );
+                };
+                near(a.transport_speed, e.transport_speed, 1e-6, 1e-9, "transport_speed");
+                near(a.flight, e.flight, 1e-5, 0.0, "flight");
+                near(a.stick, e.stick, 1e-5, 1e-9, "stick");
+                near(a.amp_x, e.amp_x, 1e-4, 0.0, "amp_x");
+                near(a.amp_y, e.amp_y, 1e-4, 0.0, "amp_y");
+                near(a.accel_number, e.accel_number, 1e-4, 0.0, "accel_number");
+                near(a.max_flight_height, e.max_flight_height, 1e-4, 1e-9, "max_flight_height");
+                near(a.drive_power, e.drive_power, 1e-5, 1e-9, "drive_power");
+                assert_eq!(a.regime, e.regime, "instance {k}: regime");
+                assert_eq!(a.period, e.period, "instance {k}: period");
+                assert_eq!(a.impacts_per_cycle, e.impacts_per_cycle, "instance {k}: impacts");
+            }
+        }
+    });
 }

@@ -251,6 +251,11 @@ pub struct GpuParams {
     pub _pad0: u32,
     /// Padding.
     pub _pad1: u32,
+    /// A kinematic tray under a flying lump (cycle fractions of the drive phase): y's maximum,
+    /// the maximum of the along-tray displacement, that displacement's amplitude (m), and the
+    /// half-width around y's maximum of the arc where the gap's curvature z'' = g_w - y'' is
+    /// positive (< 0: none, throw number <= 1).
+    pub fly: [f32; 4],
 }
 
 /// Everything an instance carries between submissions, and its accumulators: WGSL `State`
@@ -313,6 +318,8 @@ pub struct GpuState {
     pub comp: [f32; STATE_SLOTS],
     /// Events located since the last completed piece (a submission may end between two).
     pub events_here: u32,
+    /// Pieces (grid steps, or flights over several) completed since the start.
+    pub pieces: u32,
     /// The rhs at s0 of a lane that stopped ready to plan (in the shader's packed order), see
     /// `K1_VALID`.
     pub k1: [f32; STATE_SLOTS],
@@ -339,19 +346,20 @@ pub struct GpuDispatch {
     /// Always 0, but unknown to the shader compiler: it keeps compensated sums (Kahan, two-sum)
     /// from being simplified away by the algebraic optimisations of fast-math compilers.
     pub opaque_zero: u32,
-    /// Padding.
-    pub _pad2: u32,
+    /// 1: a lump in closed-form flight over a kinematic tray may skip grid points where the
+    /// gap cannot close (0: it stops at every one; tests compare the two).
+    pub skip_flight: u32,
 }
 
 const _: () = {
     use std::mem::{offset_of, size_of};
-    assert!(size_of::<GpuParams>() == 192);
+    assert!(size_of::<GpuParams>() == 208);
     assert!(offset_of!(GpuParams, mach0) == 80);
     assert!(offset_of!(GpuParams, drv) == 112);
     assert!(offset_of!(GpuParams, m_t) == 128);
     assert!(offset_of!(GpuParams, chatter_t) == 180);
     assert!(
-        size_of::<GpuState>() == 4 * (3 * STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 23 + EV_SLOTS)
+        size_of::<GpuState>() == 4 * (3 * STATE_SLOTS + MAX_LAYERS + ACC_SLOTS + 24 + EV_SLOTS)
     );
     assert!(offset_of!(GpuState, phase) == 4 * STATE_SLOTS);
     assert!(offset_of!(GpuState, acc) == 4 * (STATE_SLOTS + MAX_LAYERS));
@@ -376,19 +384,19 @@ pub fn field_offsets() -> Vec<StructOffsets> {
             fields!(GpuParams; dt, freq, period, cyc_int, cyc_frac_hi, cyc_frac_lo, layers,
                 period_max, settle_k, settle_tau, end_k, end_tau, imp_k, imp_tau, imp_j, has_imp,
                 sb, cb, g_u, g_w, mach0, mach1, drv, m_t, m_l, c_tray, d_tray, c_layer, d_layer,
-                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, _pad0, _pad1),
+                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, _pad0, _pad1, fly),
         ),
         (
             "State",
             size_of::<GpuState>(),
             fields!(GpuState; y, phase, acc, cyc, i_next, tau, a_hi, a_lo, flags, status, fric,
                 sigma, kink_x, kink_y, u_hi, u_lo, fl_k, fl_tau, fl_w0, fl_vw0, fl_u0, fl_vu0,
-                impacts, n_cycles, n_points, comp, events_here, k1, g0),
+                impacts, n_cycles, n_points, comp, events_here, pieces, k1, g0),
         ),
         (
             "Dispatch",
             size_of::<GpuDispatch>(),
-            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, opaque_zero, _pad2),
+            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, opaque_zero, skip_flight),
         ),
     ]
 }

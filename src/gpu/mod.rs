@@ -8,6 +8,7 @@
 mod context;
 mod dispatch;
 pub mod finish;
+mod order;
 pub mod layout;
 mod pipeline;
 pub mod prepare;
@@ -39,6 +40,7 @@ pub struct GpuBackend {
     pacer: dispatch::Pacer,
     max_chunk: usize,
     work_limit: Option<u32>,
+    skip_flight: bool,
     raw: Option<Vec<layout::GpuState>>,
 }
 
@@ -64,6 +66,7 @@ impl GpuBackend {
             },
             max_chunk: usize::MAX,
             work_limit: None,
+            skip_flight: true,
             raw: None,
         })
     }
@@ -82,6 +85,12 @@ impl GpuBackend {
     /// one to put many more submission boundaries into a run: the rows must not change).
     pub fn set_work_limit(&mut self, n: u32) {
         self.work_limit = Some(n);
+    }
+
+    /// Whether flights may skip grid points (tests compare with stepping every one).
+    #[doc(hidden)]
+    pub fn set_flight_skip(&mut self, on: bool) {
+        self.skip_flight = on;
     }
 
     /// Largest chunk for a Poincare stride: dispatch, binding and memory limits.
@@ -197,6 +206,7 @@ impl GpuBackend {
                     0
                 }),
                 max_steps,
+                self.skip_flight,
             )?;
             if let Some(r) = self.raw.as_mut() {
                 r.extend_from_slice(&st);
@@ -237,7 +247,13 @@ impl Backend for GpuBackend {
                 .push(i);
         }
         let mut rows: Vec<Option<Metrics>> = vec![None; batch.len()];
-        for idx in groups.values() {
+        for idx in groups.values_mut() {
+            // Lanes in load-balanced order (rows go back in instance order).
+            let keys: Vec<f64> = idx.iter().map(|&i| prepare::flight_key(&batch[i].0)).collect();
+            *idx = order::lanes(&keys, shaders::WORKGROUP_SIZE as usize)
+                .into_iter()
+                .map(|k| idx[k])
+                .collect();
             let items: Vec<&(Instance, Timing)> = idx.iter().map(|&i| &batch[i]).collect();
             let res = self.run_group(&items)?;
             for (&i, m) in idx.iter().zip(res) {

@@ -35,6 +35,26 @@ pub fn kinds(inst: &Instance) -> (MachineCode, DriveCode, ContactCode) {
     (m, d, c)
 }
 
+/// How much of its run an instance is likely to spend in flight, for ordering the lanes of a
+/// dispatch: a lump flying over a kinematic tray skips grid points, so lanes of one SIMD
+/// group with similar throw numbers finish together (a group costs as much as its slowest
+/// lane). The throw number A_y omega^2 / |g_w| for a kinematic tray, 0 otherwise (other
+/// machines step every grid point).
+pub fn flight_key(inst: &Instance) -> f64 {
+    match inst.machine {
+        Machine::Kinematic { ay, .. } if inst.material.is_some() => {
+            let om = 2.0 * std::f64::consts::PI * inst.frequency;
+            let k = ay.abs() * om * om / inst.g_w.abs().max(1e-12);
+            if k.is_finite() {
+                k
+            } else {
+                0.0
+            }
+        }
+        _ => 0.0,
+    }
+}
+
 /// True when a one_mass suspension of the instance has a kink.
 pub fn bilinear(inst: &Instance) -> bool {
     matches!(inst.machine, Machine::OneMass { x, y, .. } if x.is_bilinear() || y.is_bilinear())
@@ -56,6 +76,28 @@ fn mark(t: f64, f: f64, dt: f64) -> (u32, f32) {
         tau = 0.0;
     }
     (k as u32, tau as f32)
+}
+
+/// The phases of a kinematic tray that a flight skipping grid points needs (`GpuParams::fly`):
+/// x = a_x sin(2 pi f t), y = a_y sin(2 pi f t + psi).
+fn fly_phases(ax: f64, ay: f64, psi: f64, sb: f64, cb: f64, f: f64, g_w: f64) -> [f32; 4] {
+    use std::f64::consts::TAU;
+    let frac = |x: f64| x - x.floor();
+    // Maxima of y and of along = x cb + y sb = r sin(2 pi f t + chi), as cycle fractions (a
+    // negative amplitude swaps maxima and minima).
+    let ph_y = frac(0.25 - psi / TAU + if ay < 0.0 { 0.5 } else { 0.0 });
+    let ra = ax * cb + ay * sb * psi.cos();
+    let rb = ay * sb * psi.sin();
+    let ph_d = frac(0.25 - rb.atan2(ra) / TAU);
+    let r_d = ra.hypot(rb);
+    // z'' = g_w + |a_y| omega^2 sin(.) > 0 within asin(1/throw) of y's maximum's quarter.
+    let throw = ay.abs() * (TAU * f).powi(2) / g_w.abs().max(1e-300);
+    let hw = if throw > 1.0 {
+        0.25 - (1.0 / throw).asin() / TAU
+    } else {
+        -1.0
+    };
+    [ph_y as f32, ph_d as f32, r_d as f32, hw as f32]
 }
 
 /// Split an f64 into two f32 (hi + lo).
@@ -104,6 +146,7 @@ pub fn params(inst: &Instance, timing: &Timing) -> GpuParams {
     match inst.machine {
         Machine::Kinematic { ax, ay, psi } => {
             p.mach0 = [ax as f32, ay as f32, psi.sin() as f32, psi.cos() as f32];
+            p.fly = fly_phases(ax, ay, psi, sb, cb, f, inst.g_w);
             m_tray_inv = [0.0; 3];
         }
         Machine::OneMass { m, x, y } => {
