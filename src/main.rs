@@ -101,6 +101,10 @@ enum Command {
         /// its own, instead of --backend: the rates an ideal f32 backend would reach here.
         #[arg(long)]
         calibrate: bool,
+        /// Relative size of the ensemble's perturbations (default 2^-24, the scale of one f32
+        /// rounding); larger values show which robust instances are only weakly chaotic.
+        #[arg(long, default_value_t = vibrosweep::check::F32_EPS)]
+        perturbation: f64,
     },
     /// List the metric columns with their units.
     Metrics,
@@ -376,13 +380,20 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             adapter,
             threads,
             calibrate,
+            perturbation,
         } => {
+            if !(perturbation > 0.0 && perturbation < 1e-2) {
+                return Err(Error::Usage(format!(
+                    "check: --perturbation {perturbation}: must be in (0, 0.01) (relative size)"
+                ))
+                .into());
+            }
             let sw = load(&sweep)?;
             let mut checked: Box<dyn Backend> = if calibrate {
                 Box::new(vibrosweep::check::Perturbed::new(
                     CpuBackend::new(threads)?,
                     seed,
-                    vibrosweep::check::F32_EPS,
+                    perturbation,
                 ))
             } else {
                 make_backend(backend, threads, adapter.as_deref())?
@@ -391,6 +402,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let opts = vibrosweep::check::CheckOptions {
                 sample,
                 seed,
+                perturbation,
                 ..Default::default()
             };
             eprintln!(

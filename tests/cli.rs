@@ -189,6 +189,19 @@ fn bad_input_is_refused_with_one_line_and_exit_code_2() {
     let o = run_in(dir.path(), &["run", "missing.toml"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("missing.toml"));
+    // A check option out of range: named with its value and what is allowed, before any work.
+    let (dir, _) = temp_with("small.toml", SMALL);
+    for bad in ["0", "-1e-7", "0.5", "NaN"] {
+        let arg = format!("--perturbation={bad}");
+        let o = run_in(dir.path(), &["check", "small.toml", &arg]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "--perturbation {bad}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
+        assert!(
+            err.contains("--perturbation") && err.contains("(0, 0.01)"),
+            "--perturbation {bad}: {err}"
+        );
+    }
 }
 
 #[test]
