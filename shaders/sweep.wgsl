@@ -1562,8 +1562,8 @@ fn skipped_samples(ta: f32, tb: f32, va: f32, vb: f32) {
         }
     }
     if (va > 0.0 && vb < 0.0) {
-        // The apex: the root of z' by two Newton steps from the secant estimate, kept inside
-        // the piece, then z there raised to the vertex of its local parabola.
+        // The apex: one Newton step on z' = 0 from the secant estimate, kept inside the piece,
+        // then z there raised to the vertex of its local parabola.
         var t = ta + (tb - ta) * va / (va - vb);
         let f0 = fly_gap(t);
         t = clamp(t - f0.y / f0.z, ta, tb);

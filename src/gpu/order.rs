@@ -2,10 +2,11 @@
 //!
 //! On llvmpipe (and on a GPU's SIMD units) the lanes of one SIMD group run in lockstep, so a
 //! group costs as much as its slowest lane: lanes with similar work go together (sorted by a
-//! work estimate). And llvmpipe hands each of its threads a contiguous range of workgroups,
-//! so sorted workgroups are then spread over the dispatch (bit-reversed order), giving every
-//! contiguous range a like mix of cheap and costly ones. Measured on bench.toml (2 cores):
-//! sorted only 3.6 s, sorted and dealt to two halves 2.35 s.
+//! work estimate). And llvmpipe behaves as if it handed each of its threads a contiguous range
+//! of workgroups, so sorted workgroups are then spread over the dispatch (bit-reversed order),
+//! giving every contiguous range a like mix of cheap and costly ones. Measured on bench.toml
+//! (2 cores, whole runs): in instance order 4.4 s, sorted only 3.6 s, sorted and spread
+//! 2.2-2.4 s.
 //! Rows go back in instance order; every lane integrates independently of the others, so the
 //! order changes no result.
 
