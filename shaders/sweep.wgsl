@@ -63,6 +63,8 @@ struct Params {
     _pad0: u32,
     _pad1: u32,
     fly: vec4<f32>,
+    qs: vec4<f32>,
+    qs_n: vec4<f32>,
 }
 
 /// Mirror of src/gpu/layout.rs `GpuState`.
@@ -225,8 +227,10 @@ var<private> h_piece: f32;
 var<private> pc_grid: bool;
 var<private> pc_mark: bool;
 var<private> pc_end: bool;
-/// Grid steps the piece spans (more than 1 only for a flight that skips grid points).
+/// Grid steps the piece spans (more than 1 only for a piece that skips grid points).
 var<private> pc_n: u32;
+/// The piece skips grid points of a compliant lump pressed and stuck on a kinematic tray.
+var<private> pc_qs: bool;
 // The trial in progress: its length and end time.
 var<private> h_trial: f32;
 var<private> t_end: f32;
@@ -1514,17 +1518,130 @@ fn flight_skip(t_next: f32, d: f32, m: f32) -> u32 {
         let t_q = (fa + min(q1, q2)) / P.freq;
         n_safe = min(n_safe, floor((t_q - t_next) / P.dt));
     }
+    return skip_caps(n_safe, d);
+}
+
+/// The grid points a piece may skip, at most n_safe: strictly before the cycle end, within
+/// the steps left in this submission, and at most 0.4 cycle (so a piece holds at most one
+/// extreme of each sinusoid, see `skipped_samples`).
+fn skip_caps(n_safe: f32, d: f32) -> u32 {
     let n_cycle = ceil(d - MERGE) - 1.0;
     let n_span = floor(0.4 * P.period / P.dt);
     let n_budget = f32(disp.budget - steps - 1u);
     return u32(max(min(min(n_safe, n_cycle), min(n_span, n_budget)), 0.0));
 }
 
-/// The samples a flight piece that skipped grid points would have taken: the tray's extremes
-/// where they fell inside it (exact values of the prescribed sinusoids; the grid samples
-/// them up to (omega dt)^2 / 8 relative), and the apex of the gap where z' changed sign
-/// (z' is monotone in such a piece, see `flight_skip`). ta..tb: the piece, times in the
-/// cycle; va, vb: z' at its ends.
+/// Within this relative distance of its periodic response a pressed lump is taken to be on it.
+const QS_EPS: f32 = 1e-6;
+
+/// Time of the first root of g (value g0, slope g1, |g''| <= gmax) that its lower bound
+/// g0 + g1 t - gmax t^2 / 2 allows, with a margin for rounding (0 when g0 <= 0).
+fn safe_time(g0: f32, g1: f32, gmax: f32) -> f32 {
+    if (!(g0 > 0.0)) {
+        return 0.0;
+    }
+    if (!(gmax > 0.0)) {
+        return select(3.0e38, g0 / -g1, g1 < 0.0);
+    }
+    return 0.99 * (g1 + sqrt(g1 * g1 + 2.0 * gmax * g0)) / gmax;
+}
+
+/// Grid points after the next one that a compliant lump pressed and stuck on the kinematic
+/// tray may pass without looking, once its contact transient has died out: it then follows
+/// the periodic response r_p of its linear contact ODE (GpuParams::qs), and the lift-off
+/// (N = 0) and slip (f_k N = |F*|) functions are sinusoids plus constants, whose first roots a
+/// bound on their second derivatives keeps out of the skipped span. Stepping would give the
+/// same state but for the transient left (below QS_EPS) and rounding.
+fn stick_skip(t_next: f32, d: f32, m: f32) -> u32 {
+    let om = TWO_PI * P.freq;
+    let ph = P.freq * tau;
+    let ang = TWO_PI * (ph - round(ph));
+    let sn = sin(ang);
+    let cs = cos(ang);
+    let rp = P.qs.x + P.qs.y * sn + P.qs.z * cs;
+    let vp = om * (P.qs.y * cs - P.qs.z * sn);
+    // The transient's amplitude (position, and velocity over the contact frequency).
+    let wc2 = P.c_tray / P.m_t;
+    let dr = s0[I_R] - rp;
+    let dv = s0[I_RV] - vp;
+    let tol = QS_EPS * (abs(P.qs.x) + P.qs.w);
+    if (!(dr * dr + dv * dv / wc2 <= tol * tol)) {
+        return 0u;
+    }
+    let n0 = -P.c_tray * P.qs.x;
+    let n = n0 + P.qs_n.x * sn + P.qs_n.y * cs;
+    let n1 = om * (P.qs_n.x * cs - P.qs_n.y * sn);
+    let n_amp = sqrt(P.qs_n.x * P.qs_n.x + P.qs_n.y * P.qs_n.y);
+    // F* = m_t (x'' - g_u), x = A_x sin.
+    let fs = -P.m_t * P.mach0.x * om * om;
+    let f = -P.m_t * P.g_u + fs * sn;
+    let f1 = fs * om * cs;
+    let g2 = om * om * (P.f_k * n_amp + abs(fs));
+    var t_safe = safe_time(n, n1, om * om * n_amp);
+    t_safe = min(t_safe, safe_time(P.f_k * n - f, P.f_k * n1 - f1, g2));
+    t_safe = min(t_safe, safe_time(P.f_k * n + f, P.f_k * n1 + f1, g2));
+    let room = tau + t_safe - t_next;
+    if (!(room >= P.dt)) {
+        return 0u;
+    }
+    return skip_caps(min(floor(room / P.dt), floor((m - t_next) / P.dt)), d);
+}
+
+/// The end of a piece of a pressed, stuck lump that skipped grid points, into s1 (tau to te,
+/// in the cycle): the periodic response, u moved with the tray, and the power integrals of
+/// the piece in closed form (products of sinusoids at one frequency).
+fn stick_patch_s1(te: f32) {
+    let om = TWO_PI * P.freq;
+    let pa = P.freq * tau;
+    let aa = TWO_PI * (pa - round(pa));
+    let pb = P.freq * te;
+    let ab = TWO_PI * (pb - round(pb));
+    let s_a = sin(aa);
+    let c_a = cos(aa);
+    let s_b = sin(ab);
+    let c_b = cos(ab);
+    let h = te - tau;
+    s1[I_R] = P.qs.x + P.qs.y * s_b + P.qs.z * c_b;
+    s1[I_RV] = om * (P.qs.y * c_b - P.qs.z * s_b);
+    let xa = P.mach0.x * s_a;
+    let xb = P.mach0.x * s_b;
+    let vxa = P.mach0.x * om * c_a;
+    let vxb = P.mach0.x * om * c_b;
+    s1[I_U] = s0[I_U] + (xb - xa);
+    s1[I_VU] = vxb;
+    // Integrals over the piece of sin, cos, sin cos, cos^2, sin^2 of the drive angle.
+    let i_s = -(c_b - c_a) / om;
+    let i_c = (s_b - s_a) / om;
+    let i_sc = 0.5 * (s_b * s_b - s_a * s_a) / om;
+    let i_x = 0.5 * (s_b * c_b - s_a * c_a) / om;
+    let i_cc = 0.5 * h + i_x;
+    let i_ss = 0.5 * h - i_x;
+    // <F_t x' + N y'>: F* x' = m_t (x'' - g_u) x' integrates to m_t [x'^2 / 2 - g_u x];
+    // N y' with N = N0 + NS sin + NC cos, y' = A_y omega (cos(psi) cos - sin(psi) sin).
+    let n0 = -P.c_tray * P.qs.x;
+    let sw = P.mach0.z;
+    let cw = P.mach0.w;
+    let ny = P.mach0.y * om * (n0 * (cw * i_c - sw * i_s)
+        + P.qs_n.x * (cw * i_sc - sw * i_ss) + P.qs_n.y * (cw * i_cc - sw * i_sc));
+    let fx = P.m_t * (0.5 * (vxb * vxb - vxa * vxa) - P.g_u * (xb - xa));
+    s1[Q_DRIVE] = s0[Q_DRIVE] + (fx + ny);
+    // Contact dissipation d p'^2 with p' = -r' = -omega (RS cos - RC sin).
+    if (HAS_Q_CONTACT) {
+        let rs = P.qs.y;
+        let rc = P.qs.z;
+        s1[Q_CONTACT] = s0[Q_CONTACT]
+            + P.d_tray * om * om * (rs * rs * i_cc - 2.0 * rs * rc * i_sc + rc * rc * i_ss);
+    }
+    if (HAS_Q_FRICTION) {
+        s1[Q_FRICTION] = s0[Q_FRICTION];
+    }
+}
+
+/// The samples a piece that skipped grid points would have taken: the tray's extremes where
+/// they fell inside it (exact values of the prescribed sinusoids; the grid samples them up to
+/// (omega dt)^2 / 8 relative); in flight the apex of the gap where z' changed sign (z' is
+/// monotone in such a piece, see `flight_skip`); pressed, the maxima of r and N. ta..tb: the
+/// piece, times in the cycle; va, vb: z' at its ends.
 fn skipped_samples(ta: f32, tb: f32, va: f32, vb: f32) {
     let fa = P.freq * ta;
     let fb = P.freq * tb;
@@ -1561,7 +1678,16 @@ fn skipped_samples(ta: f32, tb: f32, va: f32, vb: f32) {
             acc[A_CD_HI] = max(acc[A_CD_HI], d);
         }
     }
-    if (va > 0.0 && vb < 0.0) {
+    if (trial_qs) {
+        // A pressed lump on its periodic response: the maxima of r and of N.
+        if (contains_phase(fa, fb, P.qs_n.z)) {
+            acc[A_MAX_LIFT] = max(acc[A_MAX_LIFT], P.qs.x + P.qs.w);
+        }
+        if (contains_phase(fa, fb, P.qs_n.w)) {
+            let n_amp = sqrt(P.qs_n.x * P.qs_n.x + P.qs_n.y * P.qs_n.y);
+            acc[A_PEAK_N] = max(acc[A_PEAK_N], -P.c_tray * P.qs.x + n_amp);
+        }
+    } else if (va > 0.0 && vb < 0.0) {
         // The apex: one Newton step on z' = 0 from the secant estimate, kept inside the piece,
         // then z there raised to the vertex of its local parabola.
         var t = ta + (tb - ta) * va / (va - vb);
@@ -1609,6 +1735,7 @@ fn fly_gap(t: f32) -> vec3<f32> {
 /// The next piece from (tau, s0): to the next grid point, mark or end of the cycle.
 fn plan() {
     pc_n = 1u;
+    pc_qs = false;
     let df = (P.cyc_frac_hi - a_hi) + (P.cyc_frac_lo - a_lo);
     let d = f32(i32(P.cyc_int) - i32(i_next)) + df;
     var t_next = P.period;
@@ -1625,8 +1752,14 @@ fn plan() {
         rare = R_MARK_NOW;
         return;
     }
-    if (CF && MACHINE == 0u && disp.skip_flight != 0u && d > MERGE && (flags & F_FLIGHT) != 0u) {
-        let extra = flight_skip(t_next, d, m);
+    if (CF && MACHINE == 0u && disp.skip_flight != 0u && d > MERGE) {
+        var extra = 0u;
+        if ((flags & F_FLIGHT) != 0u) {
+            extra = flight_skip(t_next, d, m);
+        } else if (CONTACT == 1u && fric == STICK && phase[0] == PRESSING) {
+            extra = stick_skip(t_next, d, m);
+            pc_qs = extra > 0u;
+        }
         if (extra > 0u) {
             t_next = (f32(i_next + extra) + a_hi) * P.dt + a_lo * P.dt;
             pc_n = 1u + extra;
@@ -1755,11 +1888,14 @@ const R_START: u32 = 6u;
 var<private> rare: u32;
 var<private> ready: bool;
 var<private> trial_fly: bool;
+/// The trial is a skipping piece of a pressed, stuck lump (its end from `stick_patch_s1`).
+var<private> trial_qs: bool;
 
 /// s0 moves to the end of the trial: RK4's increment added with compensation, the coordinates
 /// of a closed-form flight taken as they are (their compensation void).
 fn accept_step() {
-    if (MACHINE == 0u && trial_fly) {
+    let closed = trial_fly || trial_qs;
+    if (MACHINE == 0u && closed) {
         // Only the lump moved (the stages were not used): s1 is s0 with its closed-form state.
         copy_s1_s0();
     } else {
@@ -1771,11 +1907,11 @@ fn accept_step() {
         s0[I_R] = s1[I_R];
         s0[I_RV] = s1[I_RV];
     }
-    if (KMAX > 0u && (trial_fly || fric == STICK)) {
-        cmp[I_U] = select(cmp[I_U], 0.0, trial_fly);
+    if (KMAX > 0u && (closed || fric == STICK)) {
+        cmp[I_U] = select(cmp[I_U], 0.0, closed);
         cmp[I_VU] = 0.0;
-        cmp[I_R] = select(cmp[I_R], 0.0, trial_fly);
-        cmp[I_RV] = select(cmp[I_RV], 0.0, trial_fly);
+        cmp[I_R] = select(cmp[I_R], 0.0, closed);
+        cmp[I_RV] = select(cmp[I_RV], 0.0, closed);
     }
 }
 
@@ -1809,6 +1945,8 @@ fn hot() {
     // the lift-off state (rhs patches st); the stages below are then discarded.
     let fly = CF && (flags & F_FLIGHT) != 0u && !ev;
     trial_fly = fly;
+    let qs = CF && MACHINE == 0u && CONTACT == 1u && pc_qs && !ev;
+    trial_qs = qs;
     cf_patch = false;
     rk_stage1(h);
     rhs(tau + 0.5 * h);
@@ -1822,6 +1960,9 @@ fn hot() {
     rk_final(h);
     if (CF && MACHINE != 0u && fly) {
         flight_fix_s1();
+    }
+    if (qs) {
+        stick_patch_s1(te);
     }
     if (ev) {
         copy_s0_st();
@@ -1969,7 +2110,7 @@ fn end_of_trial() {
     // (aux at the new s0, mode before the event). One place for both: on llvmpipe every
     // statement costs every iteration, whatever the branch.
     let at_event = loc;
-    let skipped = CF && MACHINE == 0u && trial_fly && pc_n > 1u;
+    let skipped = CF && MACHINE == 0u && (trial_fly || trial_qs) && pc_n > 1u;
     let ta = tau;
     let va = s0[I_RV];
     accept_step();
@@ -2006,6 +2147,7 @@ fn end_of_trial() {
     tau += h;
     pass_grid_before(tau);
     pc_n = 1u;
+    pc_qs = false;
     loc = false;
     loc_final = false;
     events_here += 1u;

@@ -919,3 +919,96 @@ fn flights_skip_grid_points_without_changing_rows() {
         }
     });
 }
+
+/// A compliant lump pressed on a kinematic tray (throw number < 1): sticking throughout, or
+/// sticking and slipping, on a horizontal and an inclined tray, straight and elliptic.
+const PRESSED: &str = r#"
+[run]
+settle_cycles = 10
+measure_cycles = 12
+steps_per_cycle = 500
+[machine]
+kind = "kinematic"
+vibration_angle = 20.0
+phase_lead = 0.0
+[drive]
+frequency = 40.0
+[tray]
+inclination = 0.0
+[material]
+mass = 1.0
+contact = "compliant"
+stiffness = 4.0e6
+damping_ratio = 0.2
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.throw_number"
+values = [0.05, 0.15, 0.3]
+[[axis]]
+key = "machine.phase_lead"
+values = [0.0, 35.0]
+[[axis]]
+key = "tray.inclination"
+values = [0.0, 6.0]
+"#;
+
+#[test]
+fn a_pressed_lump_skips_grid_points_where_it_sticks_without_changing_rows() {
+    with_gpu(
+        "a_pressed_lump_skips_grid_points_where_it_sticks_without_changing_rows",
+        |gpu| {
+            let s = sweep(PRESSED);
+            let b = batch(&s);
+            let skip = gpu.run_batch(&b).unwrap();
+            let skip_raw = gpu.run_raw(&b).unwrap();
+            gpu.set_flight_skip(false);
+            let every = gpu.run_batch(&b).unwrap();
+            let every_raw = gpu.run_raw(&b).unwrap();
+            gpu.set_flight_skip(true);
+            let steps = 22.0 * 500.0;
+            let mut sticking = 0;
+            for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
+                assert!(e.pieces as f64 >= steps, "instance {k}: {} pieces", e.pieces);
+                if every[k].stick > 0.999 {
+                    // Stuck throughout: after the initial transient, a few pieces per cycle.
+                    sticking += 1;
+                    assert!(
+                        (a.pieces as f64) < 0.1 * steps,
+                        "instance {k} sticks throughout but took {} pieces",
+                        a.pieces
+                    );
+                }
+            }
+            assert!(sticking >= 4, "only {sticking} instances stick throughout");
+            // The periodic response it is put on differs from the stepped state by less than
+            // 1e-6 of its size: the rows agree to about that.
+            for (k, (a, e)) in skip.iter().zip(&every).enumerate() {
+                let near = |x: f64, y: f64, rel: f64, abs: f64, what: &str| {
+                    assert!(
+                        (x - y).abs() <= rel * x.abs().max(y.abs()) + abs,
+                        "instance {k}: {what} {x:e} skipping, {y:e} stepping"
+                    );
+                };
+                near(a.transport_speed, e.transport_speed, 1e-4, 1e-7, "transport_speed");
+                near(a.stick, e.stick, 1e-4, 1e-6, "stick");
+                near(a.slide, e.slide, 1e-4, 1e-6, "slide");
+                near(a.amp_x, e.amp_x, 1e-4, 0.0, "amp_x");
+                near(a.amp_y, e.amp_y, 1e-4, 0.0, "amp_y");
+                near(a.peak_load_ratio, e.peak_load_ratio, 1e-4, 0.0, "peak_load_ratio");
+                near(a.max_flight_height, e.max_flight_height, 1e-4, 1e-12, "max_flight_height");
+                // The mean powers of a stuck lump are small remainders of instantaneous
+                // powers of the order m_t g v_tray, summed in f32 either way: compared on that
+                // scale.
+                let v_tray = 2.0 * std::f64::consts::PI * 40.0 * (e.amp_x + e.amp_y);
+                let scale = 1.0 * 9.81 * v_tray;
+                near(a.contact_loss, e.contact_loss, 1e-4, 1e-7 * scale, "contact_loss");
+                near(a.drive_power, e.drive_power, 1e-4, 1e-7 * scale, "drive_power");
+                near(a.friction_loss, e.friction_loss, 1e-4, 1e-7 * scale, "friction_loss");
+                assert_eq!(a.regime, e.regime, "instance {k}: regime");
+                assert_eq!(a.period, e.period, "instance {k}: period");
+            }
+        },
+    );
+}

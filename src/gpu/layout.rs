@@ -256,6 +256,13 @@ pub struct GpuParams {
     /// half-width around y's maximum of the arc where the gap's curvature z'' = g_w - y'' is
     /// positive (< 0: none, throw number <= 1).
     pub fly: [f32; 4],
+    /// A compliant lump pressed on a kinematic tray, once its contact transient has died out:
+    /// the gap r = w - y = R0 + RS sin(2 pi f t) + RC cos(2 pi f t), as (R0, RS, RC,
+    /// sqrt(RS^2 + RC^2)) (m).
+    pub qs: [f32; 4],
+    /// Its contact force N = -c r - d r' = -c R0 + NS sin + NC cos, as (NS, NC) (N), and the
+    /// cycle fractions of the maxima of r and of N.
+    pub qs_n: [f32; 4],
 }
 
 /// Everything an instance carries between submissions, and its accumulators: WGSL `State`
@@ -353,7 +360,7 @@ pub struct GpuDispatch {
 
 const _: () = {
     use std::mem::{offset_of, size_of};
-    assert!(size_of::<GpuParams>() == 208);
+    assert!(size_of::<GpuParams>() == 240);
     assert!(offset_of!(GpuParams, mach0) == 80);
     assert!(offset_of!(GpuParams, drv) == 112);
     assert!(offset_of!(GpuParams, m_t) == 128);
@@ -384,7 +391,7 @@ pub fn field_offsets() -> Vec<StructOffsets> {
             fields!(GpuParams; dt, freq, period, cyc_int, cyc_frac_hi, cyc_frac_lo, layers,
                 period_max, settle_k, settle_tau, end_k, end_tau, imp_k, imp_tau, imp_j, has_imp,
                 sb, cb, g_u, g_w, mach0, mach1, drv, m_t, m_l, c_tray, d_tray, c_layer, d_layer,
-                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, _pad0, _pad1, fly),
+                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, _pad0, _pad1, fly, qs, qs_n),
         ),
         (
             "State",

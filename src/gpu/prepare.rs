@@ -35,23 +35,39 @@ pub fn kinds(inst: &Instance) -> (MachineCode, DriveCode, ContactCode) {
     (m, d, c)
 }
 
-/// How much of its run an instance is likely to spend in flight, for ordering the lanes of a
-/// dispatch: a lump flying over a kinematic tray skips grid points, so lanes of one SIMD
-/// group with similar throw numbers finish together (a group costs as much as its slowest
-/// lane). The throw number A_y omega^2 / |g_w| for a kinematic tray, 0 otherwise (other
-/// machines step every grid point).
-pub fn flight_key(inst: &Instance) -> f64 {
-    match inst.machine {
-        Machine::Kinematic { ay, .. } if inst.material.is_some() => {
-            let om = 2.0 * std::f64::consts::PI * inst.frequency;
-            let k = ay.abs() * om * om / inst.g_w.abs().max(1e-12);
-            if k.is_finite() {
-                k
-            } else {
-                0.0
-            }
-        }
-        _ => 0.0,
+/// An estimate of how many grid points an instance must step through (as a share of its run),
+/// for ordering the lanes of a dispatch: a lane of a SIMD group costs as much as its slowest
+/// neighbour, and on a kinematic tray a lump in flight, or stuck on the tray, skips grid points
+/// (see the shader's `flight_skip` and `stick_skip`). From the forces needed to follow the tray
+/// over one cycle: 0 for a lump that sticks throughout, 1/throw for one that lifts off (the
+/// higher the throw, the longer its flights), 1 + the slipping share of the cycle for one that
+/// slides without lifting off. Other machines (stepped throughout): 0.
+pub fn work_key(inst: &Instance) -> f64 {
+    let (Machine::Kinematic { ax, ay, psi }, Some(mat)) = (inst.machine, inst.material) else {
+        return 0.0;
+    };
+    let om2 = (2.0 * std::f64::consts::PI * inst.frequency).powi(2);
+    let throw = ay.abs() * om2 / inst.g_w.abs().max(1e-300);
+    if !throw.is_finite() {
+        return 0.0;
+    }
+    if throw >= 1.0 {
+        return 1.0 / throw;
+    }
+    // Per unit mass: N = y'' - g_w, F* = x'' - g_u, x = ax sin(a), y = ay sin(a + psi).
+    const PHASES: usize = 64;
+    let slipping = (0..PHASES)
+        .filter(|&k| {
+            let a = std::f64::consts::TAU * k as f64 / PHASES as f64;
+            let n = -ay * om2 * (a + psi).sin() - inst.g_w;
+            let f = -ax * om2 * a.sin() - inst.g_u;
+            mat.f_static * n < f.abs()
+        })
+        .count();
+    if slipping == 0 {
+        0.0
+    } else {
+        1.0 + slipping as f64 / PHASES as f64
     }
 }
 
@@ -98,6 +114,39 @@ fn fly_phases(ax: f64, ay: f64, psi: f64, sb: f64, cb: f64, f: f64, g_w: f64) ->
         -1.0
     };
     [ph_y as f32, ph_d as f32, r_d as f32, hw as f32]
+}
+
+/// The periodic response of a lump pressed on a kinematic tray (`GpuParams::qs`, `qs_n`):
+/// r'' + (d/m) r' + (c/m) r = g_w + omega^2 a_y sin(2 pi f t + psi), r = w - y, solved for
+/// r = R0 + RS sin + RC cos; N = -c r - d r'.
+fn pressed_response(
+    ay: f64,
+    psi: f64,
+    f: f64,
+    g_w: f64,
+    m: f64,
+    c: f64,
+    d: f64,
+) -> ([f32; 4], [f32; 4]) {
+    use std::f64::consts::TAU;
+    let om = TAU * f;
+    let (kappa, beta) = (c / m, d / m);
+    let (pf, qf) = (om * om * ay * psi.cos(), om * om * ay * psi.sin());
+    let (a, b) = (kappa - om * om, beta * om);
+    let det = a * a + b * b;
+    let r0 = g_w / kappa;
+    let rs = (a * pf + b * qf) / det;
+    let rc = (a * qf - b * pf) / det;
+    let ns = -c * rs + d * om * rc;
+    let nc = -c * rc - d * om * rs;
+    // R sin(x + phi) has its maximum at x = pi/2 - phi, phi = atan2(cos part, sin part).
+    let frac = |x: f64| x - x.floor();
+    let ph_r = frac(0.25 - rc.atan2(rs) / TAU);
+    let ph_n = frac(0.25 - nc.atan2(ns) / TAU);
+    (
+        [r0 as f32, rs as f32, rc as f32, rs.hypot(rc) as f32],
+        [ns as f32, nc as f32, ph_r as f32, ph_n as f32],
+    )
 }
 
 /// Split an f64 into two f32 (hi + lo).
@@ -194,6 +243,9 @@ pub fn params(inst: &Instance, timing: &Timing) -> GpuParams {
             } => {
                 p.c_tray = c_tray as f32;
                 p.d_tray = d_tray as f32;
+                if let Machine::Kinematic { ay, psi, .. } = inst.machine {
+                    (p.qs, p.qs_n) = pressed_response(ay, psi, f, inst.g_w, mat.m_t, c_tray, d_tray);
+                }
                 p.c_layer = c_layer as f32;
                 p.d_layer = d_layer as f32;
             }
