@@ -229,7 +229,7 @@ var<private> pc_mark: bool;
 var<private> pc_end: bool;
 /// Grid steps the piece spans (more than 1 only for a piece that skips grid points).
 var<private> pc_n: u32;
-/// The piece skips grid points of a compliant lump pressed and stuck on a kinematic tray.
+/// The piece skips grid points of a compliant lump pressed on a kinematic tray.
 var<private> pc_qs: bool;
 // The trial in progress: its length and end time.
 var<private> h_trial: f32;
@@ -1546,13 +1546,26 @@ fn safe_time(g0: f32, g1: f32, gmax: f32) -> f32 {
     return 0.99 * (g1 + sqrt(g1 * g1 + 2.0 * gmax * g0)) / gmax;
 }
 
-/// Grid points after the next one that a compliant lump pressed and stuck on the kinematic
-/// tray may pass without looking, once its contact transient has died out: it then follows
-/// the periodic response r_p of its linear contact ODE (GpuParams::qs), and the lift-off
-/// (N = 0) and slip (f_k N = |F*|) functions are sinusoids plus constants, whose first roots a
-/// bound on their second derivatives keeps out of the skipped span. Stepping would give the
-/// same state but for the transient left (below QS_EPS) and rounding.
-fn stick_skip(t_next: f32, d: f32, m: f32) -> u32 {
+/// Sliding at sigma on the periodic response: v_r' = K0 + KS sin + KC cos of the drive angle,
+/// as (K0, KS, KC) (F_t = -f_s sigma N, x = A_x sin).
+fn slide_rates() -> vec3<f32> {
+    let om = TWO_PI * P.freq;
+    let a = -P.f_s * sigma / P.m_t;
+    return vec3<f32>(
+        a * (-P.c_tray * P.qs.x) + P.g_u,
+        a * P.qs_n.x + P.mach0.x * om * om,
+        a * P.qs_n.y
+    );
+}
+
+/// Grid points after the next one that a compliant lump pressed on the kinematic tray, stuck
+/// or sliding, may pass without looking, once its contact transient has died out: it then
+/// follows the periodic response r_p of its linear contact ODE (GpuParams::qs), and the
+/// lift-off (N = 0), slip (f_k N = |F*|) and sticking (v_r = 0) functions are sinusoids plus
+/// polynomials, whose first roots a bound on their second derivatives keeps out of the
+/// skipped span. Stepping would give the same state but for the transient left (below
+/// QS_EPS) and rounding.
+fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
     let om = TWO_PI * P.freq;
     let ph = P.freq * tau;
     let ang = TWO_PI * (ph - round(ph));
@@ -1576,10 +1589,18 @@ fn stick_skip(t_next: f32, d: f32, m: f32) -> u32 {
     let fs = -P.m_t * P.mach0.x * om * om;
     let f = -P.m_t * P.g_u + fs * sn;
     let f1 = fs * om * cs;
-    let g2 = om * om * (P.f_k * n_amp + abs(fs));
     var t_safe = safe_time(n, n1, om * om * n_amp);
-    t_safe = min(t_safe, safe_time(P.f_k * n - f, P.f_k * n1 - f1, g2));
-    t_safe = min(t_safe, safe_time(P.f_k * n + f, P.f_k * n1 + f1, g2));
+    if (fric == STICK) {
+        let g2 = om * om * (P.f_k * n_amp + abs(fs));
+        t_safe = min(t_safe, safe_time(P.f_k * n - f, P.f_k * n1 - f1, g2));
+        t_safe = min(t_safe, safe_time(P.f_k * n + f, P.f_k * n1 + f1, g2));
+    } else {
+        // Sliding: sigma v_r until it reaches 0, with v_r' = K0 + KS sin + KC cos.
+        let k = slide_rates();
+        let vr = s0[I_VU] - P.mach0.x * om * cs;
+        let vr1 = k.x + k.y * sn + k.z * cs;
+        t_safe = min(t_safe, safe_time(sigma * vr, sigma * vr1, om * sqrt(k.y * k.y + k.z * k.z)));
+    }
     let room = tau + t_safe - t_next;
     if (!(room >= P.dt)) {
         return 0u;
@@ -1587,10 +1608,11 @@ fn stick_skip(t_next: f32, d: f32, m: f32) -> u32 {
     return skip_caps(min(floor(room / P.dt), floor((m - t_next) / P.dt)), d);
 }
 
-/// The end of a piece of a pressed, stuck lump that skipped grid points, into s1 (tau to te,
-/// in the cycle): the periodic response, u moved with the tray, and the power integrals of
-/// the piece in closed form (products of sinusoids at one frequency).
-fn stick_patch_s1(te: f32) {
+/// The end of a piece of a pressed lump that skipped grid points, into s1 (tau to te, in the
+/// cycle): the periodic response; u moved with the tray (stuck) or by v_r' = K0 + KS sin +
+/// KC cos (sliding); the power integrals of the piece in closed form (products of sinusoids
+/// and polynomials).
+fn pressed_patch_s1(te: f32) {
     let om = TWO_PI * P.freq;
     let pa = P.freq * tau;
     let aa = TWO_PI * (pa - round(pa));
@@ -1607,33 +1629,59 @@ fn stick_patch_s1(te: f32) {
     let xb = P.mach0.x * s_b;
     let vxa = P.mach0.x * om * c_a;
     let vxb = P.mach0.x * om * c_b;
-    s1[I_U] = s0[I_U] + (xb - xa);
-    s1[I_VU] = vxb;
-    // Integrals over the piece of sin, cos, sin cos, cos^2, sin^2 of the drive angle.
+    // Integrals over the piece of sin, cos, sin cos, cos^2, sin^2, t sin, t cos of the drive
+    // angle (t from the piece's start).
     let i_s = -(c_b - c_a) / om;
     let i_c = (s_b - s_a) / om;
     let i_sc = 0.5 * (s_b * s_b - s_a * s_a) / om;
     let i_x = 0.5 * (s_b * c_b - s_a * c_a) / om;
     let i_cc = 0.5 * h + i_x;
     let i_ss = 0.5 * h - i_x;
-    // <F_t x' + N y'>: F* x' = m_t (x'' - g_u) x' integrates to m_t [x'^2 / 2 - g_u x];
-    // N y' with N = N0 + NS sin + NC cos, y' = A_y omega (cos(psi) cos - sin(psi) sin).
     let n0 = -P.c_tray * P.qs.x;
+    let ns = P.qs_n.x;
+    let nc = P.qs_n.y;
     let sw = P.mach0.z;
     let cw = P.mach0.w;
+    // N y' with N = N0 + NS sin + NC cos, y' = A_y omega (cos(psi) cos - sin(psi) sin).
     let ny = P.mach0.y * om * (n0 * (cw * i_c - sw * i_s)
-        + P.qs_n.x * (cw * i_sc - sw * i_ss) + P.qs_n.y * (cw * i_cc - sw * i_sc));
-    let fx = P.m_t * (0.5 * (vxb * vxb - vxa * vxa) - P.g_u * (xb - xa));
-    s1[Q_DRIVE] = s0[Q_DRIVE] + (fx + ny);
+        + ns * (cw * i_sc - sw * i_ss) + nc * (cw * i_cc - sw * i_sc));
+    if (fric == STICK) {
+        s1[I_U] = s0[I_U] + (xb - xa);
+        s1[I_VU] = vxb;
+        // <F_t x' + N y'>: F* x' = m_t (x'' - g_u) x' integrates to m_t [x'^2 / 2 - g_u x].
+        let fx = P.m_t * (0.5 * (vxb * vxb - vxa * vxa) - P.g_u * (xb - xa));
+        s1[Q_DRIVE] = s0[Q_DRIVE] + (fx + ny);
+        if (HAS_Q_FRICTION) {
+            s1[Q_FRICTION] = s0[Q_FRICTION];
+        }
+    } else {
+        // v_r = W0 + K0 t + WS sin + WC cos, integrated from v_r at the start.
+        let k = slide_rates();
+        let ws = k.z / om;
+        let wc = -k.y / om;
+        let w0 = (s0[I_VU] - vxa) - ws * s_a - wc * c_a;
+        let vr_b = w0 + k.x * h + ws * s_b + wc * c_b;
+        s1[I_VU] = vr_b + vxb;
+        s1[I_U] = s0[I_U] + (xb - xa) + w0 * h + 0.5 * k.x * h * h + ws * i_s + wc * i_c;
+        // F_t x' = -f_s sigma N x', x' = A_x omega cos.
+        let fx = -P.f_s * sigma * P.mach0.x * om * (n0 * i_c + ns * i_sc + nc * i_cc);
+        s1[Q_DRIVE] = s0[Q_DRIVE] + (fx + ny);
+        if (HAS_Q_FRICTION) {
+            // -F_t v_r = f_s sigma N v_r.
+            let i_ts = -h * c_b / om + (s_b - s_a) / (om * om);
+            let i_tc = h * s_b / om + (c_b - c_a) / (om * om);
+            let nv = n0 * (w0 * h + 0.5 * k.x * h * h + ws * i_s + wc * i_c)
+                + w0 * (ns * i_s + nc * i_c) + k.x * (ns * i_ts + nc * i_tc)
+                + ns * (ws * i_ss + wc * i_sc) + nc * (ws * i_sc + wc * i_cc);
+            s1[Q_FRICTION] = s0[Q_FRICTION] + P.f_s * sigma * nv;
+        }
+    }
     // Contact dissipation d p'^2 with p' = -r' = -omega (RS cos - RC sin).
     if (HAS_Q_CONTACT) {
         let rs = P.qs.y;
         let rc = P.qs.z;
         s1[Q_CONTACT] = s0[Q_CONTACT]
             + P.d_tray * om * om * (rs * rs * i_cc - 2.0 * rs * rc * i_sc + rc * rc * i_ss);
-    }
-    if (HAS_Q_FRICTION) {
-        s1[Q_FRICTION] = s0[Q_FRICTION];
     }
 }
 
@@ -1756,8 +1804,8 @@ fn plan() {
         var extra = 0u;
         if ((flags & F_FLIGHT) != 0u) {
             extra = flight_skip(t_next, d, m);
-        } else if (CONTACT == 1u && fric == STICK && phase[0] == PRESSING) {
-            extra = stick_skip(t_next, d, m);
+        } else if (CONTACT == 1u && fric != FREE && phase[0] == PRESSING) {
+            extra = pressed_skip(t_next, d, m);
             pc_qs = extra > 0u;
         }
         if (extra > 0u) {
@@ -1888,7 +1936,7 @@ const R_START: u32 = 6u;
 var<private> rare: u32;
 var<private> ready: bool;
 var<private> trial_fly: bool;
-/// The trial is a skipping piece of a pressed, stuck lump (its end from `stick_patch_s1`).
+/// The trial is a skipping piece of a pressed lump (its end from `pressed_patch_s1`).
 var<private> trial_qs: bool;
 
 /// s0 moves to the end of the trial: RK4's increment added with compensation, the coordinates
@@ -1962,7 +2010,7 @@ fn hot() {
         flight_fix_s1();
     }
     if (qs) {
-        stick_patch_s1(te);
+        pressed_patch_s1(te);
     }
     if (ev) {
         copy_s0_st();

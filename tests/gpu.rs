@@ -955,9 +955,9 @@ values = [0.0, 6.0]
 "#;
 
 #[test]
-fn a_pressed_lump_skips_grid_points_where_it_sticks_without_changing_rows() {
+fn a_pressed_lump_skips_grid_points_without_changing_rows() {
     with_gpu(
-        "a_pressed_lump_skips_grid_points_where_it_sticks_without_changing_rows",
+        "a_pressed_lump_skips_grid_points_without_changing_rows",
         |gpu| {
             let s = sweep(PRESSED);
             let b = batch(&s);
@@ -972,16 +972,23 @@ fn a_pressed_lump_skips_grid_points_where_it_sticks_without_changing_rows() {
             for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
                 assert!(e.pieces as f64 >= steps, "instance {k}: {} pieces", e.pieces);
                 if every[k].stick > 0.999 {
-                    // Stuck throughout: after the initial transient, a few pieces per cycle.
                     sticking += 1;
+                }
+                if every[k].stick > 0.999 || every[k].slide > 0.9 {
+                    // Stuck or sliding throughout: after the initial transient, a few pieces
+                    // per cycle.
                     assert!(
                         (a.pieces as f64) < 0.1 * steps,
-                        "instance {k} sticks throughout but took {} pieces",
+                        "instance {k} sticks or slides throughout but took {} pieces",
                         a.pieces
                     );
                 }
             }
             assert!(sticking >= 4, "only {sticking} instances stick throughout");
+            assert!(
+                every.iter().filter(|m| m.slide > 0.9).count() >= 4,
+                "too few instances slide"
+            );
             // The periodic response it is put on differs from the stepped state by less than
             // 1e-6 of its size: the rows agree to about that.
             for (k, (a, e)) in skip.iter().zip(&every).enumerate() {

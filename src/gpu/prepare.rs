@@ -38,7 +38,7 @@ pub fn kinds(inst: &Instance) -> (MachineCode, DriveCode, ContactCode) {
 /// An estimate of how many grid points an instance must step through (as a share of its run),
 /// for ordering the lanes of a dispatch: a lane of a SIMD group costs as much as its slowest
 /// neighbour, and on a kinematic tray a lump in flight, or stuck on the tray, skips grid points
-/// (see the shader's `flight_skip` and `stick_skip`). From the forces needed to follow the tray
+/// (see the shader's `flight_skip` and `pressed_skip`). From the forces needed to follow the tray
 /// over one cycle: 0 for a lump that sticks throughout, 1/throw for one that lifts off (the
 /// higher the throw, the longer its flights), 1 + the slipping share of the cycle for one that
 /// slides without lifting off. Other machines (stepped throughout): 0.
