@@ -110,7 +110,7 @@ struct Dispatch {
     work_limit: u32,
     hot_iters: u32,
     opaque_zero: u32,
-    skip_flight: u32,
+    skip: u32,
 }
 
 @group(0) @binding(0) var<uniform> disp: Dispatch;
@@ -1800,11 +1800,12 @@ fn plan() {
         rare = R_MARK_NOW;
         return;
     }
-    if (CF && MACHINE == 0u && disp.skip_flight != 0u && d > MERGE) {
+    if (CF && MACHINE == 0u && disp.skip != 0u && d > MERGE) {
         var extra = 0u;
-        if ((flags & F_FLIGHT) != 0u) {
+        if ((flags & F_FLIGHT) != 0u && (disp.skip & SKIP_FLIGHT) != 0u) {
             extra = flight_skip(t_next, d, m);
-        } else if (CONTACT == 1u && fric != FREE && phase[0] == PRESSING) {
+        } else if (CONTACT == 1u && (disp.skip & SKIP_PRESSED) != 0u && fric != FREE
+            && phase[0] == PRESSING) {
             extra = pressed_skip(t_next, d, m);
             pc_qs = extra > 0u;
         }

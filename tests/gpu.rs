@@ -9,7 +9,7 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use vibrosweep::backend::Backend;
-use vibrosweep::gpu::layout::field_offsets;
+use vibrosweep::gpu::layout::{field_offsets, SKIP_FLIGHT, SKIP_PRESSED};
 use vibrosweep::gpu::shaders::{Variant, SHADERS, WORKGROUP_SIZE};
 use vibrosweep::gpu::GpuBackend;
 use vibrosweep::metrics::{Metrics, Regime};
@@ -120,7 +120,7 @@ fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
     match g.as_mut().unwrap() {
         Some(b) => {
             b.set_max_chunk(usize::MAX);
-            b.set_flight_skip(true);
+            b.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
             f(b)
         }
         None => {
@@ -870,12 +870,14 @@ fn flights_skip_grid_points_without_changing_rows() {
         for text in [LONG_FLIGHTS.to_string(), rigid] {
             let s = sweep(&text);
             let b = batch(&s);
+            // Flights alone (a pressed lump's skipping has a test of its own).
+            gpu.set_skip(SKIP_FLIGHT);
             let skip = gpu.run_batch(&b).unwrap();
             let skip_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_flight_skip(false);
+            gpu.set_skip(0);
             let every = gpu.run_batch(&b).unwrap();
             let every_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_flight_skip(true);
+            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
             // Skipping happened where the lump flies, and only there.
             for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
                 let (fl, steps) = (every[k].flight, 22.0 * 500.0);
@@ -961,12 +963,13 @@ fn a_pressed_lump_skips_grid_points_without_changing_rows() {
         |gpu| {
             let s = sweep(PRESSED);
             let b = batch(&s);
+            gpu.set_skip(SKIP_PRESSED);
             let skip = gpu.run_batch(&b).unwrap();
             let skip_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_flight_skip(false);
+            gpu.set_skip(0);
             let every = gpu.run_batch(&b).unwrap();
             let every_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_flight_skip(true);
+            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
             let steps = 22.0 * 500.0;
             let mut sticking = 0;
             for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {

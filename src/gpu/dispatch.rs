@@ -175,7 +175,7 @@ pub(crate) fn run_chunk(
     ring_lags: u32,
     work_limit: u32,
     max_steps: f64,
-    skip_flight: bool,
+    skip: u32,
 ) -> Result<(Vec<GpuState>, Vec<f32>)> {
     // Every submission advances each unfinished instance by at least one piece; this many
     // submissions without finishing means something is wrong (reported as nonfinite).
@@ -213,7 +213,7 @@ pub(crate) fn run_chunk(
             ring_lags,
             work_limit,
             hot_iters: HOT_ITERS,
-            skip_flight: u32::from(skip_flight),
+            skip,
             ..GpuDispatch::default()
         };
         queue.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&d));

@@ -334,6 +334,12 @@ pub struct GpuState {
     pub g0: [f32; EV_SLOTS],
 }
 
+/// `GpuDispatch::skip`: flights over a kinematic tray skip grid points where the gap cannot close.
+pub const SKIP_FLIGHT: u32 = 1;
+/// `GpuDispatch::skip`: a compliant lump pressed on a kinematic tray skips grid points once its
+/// contact transient has died out.
+pub const SKIP_PRESSED: u32 = 2;
+
 /// One submission: WGSL `Dispatch` in shaders/sweep.wgsl (uniform).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
@@ -353,9 +359,10 @@ pub struct GpuDispatch {
     /// Always 0, but unknown to the shader compiler: it keeps compensated sums (Kahan, two-sum)
     /// from being simplified away by the algebraic optimisations of fast-math compilers.
     pub opaque_zero: u32,
-    /// 1: a lump in closed-form flight over a kinematic tray may skip grid points where the
-    /// gap cannot close (0: it stops at every one; tests compare the two).
-    pub skip_flight: u32,
+    /// Which pieces may skip grid points (tests compare with stepping every one): bit 0 a
+    /// lump in closed-form flight over a kinematic tray, bit 1 a compliant lump pressed on
+    /// one, see [`SKIP_FLIGHT`] and [`SKIP_PRESSED`].
+    pub skip: u32,
 }
 
 const _: () = {
@@ -403,7 +410,7 @@ pub fn field_offsets() -> Vec<StructOffsets> {
         (
             "Dispatch",
             size_of::<GpuDispatch>(),
-            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, opaque_zero, skip_flight),
+            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, opaque_zero, skip),
         ),
     ]
 }

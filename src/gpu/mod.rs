@@ -40,7 +40,7 @@ pub struct GpuBackend {
     pacer: dispatch::Pacer,
     max_chunk: usize,
     work_limit: Option<u32>,
-    skip_flight: bool,
+    skip: u32,
     raw: Option<Vec<layout::GpuState>>,
 }
 
@@ -66,7 +66,7 @@ impl GpuBackend {
             },
             max_chunk: usize::MAX,
             work_limit: None,
-            skip_flight: true,
+            skip: layout::SKIP_FLIGHT | layout::SKIP_PRESSED,
             raw: None,
         })
     }
@@ -87,10 +87,11 @@ impl GpuBackend {
         self.work_limit = Some(n);
     }
 
-    /// Whether flights may skip grid points (tests compare with stepping every one).
+    /// Which pieces may skip grid points, bits `layout::SKIP_*` (tests compare with stepping
+    /// every one; the default is all).
     #[doc(hidden)]
-    pub fn set_flight_skip(&mut self, on: bool) {
-        self.skip_flight = on;
+    pub fn set_skip(&mut self, bits: u32) {
+        self.skip = bits;
     }
 
     /// Largest chunk for a Poincare stride: dispatch, binding and memory limits.
@@ -206,7 +207,7 @@ impl GpuBackend {
                     0
                 }),
                 max_steps,
-                self.skip_flight,
+                self.skip,
             )?;
             if let Some(r) = self.raw.as_mut() {
                 r.extend_from_slice(&st);
