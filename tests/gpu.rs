@@ -830,6 +830,36 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
     );
 }
 
+/// Rows and raw states of a batch run skipping the grid points `bits` allow, and stepping
+/// every one: (skipping rows, skipping states, stepping rows, stepping states).
+fn skip_and_step(
+    gpu: &mut GpuBackend,
+    b: &[(Instance, Timing)],
+    bits: u32,
+) -> (
+    Vec<Metrics>,
+    Vec<vibrosweep::gpu::layout::GpuState>,
+    Vec<Metrics>,
+    Vec<vibrosweep::gpu::layout::GpuState>,
+) {
+    gpu.set_skip(bits);
+    let skip = gpu.run_batch(b).unwrap();
+    let skip_raw = gpu.run_raw(b).unwrap();
+    gpu.set_skip(0);
+    let every = gpu.run_batch(b).unwrap();
+    let every_raw = gpu.run_raw(b).unwrap();
+    gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+    (skip, skip_raw, every, every_raw)
+}
+
+/// Assert |x - y| <= rel max(|x|, |y|) + abs for metric `what` of instance k.
+fn assert_near(k: usize, what: &str, x: f64, y: f64, rel: f64, abs: f64) {
+    assert!(
+        (x - y).abs() <= rel * x.abs().max(y.abs()) + abs,
+        "instance {k}: {what} {x:e} skipping, {y:e} stepping"
+    );
+}
+
 /// Long flights over a kinematic tray (straight and elliptic vibration, inclined), of a
 /// compliant and of a rigid lump with rebounds.
 const LONG_FLIGHTS: &str = r#"
@@ -871,13 +901,7 @@ fn flights_skip_grid_points_without_changing_rows() {
             let s = sweep(&text);
             let b = batch(&s);
             // Flights alone (a pressed lump's skipping has a test of its own).
-            gpu.set_skip(SKIP_FLIGHT);
-            let skip = gpu.run_batch(&b).unwrap();
-            let skip_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_skip(0);
-            let every = gpu.run_batch(&b).unwrap();
-            let every_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+            let (skip, skip_raw, every, every_raw) = skip_and_step(gpu, &b, SKIP_FLIGHT);
             // Skipping happened where the lump flies, and only there.
             for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
                 let (fl, steps) = (every[k].flight, 22.0 * 500.0);
@@ -901,10 +925,7 @@ fn flights_skip_grid_points_without_changing_rows() {
             // but for sums of durations in another order and the samples between grid points.
             for (k, (a, e)) in skip.iter().zip(&every).enumerate() {
                 let near = |x: f64, y: f64, rel: f64, abs: f64, what: &str| {
-                    assert!(
-                        (x - y).abs() <= rel * x.abs().max(y.abs()) + abs,
-                        "instance {k}: {what} {x:e} skipping, {y:e} stepping"
-                    );
+                    assert_near(k, what, x, y, rel, abs)
                 };
                 near(a.transport_speed, e.transport_speed, 1e-6, 1e-9, "transport_speed");
                 near(a.flight, e.flight, 1e-5, 0.0, "flight");
@@ -963,13 +984,7 @@ fn a_pressed_lump_skips_grid_points_without_changing_rows() {
         |gpu| {
             let s = sweep(PRESSED);
             let b = batch(&s);
-            gpu.set_skip(SKIP_PRESSED);
-            let skip = gpu.run_batch(&b).unwrap();
-            let skip_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_skip(0);
-            let every = gpu.run_batch(&b).unwrap();
-            let every_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+            let (skip, skip_raw, every, every_raw) = skip_and_step(gpu, &b, SKIP_PRESSED);
             let steps = 22.0 * 500.0;
             let mut sticking = 0;
             for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
@@ -996,10 +1011,7 @@ fn a_pressed_lump_skips_grid_points_without_changing_rows() {
             // 1e-6 of its size: the rows agree to about that.
             for (k, (a, e)) in skip.iter().zip(&every).enumerate() {
                 let near = |x: f64, y: f64, rel: f64, abs: f64, what: &str| {
-                    assert!(
-                        (x - y).abs() <= rel * x.abs().max(y.abs()) + abs,
-                        "instance {k}: {what} {x:e} skipping, {y:e} stepping"
-                    );
+                    assert_near(k, what, x, y, rel, abs)
                 };
                 near(a.transport_speed, e.transport_speed, 1e-4, 1e-7, "transport_speed");
                 near(a.stick, e.stick, 1e-4, 1e-6, "stick");
