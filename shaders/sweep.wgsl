@@ -10,6 +10,9 @@
 //
 // Control: each iteration of the hot loop integrates one trial in straight-line code (see
 // `hot`); rare work (marks, cycle ends, rigid impacts) runs in a phase of its own (`rare_phase`).
+// Over a kinematic tray a lump's piece may span several grid points where nothing can happen:
+// in closed-form flight before it can land (`flight_skip`), and pressed on the tray on the
+// periodic response of its contact (`pressed_skip`); the steps still count.
 //
 // f32 hazards handled here:
 // - time is never accumulated: the clock is (cycle index, time into the cycle); grid points
