@@ -1534,6 +1534,20 @@ fn skip_caps(n_safe: f32, d: f32) -> u32 {
     return u32(max(min(min(n_safe, n_cycle), min(n_span, n_budget)), 0.0));
 }
 
+/// A lump pressed on the kinematic tray: a compliant contact pressing, or a rigid one held.
+fn pressed() -> bool {
+    if (CONTACT == 2u) {
+        return rigid_contact();
+    }
+    return phase[0] == PRESSING;
+}
+
+/// The mean contact force of a lump pressed on the kinematic tray, -m_t g_w (= -c R0 for a
+/// compliant contact).
+fn pressed_n0() -> f32 {
+    return -P.m_t * P.g_w;
+}
+
 /// Within this relative distance of its periodic response a pressed lump is taken to be on it.
 const QS_EPS: f32 = 1e-6;
 
@@ -1555,7 +1569,7 @@ fn slide_rates() -> vec3<f32> {
     let om = TWO_PI * P.freq;
     let a = -P.f_s * sigma / P.m_t;
     return vec3<f32>(
-        a * (-P.c_tray * P.qs.x) + P.g_u,
+        a * pressed_n0() + P.g_u,
         a * P.qs_n.x + P.mach0.x * om * om,
         a * P.qs_n.y
     );
@@ -1576,17 +1590,21 @@ fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
     let cs = cos(ang);
     let rp = P.qs.x + P.qs.y * sn + P.qs.z * cs;
     let vp = om * (P.qs.y * cs - P.qs.z * sn);
-    // The transient's amplitude (position, and velocity over the contact frequency).
-    let wc2 = P.c_tray / P.m_t;
-    let dr = s0[I_R] - rp;
-    let dv = s0[I_RV] - vp;
-    let tol = QS_EPS * (abs(P.qs.x) + P.qs.w);
-    if (!(dr * dr + dv * dv / wc2 <= tol * tol)) {
-        return 0u;
+    if (CONTACT == 1u) {
+        // The transient's amplitude (position, and velocity over the contact frequency); a
+        // rigid contact has none.
+        let wc2 = P.c_tray / P.m_t;
+        let dr = s0[I_R] - rp;
+        let dv = s0[I_RV] - vp;
+        let tol = QS_EPS * (abs(P.qs.x) + P.qs.w);
+        if (!(dr * dr + dv * dv / wc2 <= tol * tol)) {
+            return 0u;
+        }
     }
-    let n0 = -P.c_tray * P.qs.x;
+    let n0 = pressed_n0();
     let n = n0 + P.qs_n.x * sn + P.qs_n.y * cs;
     let n1 = om * (P.qs_n.x * cs - P.qs_n.y * sn);
+    qs_n_first = n + n1 * (t_next - tau);
     let n_amp = sqrt(P.qs_n.x * P.qs_n.x + P.qs_n.y * P.qs_n.y);
     // F* = m_t (x'' - g_u), x = A_x sin.
     let fs = -P.m_t * P.mach0.x * om * om;
@@ -1640,7 +1658,7 @@ fn pressed_patch_s1(te: f32) {
     let i_x = 0.5 * (s_b * c_b - s_a * c_a) / om;
     let i_cc = 0.5 * h + i_x;
     let i_ss = 0.5 * h - i_x;
-    let n0 = -P.c_tray * P.qs.x;
+    let n0 = pressed_n0();
     let ns = P.qs_n.x;
     let nc = P.qs_n.y;
     let sw = P.mach0.z;
@@ -1734,9 +1752,10 @@ fn skipped_samples(ta: f32, tb: f32, va: f32, vb: f32) {
         if (contains_phase(fa, fb, P.qs_n.z)) {
             acc[A_MAX_LIFT] = max(acc[A_MAX_LIFT], P.qs.x + P.qs.w);
         }
+        acc[A_PEAK_N] = max(acc[A_PEAK_N], qs_n_first);
         if (contains_phase(fa, fb, P.qs_n.w)) {
             let n_amp = sqrt(P.qs_n.x * P.qs_n.x + P.qs_n.y * P.qs_n.y);
-            acc[A_PEAK_N] = max(acc[A_PEAK_N], -P.c_tray * P.qs.x + n_amp);
+            acc[A_PEAK_N] = max(acc[A_PEAK_N], pressed_n0() + n_amp);
         }
     } else if (va > 0.0 && vb < 0.0) {
         // The apex: one Newton step on z' = 0 from the secant estimate, kept inside the piece,
@@ -1807,8 +1826,7 @@ fn plan() {
         var extra = 0u;
         if ((flags & F_FLIGHT) != 0u && (disp.skip & SKIP_FLIGHT) != 0u) {
             extra = flight_skip(t_next, d, m);
-        } else if (CONTACT == 1u && (disp.skip & SKIP_PRESSED) != 0u && fric != FREE
-            && phase[0] == PRESSING) {
+        } else if ((disp.skip & SKIP_PRESSED) != 0u && fric != FREE && pressed()) {
             extra = pressed_skip(t_next, d, m);
             pc_qs = extra > 0u;
         }
@@ -1942,6 +1960,9 @@ var<private> ready: bool;
 var<private> trial_fly: bool;
 /// The trial is a skipping piece of a pressed lump (its end from `pressed_patch_s1`).
 var<private> trial_qs: bool;
+/// The contact force at the first grid point of that piece (to first order from its start;
+/// after a rigid landing no sample is taken before: the piece begins at the landing).
+var<private> qs_n_first: f32;
 
 /// s0 moves to the end of the trial: RK4's increment added with compensation, the coordinates
 /// of a closed-form flight taken as they are (their compensation void).
@@ -1997,7 +2018,7 @@ fn hot() {
     // the lift-off state (rhs patches st); the stages below are then discarded.
     let fly = CF && (flags & F_FLIGHT) != 0u && !ev;
     trial_fly = fly;
-    let qs = CF && MACHINE == 0u && CONTACT == 1u && pc_qs && !ev;
+    let qs = CF && MACHINE == 0u && pc_qs && !ev;
     trial_qs = qs;
     cf_patch = false;
     rk_stage1(h);

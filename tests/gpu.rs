@@ -895,7 +895,10 @@ values = [0.0, 35.0]
 fn flights_skip_grid_points_without_changing_rows() {
     with_gpu("flights_skip_grid_points_without_changing_rows", |gpu| {
         let rigid = LONG_FLIGHTS
-            .replace("contact = \"compliant\"", "contact = \"rigid\"\nrestitution = 0.4")
+            .replace(
+                "contact = \"compliant\"",
+                "contact = \"rigid\"\nrestitution = 0.4",
+            )
             .replace("stiffness = 4.0e6\ndamping_ratio = 0.2\n", "");
         for text in [LONG_FLIGHTS.to_string(), rigid] {
             let s = sweep(&text);
@@ -927,24 +930,40 @@ fn flights_skip_grid_points_without_changing_rows() {
                 let near = |x: f64, y: f64, rel: f64, abs: f64, what: &str| {
                     assert_near(k, what, x, y, rel, abs)
                 };
-                near(a.transport_speed, e.transport_speed, 1e-6, 1e-9, "transport_speed");
+                near(
+                    a.transport_speed,
+                    e.transport_speed,
+                    1e-6,
+                    1e-9,
+                    "transport_speed",
+                );
                 near(a.flight, e.flight, 1e-5, 0.0, "flight");
                 near(a.stick, e.stick, 1e-5, 1e-9, "stick");
                 near(a.amp_x, e.amp_x, 1e-4, 0.0, "amp_x");
                 near(a.amp_y, e.amp_y, 1e-4, 0.0, "amp_y");
                 near(a.accel_number, e.accel_number, 1e-4, 0.0, "accel_number");
-                near(a.max_flight_height, e.max_flight_height, 1e-4, 1e-9, "max_flight_height");
+                near(
+                    a.max_flight_height,
+                    e.max_flight_height,
+                    1e-4,
+                    1e-9,
+                    "max_flight_height",
+                );
                 near(a.drive_power, e.drive_power, 1e-5, 1e-9, "drive_power");
                 assert_eq!(a.regime, e.regime, "instance {k}: regime");
                 assert_eq!(a.period, e.period, "instance {k}: period");
-                assert_eq!(a.impacts_per_cycle, e.impacts_per_cycle, "instance {k}: impacts");
+                assert_eq!(
+                    a.impacts_per_cycle, e.impacts_per_cycle,
+                    "instance {k}: impacts"
+                );
             }
         }
     });
 }
 
 /// A compliant lump pressed on a kinematic tray (throw number < 1): sticking throughout, or
-/// sticking and slipping, on a horizontal and an inclined tray, straight and elliptic.
+/// sticking and slipping, on a horizontal and an inclined tray, straight and elliptic (the test
+/// runs a rigid lump too).
 const PRESSED: &str = r#"
 [run]
 settle_cycles = 10
@@ -982,54 +1001,101 @@ fn a_pressed_lump_skips_grid_points_without_changing_rows() {
     with_gpu(
         "a_pressed_lump_skips_grid_points_without_changing_rows",
         |gpu| {
-            let s = sweep(PRESSED);
-            let b = batch(&s);
-            let (skip, skip_raw, every, every_raw) = skip_and_step(gpu, &b, SKIP_PRESSED);
-            let steps = 22.0 * 500.0;
-            let mut sticking = 0;
-            for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
-                assert!(e.pieces as f64 >= steps, "instance {k}: {} pieces", e.pieces);
-                if every[k].stick > 0.999 {
-                    sticking += 1;
-                }
-                if every[k].stick > 0.999 || every[k].slide > 0.9 {
-                    // Stuck or sliding throughout: after the initial transient, a few pieces
-                    // per cycle.
-                    assert!(
-                        (a.pieces as f64) < 0.1 * steps,
-                        "instance {k} sticks or slides throughout but took {} pieces",
-                        a.pieces
-                    );
-                }
-            }
-            assert!(sticking >= 4, "only {sticking} instances stick throughout");
-            assert!(
-                every.iter().filter(|m| m.slide > 0.9).count() >= 4,
-                "too few instances slide"
+            let rigid = PRESSED.replace(
+                "contact = \"compliant\"\nstiffness = 4.0e6\ndamping_ratio = 0.2",
+                "contact = \"rigid\"\nrestitution = 0.0",
             );
-            // The periodic response it is put on differs from the stepped state by less than
-            // 1e-6 of its size: the rows agree to about that.
-            for (k, (a, e)) in skip.iter().zip(&every).enumerate() {
-                let near = |x: f64, y: f64, rel: f64, abs: f64, what: &str| {
-                    assert_near(k, what, x, y, rel, abs)
-                };
-                near(a.transport_speed, e.transport_speed, 1e-4, 1e-7, "transport_speed");
-                near(a.stick, e.stick, 1e-4, 1e-6, "stick");
-                near(a.slide, e.slide, 1e-4, 1e-6, "slide");
-                near(a.amp_x, e.amp_x, 1e-4, 0.0, "amp_x");
-                near(a.amp_y, e.amp_y, 1e-4, 0.0, "amp_y");
-                near(a.peak_load_ratio, e.peak_load_ratio, 1e-4, 0.0, "peak_load_ratio");
-                near(a.max_flight_height, e.max_flight_height, 1e-4, 1e-12, "max_flight_height");
-                // The mean powers of a stuck lump are small remainders of instantaneous
-                // powers of the order m_t g v_tray, summed in f32 either way: compared on that
-                // scale.
-                let v_tray = 2.0 * std::f64::consts::PI * 40.0 * (e.amp_x + e.amp_y);
-                let scale = 1.0 * 9.81 * v_tray;
-                near(a.contact_loss, e.contact_loss, 1e-4, 1e-7 * scale, "contact_loss");
-                near(a.drive_power, e.drive_power, 1e-4, 1e-7 * scale, "drive_power");
-                near(a.friction_loss, e.friction_loss, 1e-4, 1e-7 * scale, "friction_loss");
-                assert_eq!(a.regime, e.regime, "instance {k}: regime");
-                assert_eq!(a.period, e.period, "instance {k}: period");
+            assert_ne!(rigid, PRESSED);
+            for text in [PRESSED.to_string(), rigid] {
+                let s = sweep(&text);
+                let b = batch(&s);
+                let (skip, skip_raw, every, every_raw) = skip_and_step(gpu, &b, SKIP_PRESSED);
+                let steps = 22.0 * 500.0;
+                let mut sticking = 0;
+                for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
+                    assert!(
+                        e.pieces as f64 >= steps,
+                        "instance {k}: {} pieces",
+                        e.pieces
+                    );
+                    if every[k].stick > 0.999 {
+                        sticking += 1;
+                    }
+                    if every[k].stick > 0.999 || every[k].slide > 0.9 {
+                        // Stuck or sliding throughout: after the initial transient, a few pieces
+                        // per cycle.
+                        assert!(
+                            (a.pieces as f64) < 0.1 * steps,
+                            "instance {k} sticks or slides throughout but took {} pieces",
+                            a.pieces
+                        );
+                    }
+                }
+                assert!(sticking >= 4, "only {sticking} instances stick throughout");
+                assert!(
+                    every.iter().filter(|m| m.slide > 0.9).count() >= 4,
+                    "too few instances slide"
+                );
+                // The periodic response it is put on differs from the stepped state by less than
+                // 1e-6 of its size: the rows agree to about that.
+                for (k, (a, e)) in skip.iter().zip(&every).enumerate() {
+                    let near = |x: f64, y: f64, rel: f64, abs: f64, what: &str| {
+                        assert_near(k, what, x, y, rel, abs)
+                    };
+                    near(
+                        a.transport_speed,
+                        e.transport_speed,
+                        1e-4,
+                        1e-7,
+                        "transport_speed",
+                    );
+                    near(a.stick, e.stick, 1e-4, 1e-6, "stick");
+                    near(a.slide, e.slide, 1e-4, 1e-6, "slide");
+                    near(a.amp_x, e.amp_x, 1e-4, 0.0, "amp_x");
+                    near(a.amp_y, e.amp_y, 1e-4, 0.0, "amp_y");
+                    near(
+                        a.peak_load_ratio,
+                        e.peak_load_ratio,
+                        1e-4,
+                        0.0,
+                        "peak_load_ratio",
+                    );
+                    near(
+                        a.max_flight_height,
+                        e.max_flight_height,
+                        1e-4,
+                        1e-12,
+                        "max_flight_height",
+                    );
+                    // The mean powers of a stuck lump are small remainders of instantaneous
+                    // powers of the order m_t g v_tray, summed in f32 either way: compared on that
+                    // scale.
+                    let v_tray = 2.0 * std::f64::consts::PI * 40.0 * (e.amp_x + e.amp_y);
+                    let scale = 1.0 * 9.81 * v_tray;
+                    near(
+                        a.contact_loss,
+                        e.contact_loss,
+                        1e-4,
+                        1e-7 * scale,
+                        "contact_loss",
+                    );
+                    near(
+                        a.drive_power,
+                        e.drive_power,
+                        1e-4,
+                        1e-7 * scale,
+                        "drive_power",
+                    );
+                    near(
+                        a.friction_loss,
+                        e.friction_loss,
+                        1e-4,
+                        1e-7 * scale,
+                        "friction_loss",
+                    );
+                    assert_eq!(a.regime, e.regime, "instance {k}: regime");
+                    assert_eq!(a.period, e.period, "instance {k}: period");
+                }
             }
         },
     );

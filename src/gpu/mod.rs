@@ -8,8 +8,8 @@
 mod context;
 mod dispatch;
 pub mod finish;
-mod order;
 pub mod layout;
+mod order;
 mod pipeline;
 pub mod prepare;
 pub mod shaders;
@@ -250,7 +250,10 @@ impl Backend for GpuBackend {
         let mut rows: Vec<Option<Metrics>> = vec![None; batch.len()];
         for idx in groups.values_mut() {
             // Lanes in load-balanced order (rows go back in instance order).
-            let keys: Vec<f64> = idx.iter().map(|&i| prepare::work_key(&batch[i].0)).collect();
+            let keys: Vec<f64> = idx
+                .iter()
+                .map(|&i| prepare::work_key(&batch[i].0))
+                .collect();
             *idx = order::lanes(&keys, shaders::WORKGROUP_SIZE as usize)
                 .into_iter()
                 .map(|k| idx[k])

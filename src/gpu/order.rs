@@ -19,7 +19,10 @@ pub fn lanes(keys: &[f64], block: usize) -> Vec<usize> {
     let bits = blocks.len().next_power_of_two().trailing_zeros();
     let mut spread: Vec<usize> = (0..blocks.len()).collect();
     spread.sort_by_key(|&i| reverse(i, bits));
-    spread.iter().flat_map(|&b| blocks[b].iter().copied()).collect()
+    spread
+        .iter()
+        .flat_map(|&b| blocks[b].iter().copied())
+        .collect()
 }
 
 /// The low `bits` bits of i in reverse order.
@@ -54,7 +57,12 @@ mod tests {
                 let top = order.chunks(64).map(sum).fold(0.0, f64::max);
                 let (a, b) = order.split_at(n / 2);
                 let gap = (sum(a) - sum(b)).abs();
-                assert!(gap <= top, "n = {n}: halves {} and {}, block {top}", sum(a), sum(b));
+                assert!(
+                    gap <= top,
+                    "n = {n}: halves {} and {}, block {top}",
+                    sum(a),
+                    sum(b)
+                );
             }
         }
     }

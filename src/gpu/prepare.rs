@@ -116,29 +116,38 @@ fn fly_phases(ax: f64, ay: f64, psi: f64, sb: f64, cb: f64, f: f64, g_w: f64) ->
     [ph_y as f32, ph_d as f32, r_d as f32, hw as f32]
 }
 
-/// The periodic response of a lump pressed on a kinematic tray (`GpuParams::qs`, `qs_n`):
-/// r'' + (d/m) r' + (c/m) r = g_w + omega^2 a_y sin(2 pi f t + psi), r = w - y, solved for
-/// r = R0 + RS sin + RC cos; N = -c r - d r'.
+/// The periodic response of a lump pressed on a kinematic tray (`GpuParams::qs`, `qs_n`).
+/// Compliant contact (c, d): r'' + (d/m) r' + (c/m) r = g_w + omega^2 a_y sin(2 pi f t + psi),
+/// r = w - y, solved for r = R0 + RS sin + RC cos; N = -c r - d r'. Rigid contact (None):
+/// r = 0, N = m (y'' - g_w).
 fn pressed_response(
     ay: f64,
     psi: f64,
     f: f64,
     g_w: f64,
     m: f64,
-    c: f64,
-    d: f64,
+    contact: Option<(f64, f64)>,
 ) -> ([f32; 4], [f32; 4]) {
     use std::f64::consts::TAU;
     let om = TAU * f;
-    let (kappa, beta) = (c / m, d / m);
     let (pf, qf) = (om * om * ay * psi.cos(), om * om * ay * psi.sin());
-    let (a, b) = (kappa - om * om, beta * om);
-    let det = a * a + b * b;
-    let r0 = g_w / kappa;
-    let rs = (a * pf + b * qf) / det;
-    let rc = (a * qf - b * pf) / det;
-    let ns = -c * rs + d * om * rc;
-    let nc = -c * rc - d * om * rs;
+    let (r0, rs, rc, ns, nc) = match contact {
+        Some((c, d)) => {
+            let (kappa, beta) = (c / m, d / m);
+            let (a, b) = (kappa - om * om, beta * om);
+            let det = a * a + b * b;
+            let rs = (a * pf + b * qf) / det;
+            let rc = (a * qf - b * pf) / det;
+            (
+                g_w / kappa,
+                rs,
+                rc,
+                -c * rs + d * om * rc,
+                -c * rc - d * om * rs,
+            )
+        }
+        None => (0.0, 0.0, 0.0, -m * pf, -m * qf),
+    };
     // R sin(x + phi) has its maximum at x = pi/2 - phi, phi = atan2(cos part, sin part).
     let frac = |x: f64| x - x.floor();
     let ph_r = frac(0.25 - rc.atan2(rs) / TAU);
@@ -233,7 +242,12 @@ pub fn params(inst: &Instance, timing: &Timing) -> GpuParams {
         p.f_s = mat.f_sliding as f32;
         p.kappa_l = (mat.kappa / mat.layers as f64) as f32;
         match mat.contact {
-            Contact::Rigid { e } => p.e = e as f32,
+            Contact::Rigid { e } => {
+                p.e = e as f32;
+                if let Machine::Kinematic { ay, psi, .. } = inst.machine {
+                    (p.qs, p.qs_n) = pressed_response(ay, psi, f, inst.g_w, mat.m_t, None);
+                }
+            }
             Contact::Compliant {
                 c_tray,
                 d_tray,
@@ -244,7 +258,8 @@ pub fn params(inst: &Instance, timing: &Timing) -> GpuParams {
                 p.c_tray = c_tray as f32;
                 p.d_tray = d_tray as f32;
                 if let Machine::Kinematic { ay, psi, .. } = inst.machine {
-                    (p.qs, p.qs_n) = pressed_response(ay, psi, f, inst.g_w, mat.m_t, c_tray, d_tray);
+                    (p.qs, p.qs_n) =
+                        pressed_response(ay, psi, f, inst.g_w, mat.m_t, Some((c_tray, d_tray)));
                 }
                 p.c_layer = c_layer as f32;
                 p.d_layer = d_layer as f32;
