@@ -232,7 +232,7 @@ var<private> pc_mark: bool;
 var<private> pc_end: bool;
 /// Grid steps the piece spans (more than 1 only for a piece that skips grid points).
 var<private> pc_n: u32;
-/// The piece skips grid points of a compliant lump pressed on a kinematic tray.
+/// The piece skips grid points of a lump pressed on a kinematic tray.
 var<private> pc_qs: bool;
 // The trial in progress: its length and end time.
 var<private> h_trial: f32;
@@ -1575,13 +1575,13 @@ fn slide_rates() -> vec3<f32> {
     );
 }
 
-/// Grid points after the next one that a compliant lump pressed on the kinematic tray, stuck
-/// or sliding, may pass without looking, once its contact transient has died out: it then
-/// follows the periodic response r_p of its linear contact ODE (GpuParams::qs), and the
-/// lift-off (N = 0), slip (f_k N = |F*|) and sticking (v_r = 0) functions are sinusoids plus
-/// polynomials, whose first roots a bound on their second derivatives keeps out of the
-/// skipped span. Stepping would give the same state but for the transient left (below
-/// QS_EPS) and rounding.
+/// Grid points after the next one that a lump pressed on the kinematic tray, stuck or
+/// sliding, may pass without looking, once a compliant contact's transient has died out (a
+/// rigid contact has none): it then follows the periodic response r_p of its contact
+/// (GpuParams::qs; r = 0 for a rigid one), and the lift-off (N = 0), slip (f_k N = |F*|) and
+/// sticking (v_r = 0) functions are sinusoids plus polynomials, whose first roots a bound on
+/// their second derivatives keeps out of the skipped span. Stepping would give the same state
+/// but for the transient left (below QS_EPS) and rounding.
 fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
     let om = TWO_PI * P.freq;
     let ph = P.freq * tau;

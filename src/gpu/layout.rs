@@ -256,12 +256,12 @@ pub struct GpuParams {
     /// half-width around y's maximum of the arc where the gap's curvature z'' = g_w - y'' is
     /// positive (< 0: none, throw number <= 1).
     pub fly: [f32; 4],
-    /// A compliant lump pressed on a kinematic tray, once its contact transient has died out:
+    /// A lump pressed on a kinematic tray, once a compliant contact's transient has died out:
     /// the gap r = w - y = R0 + RS sin(2 pi f t) + RC cos(2 pi f t), as (R0, RS, RC,
-    /// sqrt(RS^2 + RC^2)) (m).
+    /// sqrt(RS^2 + RC^2)) (m); all 0 for a rigid contact.
     pub qs: [f32; 4],
-    /// Its contact force N = -c r - d r' = -c R0 + NS sin + NC cos, as (NS, NC) (N), and the
-    /// cycle fractions of the maxima of r and of N.
+    /// Its contact force N = -m_t g_w + NS sin + NC cos (N = -c r - d r', or m_t (y'' - g_w)
+    /// for a rigid contact), as (NS, NC) (N), and the cycle fractions of the maxima of r and N.
     pub qs_n: [f32; 4],
 }
 
@@ -336,8 +336,8 @@ pub struct GpuState {
 
 /// `GpuDispatch::skip`: flights over a kinematic tray skip grid points where the gap cannot close.
 pub const SKIP_FLIGHT: u32 = 1;
-/// `GpuDispatch::skip`: a compliant lump pressed on a kinematic tray skips grid points once its
-/// contact transient has died out.
+/// `GpuDispatch::skip`: a lump pressed on a kinematic tray skips grid points (a compliant one
+/// once its contact transient has died out).
 pub const SKIP_PRESSED: u32 = 2;
 
 /// One submission: WGSL `Dispatch` in shaders/sweep.wgsl (uniform).
@@ -360,8 +360,7 @@ pub struct GpuDispatch {
     /// from being simplified away by the algebraic optimisations of fast-math compilers.
     pub opaque_zero: u32,
     /// Which pieces may skip grid points (tests compare with stepping every one): bit 0 a
-    /// lump in closed-form flight over a kinematic tray, bit 1 a compliant lump pressed on
-    /// one, see [`SKIP_FLIGHT`] and [`SKIP_PRESSED`].
+    /// lump in closed-form flight over a kinematic tray, bit 1 a lump pressed on one, see [`SKIP_FLIGHT`] and [`SKIP_PRESSED`].
     pub skip: u32,
 }
 
