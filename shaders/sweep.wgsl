@@ -1524,14 +1524,15 @@ fn flight_skip(t_next: f32, d: f32, m: f32) -> u32 {
     return skip_caps(n_safe, d);
 }
 
-/// The grid points a piece may skip, at most n_safe: strictly before the cycle end, within
-/// the steps left in this submission, and at most 0.4 cycle (so a piece holds at most one
-/// extreme of each sinusoid, see `skipped_samples`).
+/// The grid points a piece may skip, at most n_safe: strictly before the cycle end, and at
+/// most 0.4 cycle (so a piece holds at most one extreme of each sinusoid, see
+/// `skipped_samples`). Not cut at the submission's step budget: a piece may overrun it (the
+/// lane stops at the next plan), so that the pieces, and the rows, do not depend on where
+/// submissions end.
 fn skip_caps(n_safe: f32, d: f32) -> u32 {
     let n_cycle = ceil(d - MERGE) - 1.0;
     let n_span = floor(0.4 * P.period / P.dt);
-    let n_budget = f32(disp.budget - steps - 1u);
-    return u32(max(min(min(n_safe, n_cycle), min(n_span, n_budget)), 0.0));
+    return u32(max(min(min(n_safe, n_cycle), n_span), 0.0));
 }
 
 /// A lump pressed on the kinematic tray: a compliant contact pressing, or a rigid one held.

@@ -121,6 +121,7 @@ fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
         Some(b) => {
             b.set_max_chunk(usize::MAX);
             b.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+            b.set_step_budget(None);
             f(b)
         }
         None => {
@@ -826,6 +827,17 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
             gpu.set_work_limit(3_000);
             let short = bits(&gpu.run_batch(&b).unwrap());
             assert_eq!(a, short, "rows differ with shorter submissions");
+            // Submissions of a few hundred grid steps, on sweeps whose pieces skip grid points
+            // (flights and pressed lumps, rigid and compliant): a piece never depends on
+            // where a submission ends.
+            for text in [RIGID_INCLINED, LONG_FLIGHTS] {
+                let b = batch(&sweep(text));
+                gpu.set_step_budget(None);
+                let whole = bits(&gpu.run_batch(&b).unwrap());
+                gpu.set_step_budget(Some(337));
+                let split = bits(&gpu.run_batch(&b).unwrap());
+                assert_eq!(whole, split, "rows differ with submissions of 337 steps");
+            }
         },
     );
 }

@@ -131,10 +131,15 @@ pub(crate) struct Pacer {
     pub rate: Option<f64>,
     /// Target wall time of one submission, s.
     pub target_s: f64,
+    /// Grid steps per submission in place of the measured pace (tests).
+    pub fixed: Option<u32>,
 }
 
 impl Pacer {
     fn budget(&self, n: usize) -> u32 {
+        if let Some(b) = self.fixed {
+            return b.max(1);
+        }
         // Before any measurement: a small first submission (2e7 instance-steps).
         let rate = self.rate.unwrap_or(2e7 / self.target_s);
         ((rate * self.target_s / n.max(1) as f64) as u64).clamp(256, 1 << 30) as u32

@@ -63,6 +63,7 @@ impl GpuBackend {
             pacer: dispatch::Pacer {
                 rate: None,
                 target_s: 0.5,
+                fixed: None,
             },
             max_chunk: usize::MAX,
             work_limit: None,
@@ -85,6 +86,13 @@ impl GpuBackend {
     /// one to put many more submission boundaries into a run: the rows must not change).
     pub fn set_work_limit(&mut self, n: u32) {
         self.work_limit = Some(n);
+    }
+
+    /// Grid steps per submission in place of the measured pace (None: measured). Tests use a
+    /// small one: the rows must not depend on where submissions end.
+    #[doc(hidden)]
+    pub fn set_step_budget(&mut self, steps: Option<u32>) {
+        self.pacer.fixed = steps;
     }
 
     /// Which pieces may skip grid points, bits `layout::SKIP_*` (tests compare with stepping
