@@ -289,6 +289,11 @@ fn df_add(hi: f32, lo: f32, x: f32) -> vec2<f32> {
     return two_sum(s.x, s.y + lo);
 }
 
+/// The drive angle 2 pi f t for the phase ph = f t, reduced to [-pi, pi] before sin/cos.
+fn drive_angle(ph: f32) -> f32 {
+    return TWO_PI * (ph - round(ph));
+}
+
 fn nonfinite(x: f32) -> bool {
     return (bitcast<u32>(x) & 0x7f800000u) == 0x7f800000u;
 }
@@ -329,7 +334,7 @@ fn started() -> bool {
 fn rhs(t: f32) {
     ax_pl = false;
     let ph = P.freq * t;
-    let ang = TWO_PI * (ph - round(ph));
+    let ang = drive_angle(ph);
     let sn = sin(ang);
     let cs = cos(ang);
     let om = TWO_PI * P.freq;
@@ -358,11 +363,11 @@ fn rhs(t: f32) {
         if (CF && cf_patch) {
             // The end of a closed-form flight over the kinematic tray: the lump's state at t
             // from its lift-off state, relative to the tray computed just above.
-            let tf = f32(cyc - fl_k) * P.period + (t - fl_tau);
-            st[I_R] = fl_w0 + tf * (fl_vw0 + 0.5 * P.g_w * tf) - y;
-            st[I_RV] = fl_vw0 + P.g_w * tf - vy;
-            st[I_U] = fl_u0 + tf * (fl_vu0 + 0.5 * P.g_u * tf);
-            st[I_VU] = fl_vu0 + P.g_u * tf;
+            let f = flight_at(t);
+            st[I_R] = f.x - y;
+            st[I_RV] = f.y - vy;
+            st[I_U] = f.z;
+            st[I_VU] = f.w;
         }
     } else {
         let q0 = st[I_M];
@@ -1586,7 +1591,7 @@ fn slide_rates() -> vec3<f32> {
 fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
     let om = TWO_PI * P.freq;
     let ph = P.freq * tau;
-    let ang = TWO_PI * (ph - round(ph));
+    let ang = drive_angle(ph);
     let sn = sin(ang);
     let cs = cos(ang);
     let rp = P.qs.x + P.qs.y * sn + P.qs.z * cs;
@@ -1637,9 +1642,9 @@ fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
 fn pressed_patch_s1(te: f32) {
     let om = TWO_PI * P.freq;
     let pa = P.freq * tau;
-    let aa = TWO_PI * (pa - round(pa));
+    let aa = drive_angle(pa);
     let pb = P.freq * te;
-    let ab = TWO_PI * (pb - round(pb));
+    let ab = drive_angle(pb);
     let s_a = sin(aa);
     let c_a = cos(aa);
     let s_b = sin(ab);
@@ -1790,15 +1795,15 @@ fn contains_phase(fa: f32, fb: f32, off: f32) -> bool {
 /// (z, z', z'') with z = w - y.
 fn fly_gap(t: f32) -> vec3<f32> {
     let ph = P.freq * t;
-    let ang = TWO_PI * (ph - round(ph));
+    let ang = drive_angle(ph);
     let sn = sin(ang);
     let cs = cos(ang);
     let om = TWO_PI * P.freq;
     let sy = sn * P.mach0.w + cs * P.mach0.z;
     let cy = cs * P.mach0.w - sn * P.mach0.z;
-    let tf = f32(cyc - fl_k) * P.period + (t - fl_tau);
-    let z = fl_w0 + tf * (fl_vw0 + 0.5 * P.g_w * tf) - P.mach0.y * sy;
-    let vz = fl_vw0 + P.g_w * tf - P.mach0.y * om * cy;
+    let f = flight_at(t);
+    let z = f.x - P.mach0.y * sy;
+    let vz = f.y - P.mach0.y * om * cy;
     let az = P.g_w + P.mach0.y * om * om * sy;
     return vec3<f32>(z, vz, az);
 }
@@ -1885,11 +1890,23 @@ fn flight_fix_s1() {
         y = s1[I_M] * P.sb;
         vy = s1[I_M + 1u] * P.sb;
     }
-    let tf = f32(cyc - fl_k) * P.period + (t_end - fl_tau);
-    s1[I_R] = fl_w0 + tf * (fl_vw0 + 0.5 * P.g_w * tf) - y;
-    s1[I_RV] = fl_vw0 + P.g_w * tf - vy;
-    s1[I_U] = fl_u0 + tf * (fl_vu0 + 0.5 * P.g_u * tf);
-    s1[I_VU] = fl_vu0 + P.g_u * tf;
+    let f = flight_at(t_end);
+    s1[I_R] = f.x - y;
+    s1[I_RV] = f.y - vy;
+    s1[I_U] = f.z;
+    s1[I_VU] = f.w;
+}
+
+/// A lump in closed-form flight at time t of the cycle, from its lift-off state: absolute
+/// (w, w') and (u, u').
+fn flight_at(t: f32) -> vec4<f32> {
+    let tf = f32(cyc - fl_k) * P.period + (t - fl_tau);
+    return vec4<f32>(
+        fl_w0 + tf * (fl_vw0 + 0.5 * P.g_w * tf),
+        fl_vw0 + P.g_w * tf,
+        fl_u0 + tf * (fl_vu0 + 0.5 * P.g_u * tf),
+        fl_vu0 + P.g_u * tf
+    );
 }
 
 /// The rare part of deciding an evaluation at s0 (k1, g0 and the aux are those of s0 in the
