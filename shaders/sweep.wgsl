@@ -2079,7 +2079,8 @@ fn hot() {
         if (KMAX > 0u && pend == PD_STICK) {
             pend = select(PD_NONE, PD_SETTLE, settle_next);
             settle_next = false;
-            if (abs(ax_star) <= P.f_k * ax_n[0]) {
+            // N_1 = max(0, ...) (MODEL.md 3): a contact closing at N_1 = 0 rounds either way.
+            if (abs(ax_star) <= P.f_k * max(ax_n[0], 0.0)) {
                 s0[I_VU] = ax_vx;
                 cmp[I_VU] = 0.0;
             } else {

@@ -697,6 +697,65 @@ values = [4, 5, 6, 7, 8]
 }
 
 #[test]
+fn bulk_on_a_vertical_machine_never_slides() {
+    // A vertical one_mass machine under bulk (the paper's Figs 14-15): nothing pushes the
+    // material along the tray (F_t* = 0), so it never slides and the tray never moves in x.
+    // A bottom layer closing its contact at N_1 = 0 rounded to -0 in f32 once broke away
+    // (|F_t*| <= f_k N_1 failed), slid for a few steps and shook the tray at 1e-4 of A.
+    let text = r#"
+[run]
+settle_time = 1.0
+measure_time = 0.5
+steps_per_cycle = 400
+step_check = "refine"
+[machine]
+kind = "one_mass"
+vibration_angle = 90.0
+mass = 1.0
+[machine.x]
+natural_frequency = 50.0
+damping_ratio = 0.03
+[machine.y]
+natural_frequency = 50.0
+damping_ratio = 0.03
+[drive]
+kind = "force"
+frequency = 41.0
+force = 4.0
+[material]
+mass = 0.25
+layers = 8
+contact = "compliant"
+stiffness = 2.0e6
+restitution = 0.5
+[material.friction]
+static = 0.5
+sliding = 0.5
+[[axis]]
+key = "material.layers"
+values = [2, 8]
+[[axis]]
+key = "drive.frequency"
+values = [40.25, 41.0, 41.25]
+"#;
+    with_gpu("bulk_on_a_vertical_machine_never_slides", |gpu| {
+        let s = sweep(text);
+        let b = batch(&s);
+        let g = gpu.run_batch(&b).unwrap();
+        let c = cpu(&b);
+        show(&s, &g, &c);
+        for (i, (g, c)) in g.iter().zip(&c).enumerate() {
+            assert!(g.stick > 0.0, "instance {i}: never stuck: {}", g.stick);
+            for (side, m) in [("gpu", g), ("reference", c)] {
+                assert_eq!(m.slide, 0.0, "instance {i}, {side}: slides");
+                assert_eq!(m.amp_x, 0.0, "instance {i}, {side}: the tray moves in x");
+                assert_eq!(m.transport_speed, 0.0, "instance {i}, {side}: transport");
+            }
+        }
+    });
+}
+
+#[test]
 fn lift_off_and_stick_slip_on_their_boundaries_finish() {
     // Two instances of bench.toml that once came back flagged nonfinite: a lump thrown so hard
     // that its contact function sat within rounding of zero at lift-off (the contact phases

@@ -988,7 +988,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let mut m = self.mode;
         m.friction = Friction::Stick;
         let (aux, _) = self.aux_for(&m);
-        if aux.f_t_star.abs() <= self.ctx.f_k * aux.n[0] {
+        // N_1 = max(0, ...) (MODEL.md 3): a contact closing at N_1 = 0 may round below it.
+        if aux.f_t_star.abs() <= self.ctx.f_k * aux.n[0].max(0.0) {
             self.mode.friction = Friction::Stick;
             self.s[VU] = vx;
         } else {
