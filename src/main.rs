@@ -105,6 +105,10 @@ enum Command {
         /// rounding); larger values show which robust instances are only weakly chaotic.
         #[arg(long, default_value_t = vibrosweep::check::F32_EPS)]
         perturbation: f64,
+        /// Reference runs per sampled instance: the unperturbed one and ENSEMBLE - 1 perturbed
+        /// ones (at least 8). Larger ensembles estimate a sensitive instance's range better.
+        #[arg(long, default_value_t = vibrosweep::check::CheckOptions::default().ensemble)]
+        ensemble: usize,
     },
     /// List the metric columns with their units.
     Metrics,
@@ -381,10 +385,17 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             threads,
             calibrate,
             perturbation,
+            ensemble,
         } => {
             if !(perturbation > 0.0 && perturbation < 1e-2) {
                 return Err(Error::Usage(format!(
                     "check: --perturbation {perturbation}: must be in (0, 0.01) (relative size)"
+                ))
+                .into());
+            }
+            if !(8..=4096).contains(&ensemble) {
+                return Err(Error::Usage(format!(
+                    "check: --ensemble {ensemble}: must be in 8..=4096 (the unperturbed run and at least 7 perturbed ones)"
                 ))
                 .into());
             }
@@ -403,6 +414,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 sample,
                 seed,
                 perturbation,
+                ensemble,
                 ..Default::default()
             };
             eprintln!(

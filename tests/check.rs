@@ -220,7 +220,10 @@ fn sensitive_instances_are_judged_by_range_and_regime_means() {
         })
         .collect();
     let cands: Vec<Candidate> = sample_sweep(&bench(), 1, 0).unwrap();
-    let opts = CheckOptions::default();
+    let opts = CheckOptions {
+        ensemble: ens.len(),
+        ..CheckOptions::default()
+    };
     let with = |gpu_speed: f64| {
         let gpu = Metrics {
             transport_speed: gpu_speed,

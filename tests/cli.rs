@@ -202,6 +202,17 @@ fn bad_input_is_refused_with_one_line_and_exit_code_2() {
             "--perturbation {bad}: {err}"
         );
     }
+    for bad in ["7", "0", "5000"] {
+        let arg = format!("--ensemble={bad}");
+        let o = run_in(dir.path(), &["check", "small.toml", &arg]);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "--ensemble {bad}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
+        assert!(
+            err.contains("--ensemble") && err.contains("8..=4096"),
+            "--ensemble {bad}: {err}"
+        );
+    }
 }
 
 #[test]

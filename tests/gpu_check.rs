@@ -7,8 +7,10 @@
 //! otherwise print a visible skip line. Sizes (environment variables, defaults as the issue asks):
 //! `VIBROSWEEP_CHECK_RANDOM_N` instances per machine kind (2000), `VIBROSWEEP_CHECK_SWEEP_N`
 //! instances per bundled sweep (256); `VIBROSWEEP_CHECK_SEED` replays a changing-seed run.
-//! Cost: the reference runs 8 members per instance (about 2.5e4 steps each over the table), so
-//! 2000 per kind is 4e8 reference steps per kind and seed.
+//! `VIBROSWEEP_CHECK_ENSEMBLE` sets the ensemble (default `CheckOptions`'s, 24).
+//! Cost: the reference runs 24 members per instance (about 2.5e4 steps each over the table), so
+//! 2000 per kind is 1.2e9 reference steps per kind and seed: the whole file takes about 20
+//! minutes on 2 cores (lavapipe), most of it in the reference.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -69,6 +71,14 @@ fn gpu(test: &str) -> Option<GpuBackend> {
     }
 }
 
+/// Reference runs per instance (`VIBROSWEEP_CHECK_ENSEMBLE`, default `CheckOptions`'s).
+fn ensemble() -> usize {
+    env_usize(
+        "VIBROSWEEP_CHECK_ENSEMBLE",
+        CheckOptions::default().ensemble,
+    )
+}
+
 fn reference() -> CpuBackend {
     CpuBackend::new(None).unwrap()
 }
@@ -104,6 +114,7 @@ fn random_sets(seed: u64, margin_sigmas: f64, test: &str) {
         sample: n,
         seed,
         margin_sigmas,
+        ensemble: ensemble(),
         ..CheckOptions::default()
     };
     let mut failures = Vec::new();
@@ -142,6 +153,7 @@ fn gpu_matches_the_reference_on_every_bundled_sweep() {
         let opts = CheckOptions {
             sample: n,
             seed: FIXED_SEED,
+            ensemble: ensemble(),
             ..CheckOptions::default()
         };
         let cands = sample_sweep(&sweep, n, FIXED_SEED).unwrap_or_else(|e| panic!("{e}"));

@@ -101,7 +101,12 @@ pub struct CheckOptions {
     pub sample: usize,
     /// Seed of the sample and of the ensemble perturbations.
     pub seed: u64,
-    /// Ensemble size, the unperturbed run included (>= 2; the issue asks for >= 8).
+    /// Ensemble size, the unperturbed run included (>= 2; the issue asks for >= 8). 24 by
+    /// default: a run drawn from the members' own spread falls outside the range of n of them
+    /// with probability 2/(n+1), so the sensitive threshold of 90 % needs n >= 19 even for an
+    /// ideal backend (8 members: 78 %); 24 leaves it 92 % before the tolerance widens the
+    /// range, and a larger ensemble also finds weakly chaotic instances that 8 members call
+    /// robust. (32 would leave 94 %, at a third more reference work: CI could not afford it.)
     pub ensemble: usize,
     /// Binomial standard deviations taken off the required rates: 0 for a fixed seed, 3 for
     /// a seed that changes every run.
@@ -117,7 +122,7 @@ impl Default for CheckOptions {
         CheckOptions {
             sample: 1000,
             seed: 0,
-            ensemble: 8,
+            ensemble: 24,
             margin_sigmas: 0.0,
             perturbation: F32_EPS,
             tolerances: Tolerances::default(),
@@ -496,7 +501,7 @@ pub fn check(
 ) -> Result<CheckReport> {
     if opts.ensemble < 2 {
         return Err(Error::Usage(format!(
-            "check: an ensemble of {} cannot tell robust from sensitive instances; use >= 2 (8 by default)",
+            "check: an ensemble of {} cannot tell robust from sensitive instances; use >= 2 (24 by default)",
             opts.ensemble
         )));
     }
