@@ -191,27 +191,19 @@ fn bad_input_is_refused_with_one_line_and_exit_code_2() {
     assert!(stderr(&o).contains("missing.toml"));
     // A check option out of range: named with its value and what is allowed, before any work.
     let (dir, _) = temp_with("small.toml", SMALL);
-    for bad in ["0", "-1e-7", "0.5", "NaN"] {
-        let arg = format!("--perturbation={bad}");
-        let o = run_in(dir.path(), &["check", "small.toml", &arg]);
-        let err = stderr(&o);
-        assert_eq!(o.status.code(), Some(2), "--perturbation {bad}: {err}");
-        assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
-        assert!(
-            err.contains("--perturbation") && err.contains("(0, 0.01)"),
-            "--perturbation {bad}: {err}"
-        );
-    }
-    for bad in ["7", "0", "5000"] {
-        let arg = format!("--ensemble={bad}");
-        let o = run_in(dir.path(), &["check", "small.toml", &arg]);
-        let err = stderr(&o);
-        assert_eq!(o.status.code(), Some(2), "--ensemble {bad}: {err}");
-        assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
-        assert!(
-            err.contains("--ensemble") && err.contains("8..=4096"),
-            "--ensemble {bad}: {err}"
-        );
+    let cases: [(&str, &[&str], &str); 2] = [
+        ("--perturbation", &["0", "-1e-7", "0.5", "NaN"], "(0, 0.01)"),
+        ("--ensemble", &["7", "0", "5000"], "8..=4096"),
+    ];
+    for (flag, bads, allowed) in cases {
+        for bad in bads {
+            let arg = format!("{flag}={bad}");
+            let o = run_in(dir.path(), &["check", "small.toml", &arg]);
+            let err = stderr(&o);
+            assert_eq!(o.status.code(), Some(2), "{arg}: {err}");
+            assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
+            assert!(err.contains(flag) && err.contains(allowed), "{arg}: {err}");
+        }
     }
 }
 
