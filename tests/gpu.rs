@@ -700,8 +700,8 @@ values = [4, 5, 6, 7, 8]
 fn bulk_on_a_vertical_machine_never_slides() {
     // A vertical one_mass machine under bulk (the paper's Figs 14-15): nothing pushes the
     // material along the tray (F_t* = 0), so it never slides and the tray never moves in x.
-    // A bottom layer closing its contact at N_1 = 0 rounded to -0 in f32 once broke away
-    // (|F_t*| <= f_k N_1 failed), slid for a few steps and shook the tray at 1e-4 of A.
+    // A bottom layer closing its contact at N_1 = 0, rounded slightly below zero in f32, once
+    // broke away (|F_t*| <= f_k N_1 failed), slid for a few steps and shook the tray at 1e-4 of A.
     let text = r#"
 [run]
 settle_time = 1.0
