@@ -68,6 +68,7 @@ struct Params {
     fly: vec4<f32>,
     qs: vec4<f32>,
     qs_n: vec4<f32>,
+    tr: vec4<f32>,
 }
 
 /// Mirror of src/gpu/layout.rs `GpuState`.
@@ -1554,8 +1555,20 @@ fn pressed_n0() -> f32 {
     return -P.m_t * P.g_w;
 }
 
-/// Within this relative distance of its periodic response a pressed lump is taken to be on it.
+/// Within this relative distance of its periodic response a pressed lump on an overdamped
+/// contact is taken to be on it.
 const QS_EPS: f32 = 1e-6;
+
+/// An underdamped contact's transient (h = r - r_p, m h'' = -c h - d h' = N_h) is carried in
+/// closed form through skipped spans, the events bounded with it. The maxima sampled in such a
+/// span (peak N, max lift) leave it out: below this fraction of the contact force it is
+/// negligible; above, a span ends before r or N could come near the window's maxima.
+const TR_EPS: f32 = 1e-6;
+
+/// Whether a compliant contact's transient is carried in closed form (underdamped).
+fn transient_closed() -> bool {
+    return P.tr.w > 0.0;
+}
 
 /// Time of the first root of g (value g0, slope g1, |g''| <= gmax) that its lower bound
 /// g0 + g1 t - gmax t^2 / 2 allows, with a margin for rounding (0 when g0 <= 0).
@@ -1582,12 +1595,13 @@ fn slide_rates() -> vec3<f32> {
 }
 
 /// Grid points after the next one that a lump pressed on the kinematic tray, stuck or
-/// sliding, may pass without looking, once a compliant contact's transient has died out (a
-/// rigid contact has none): it then follows the periodic response r_p of its contact
-/// (GpuParams::qs; r = 0 for a rigid one), and the lift-off (N = 0), slip (f_k N = |F*|) and
-/// sticking (v_r = 0) functions are sinusoids plus polynomials, whose first roots a bound on
-/// their second derivatives keeps out of the skipped span. Stepping would give the same state
-/// but for the transient left (below QS_EPS) and rounding.
+/// sliding, may pass without looking. It follows the periodic response r_p of its contact
+/// (GpuParams::qs; r = 0 for a rigid one) plus, on a compliant contact, a transient h (the
+/// landing's ringing) that decays as RK4 would step it (`GpuParams::tr`). The lift-off (N = 0),
+/// slip (f_k N = |F*|) and sticking (v_r = 0) functions are then sinusoids plus polynomials,
+/// whose first roots a bound on their second derivatives keeps out of the skipped span, plus
+/// the transient's share, bounded by its energy. Stepping would give the same state but for
+/// rounding (and an overdamped contact's transient, dropped below QS_EPS).
 fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
     let om = TWO_PI * P.freq;
     let ph = P.freq * tau;
@@ -1596,37 +1610,92 @@ fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
     let cs = cos(ang);
     let rp = P.qs.x + P.qs.y * sn + P.qs.z * cs;
     let vp = om * (P.qs.y * cs - P.qs.z * sn);
+    let n0 = pressed_n0();
+    // Bounds on the transient over the span (0 for a rigid contact): |h'| <= vt, |N_h| <= nt,
+    // |h^(k)| <= bk.
+    var vt = 0.0;
+    var nt = 0.0;
+    var dr = 0.0;
+    var dv = 0.0;
+    var b2 = 0.0;
+    var b3 = 0.0;
+    var b4 = 0.0;
+    var n_h = vec2<f32>(0.0);
+    var quiet = true;
     if (CONTACT == 1u) {
-        // The transient's amplitude (position, and velocity over the contact frequency); a
-        // rigid contact has none.
-        let wc2 = P.c_tray / P.m_t;
-        let dr = s0[I_R] - rp;
-        let dv = s0[I_RV] - vp;
-        let tol = QS_EPS * (abs(P.qs.x) + P.qs.w);
-        if (!(dr * dr + dv * dv / wc2 <= tol * tol)) {
-            return 0u;
+        let kap = P.c_tray / P.m_t;
+        dr = s0[I_R] - rp;
+        dv = s0[I_RV] - vp;
+        if (transient_closed()) {
+            // h'^2 + kappa h^2 never grows (d/dt = -2 sg h'^2): |h| <= vt / sqrt(kappa),
+            // |h'| <= vt; h'' = -kappa h - 2 sg h' bounds the higher derivatives in turn.
+            vt = sqrt(dv * dv + kap * dr * dr);
+            let sg2 = 2.0 * P.tr.z;
+            b2 = vt * (sqrt(kap) + sg2);
+            b3 = kap * vt + sg2 * b2;
+            b4 = kap * b2 + sg2 * b3;
+            nt = P.m_t * b2;
+            let n_top = n0 + sqrt(P.qs_n.x * P.qs_n.x + P.qs_n.y * P.qs_n.y);
+            quiet = nt <= TR_EPS * (abs(n0) + abs(n_top));
+            // N_h and its rate at the start (N_h' = -c h' - d N_h / m).
+            let nh = -P.c_tray * dr - P.d_tray * dv;
+            n_h = vec2<f32>(nh, -P.c_tray * dv - P.d_tray * nh / P.m_t);
+        } else {
+            // Overdamped: skipped only once the transient has died out, and then dropped.
+            let tol = QS_EPS * (abs(P.qs.x) + P.qs.w);
+            if (!(dr * dr + dv * dv / kap <= tol * tol)) {
+                return 0u;
+            }
+            dr = 0.0;
+            dv = 0.0;
         }
     }
-    let n0 = pressed_n0();
+    qs_quiet = quiet;
     let n = n0 + P.qs_n.x * sn + P.qs_n.y * cs;
     let n1 = om * (P.qs_n.x * cs - P.qs_n.y * sn);
-    qs_n_first = n + n1 * (t_next - tau);
+    qs_n_first = (n + n_h.x) + (n1 + n_h.y) * (t_next - tau);
     let n_amp = sqrt(P.qs_n.x * P.qs_n.x + P.qs_n.y * P.qs_n.y);
     // F* = m_t (x'' - g_u), x = A_x sin.
     let fs = -P.m_t * P.mach0.x * om * om;
     let f = -P.m_t * P.g_u + fs * sn;
     let f1 = fs * om * cs;
-    var t_safe = safe_time(n, n1, om * om * n_amp);
+    // Each function's first root is kept out two ways, and the later bound holds: its
+    // periodic part bounded by its second derivative, the transient by its size (a small
+    // ringing); or the whole function by its value, slope and a bound on its second derivative
+    // (a large one).
+    let gn = om * om * n_amp;
+    let gn_t = gn + P.m_t * b4;
+    let ne = n + n_h.x;
+    let ne1 = n1 + n_h.y;
+    var t_safe = max(safe_time(n - nt, n1, gn), safe_time(ne, ne1, gn_t));
     if (fric == STICK) {
-        let g2 = om * om * (P.f_k * n_amp + abs(fs));
-        t_safe = min(t_safe, safe_time(P.f_k * n - f, P.f_k * n1 - f1, g2));
-        t_safe = min(t_safe, safe_time(P.f_k * n + f, P.f_k * n1 + f1, g2));
+        let g2 = om * om * abs(fs) + P.f_k * gn;
+        let g2_t = g2 + P.f_k * P.m_t * b4;
+        let fn0 = P.f_k * (n - nt);
+        t_safe = min(t_safe, max(safe_time(fn0 - f, P.f_k * n1 - f1, g2),
+            safe_time(P.f_k * ne - f, P.f_k * ne1 - f1, g2_t)));
+        t_safe = min(t_safe, max(safe_time(fn0 + f, P.f_k * n1 + f1, g2),
+            safe_time(P.f_k * ne + f, P.f_k * ne1 + f1, g2_t)));
     } else {
-        // Sliding: sigma v_r until it reaches 0, with v_r' = K0 + KS sin + KC cos.
+        // Sliding: sigma v_r until it reaches 0, with v_r' = K0 + KS sin + KC cos for the
+        // periodic part; the transient adds -f_s sigma (h' - h'(start)).
         let k = slide_rates();
         let vr = s0[I_VU] - P.mach0.x * om * cs;
         let vr1 = k.x + k.y * sn + k.z * cs;
-        t_safe = min(t_safe, safe_time(sigma * vr, sigma * vr1, om * sqrt(k.y * k.y + k.z * k.z)));
+        let gv = om * sqrt(k.y * k.y + k.z * k.z);
+        let g0 = sigma * vr - P.f_s * (vt + abs(dv));
+        t_safe = min(t_safe, max(safe_time(g0, sigma * vr1, gv),
+            safe_time(sigma * vr, sigma * vr1 - P.f_s * n_h.x / P.m_t, gv + P.f_s * b3)));
+    }
+    if (!quiet && started()) {
+        // The maxima sampled in a skipped span would leave the transient out, so it samples
+        // none (`qs_quiet`) and ends before N or r could reach the window's maxima so far.
+        let ht = vt * inverseSqrt(P.c_tray / P.m_t);
+        let gr = om * om * P.qs.w;
+        t_safe = min(t_safe, max(safe_time(acc[A_PEAK_N] - nt - n, -n1, gn),
+            safe_time(acc[A_PEAK_N] - ne, -ne1, gn_t)));
+        t_safe = min(t_safe, max(safe_time(acc[A_MAX_LIFT] - ht - rp, -vp, gr),
+            safe_time(acc[A_MAX_LIFT] - (rp + dr), -(vp + dv), gr + b2)));
     }
     let room = tau + t_safe - t_next;
     if (!(room >= P.dt)) {
@@ -1636,9 +1705,10 @@ fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
 }
 
 /// The end of a piece of a pressed lump that skipped grid points, into s1 (tau to te, in the
-/// cycle): the periodic response; u moved with the tray (stuck) or by v_r' = K0 + KS sin +
-/// KC cos (sliding); the power integrals of the piece in closed form (products of sinusoids
-/// and polynomials).
+/// cycle): the periodic response plus the transient; u moved with the tray (stuck) or by
+/// v_r' = K0 + KS sin + KC cos - f_s sigma h'' (sliding); the power integrals of the piece in
+/// closed form (products of sinusoids and polynomials; the transient's by parts, see
+/// `transient_moments`).
 fn pressed_patch_s1(te: f32) {
     let om = TWO_PI * P.freq;
     let pa = P.freq * tau;
@@ -1650,8 +1720,34 @@ fn pressed_patch_s1(te: f32) {
     let s_b = sin(ab);
     let c_b = cos(ab);
     let h = te - tau;
-    s1[I_R] = P.qs.x + P.qs.y * s_b + P.qs.z * c_b;
-    s1[I_RV] = om * (P.qs.y * c_b - P.qs.z * s_b);
+    let vp_a = om * (P.qs.y * c_a - P.qs.z * s_a);
+    let vp_b = om * (P.qs.y * c_b - P.qs.z * s_b);
+    // The contact's transient h = r - r_p from the piece's start (0 when dropped), and its
+    // integrals against the drive angle's sin and cos (`transient_moments`).
+    var tra = vec4<f32>(0.0, 0.0, s_a, c_a);
+    var trb = vec4<f32>(0.0, 0.0, s_b, c_b);
+    var tm = vec2<f32>(0.0);
+    if (CONTACT == 1u && transient_closed()) {
+        let kap = P.c_tray / P.m_t;
+        let sg = P.tr.z;
+        let wd = P.tr.w;
+        let h0 = s0[I_R] - (P.qs.x + P.qs.y * s_a + P.qs.z * c_a);
+        let v0 = s0[I_RV] - vp_a;
+        // exp(A h) = e^(-sg h) (cos(wd h) + sin(wd h) / wd (A + sg)), with the decay and the
+        // turn per step that RK4 gives (GpuParams::tr): stepping would give the same.
+        let ex = exp(P.tr.x * h);
+        let cd = cos(P.tr.y * h);
+        let sd = sin(P.tr.y * h);
+        tra.x = h0;
+        tra.y = v0;
+        trb.x = ex * (h0 * cd + (v0 + sg * h0) / wd * sd);
+        trb.y = ex * (v0 * cd - (sg * v0 + kap * h0) / wd * sd);
+        tm = transient_moments(tra, trb, kap, sg, om);
+    }
+    let dh = trb.x - tra.x;
+    let dhv = trb.y - tra.y;
+    s1[I_R] = P.qs.x + P.qs.y * s_b + P.qs.z * c_b + trb.x;
+    s1[I_RV] = vp_b + trb.y;
     let xa = P.mach0.x * s_a;
     let xb = P.mach0.x * s_b;
     let vxa = P.mach0.x * om * c_a;
@@ -1670,8 +1766,10 @@ fn pressed_patch_s1(te: f32) {
     let sw = P.mach0.z;
     let cw = P.mach0.w;
     // N y' with N = N0 + NS sin + NC cos, y' = A_y omega (cos(psi) cos - sin(psi) sin).
-    let ny = P.mach0.y * om * (n0 * (cw * i_c - sw * i_s)
-        + ns * (cw * i_sc - sw * i_ss) + nc * (cw * i_cc - sw * i_sc));
+    let ay_om = P.mach0.y * om;
+    let ny = ay_om * (n0 * (cw * i_c - sw * i_s)
+        + ns * (cw * i_sc - sw * i_ss) + nc * (cw * i_cc - sw * i_sc))
+        + P.m_t * transient_hpp(-ay_om * sw, ay_om * cw, tra, trb, tm, om);
     if (fric == STICK) {
         s1[I_U] = s0[I_U] + (xb - xa);
         s1[I_VU] = vxb;
@@ -1688,10 +1786,14 @@ fn pressed_patch_s1(te: f32) {
         let wc = -k.y / om;
         let w0 = (s0[I_VU] - vxa) - ws * s_a - wc * c_a;
         let vr_b = w0 + k.x * h + ws * s_b + wc * c_b;
-        s1[I_VU] = vr_b + vxb;
-        s1[I_U] = s0[I_U] + (xb - xa) + w0 * h + 0.5 * k.x * h * h + ws * i_s + wc * i_c;
+        // The transient's force N_h = m h'' adds -f_s sigma (h' - h'(start)) to v_r.
+        let fsg = P.f_s * sigma;
+        s1[I_VU] = vr_b + vxb - fsg * dhv;
+        s1[I_U] = s0[I_U] + (xb - xa) + w0 * h + 0.5 * k.x * h * h + ws * i_s + wc * i_c
+            - fsg * (dh - tra.y * h);
         // F_t x' = -f_s sigma N x', x' = A_x omega cos.
-        let fx = -P.f_s * sigma * P.mach0.x * om * (n0 * i_c + ns * i_sc + nc * i_cc);
+        let fx = -fsg * (P.mach0.x * om * (n0 * i_c + ns * i_sc + nc * i_cc)
+            + P.m_t * transient_hpp(0.0, P.mach0.x * om, tra, trb, tm, om));
         s1[Q_DRIVE] = s0[Q_DRIVE] + (fx + ny);
         if (HAS_Q_FRICTION) {
             // -F_t v_r = f_s sigma N v_r.
@@ -1700,16 +1802,56 @@ fn pressed_patch_s1(te: f32) {
             let nv = n0 * (w0 * h + 0.5 * k.x * h * h + ws * i_s + wc * i_c)
                 + w0 * (ns * i_s + nc * i_c) + k.x * (ns * i_ts + nc * i_tc)
                 + ns * (ws * i_ss + wc * i_sc) + nc * (ws * i_sc + wc * i_cc);
-            s1[Q_FRICTION] = s0[Q_FRICTION] + P.f_s * sigma * nv;
+            // The transient's share: N_h with the periodic v_r, N_p with the transient's
+            // v_r (int N_p h' by parts), and N_h with it (m int h'' (h' - h'_a)).
+            let e1 = P.m_t * (w0 * dhv + k.x * (h * trb.y - dh)
+                + transient_hpp(ws, wc, tra, trb, tm, om));
+            let n_int = n0 * h + ns * i_s + nc * i_c;
+            let nph = n0 * dh + (trb.x * (ns * s_b + nc * c_b) - tra.x * (ns * s_a + nc * c_a))
+                - om * (ns * tm.y - nc * tm.x);
+            let e2 = -fsg * (nph - tra.y * n_int);
+            let e3 = -fsg * P.m_t * 0.5 * dhv * dhv;
+            s1[Q_FRICTION] = s0[Q_FRICTION] + fsg * (nv + e1 + e2 + e3);
         }
     }
     // Contact dissipation d p'^2 with p' = -r' = -omega (RS cos - RC sin).
     if (HAS_Q_CONTACT) {
         let rs = P.qs.y;
         let rc = P.qs.z;
+        // The transient adds 2 d int r_p' h' (by parts) and d int h'^2 = -(the change of
+        // m h'^2 / 2 + c h^2 / 2).
+        let cross = vp_b * trb.x - vp_a * tra.x + om * om * (rs * tm.x + rc * tm.y);
+        let own = 0.5 * (P.m_t * (trb.y * trb.y - tra.y * tra.y)
+            + P.c_tray * (trb.x * trb.x - tra.x * tra.x));
         s1[Q_CONTACT] = s0[Q_CONTACT]
-            + P.d_tray * om * om * (rs * rs * i_cc - 2.0 * rs * rc * i_sc + rc * rc * i_ss);
+            + P.d_tray * om * om * (rs * rs * i_cc - 2.0 * rs * rc * i_sc + rc * rc * i_ss)
+            + (2.0 * P.d_tray * cross - own);
     }
+}
+
+/// Integrals over a piece (s from 0 to H) of h sin and h cos of the drive angle (om s plus its
+/// start), for a transient h'' + 2 sg h' + kap h = 0, from its values (h, h', sin, cos) at the
+/// ends a and b: integrating by parts twice and using the ODE gives a 2x2 system whose
+/// determinant (kap - om^2)^2 + (2 sg om)^2 is that of the periodic response.
+fn transient_moments(a: vec4<f32>, b: vec4<f32>, kap: f32, sg: f32, om: f32) -> vec2<f32> {
+    let hs = b.x * b.z - a.x * a.z;
+    let hc = b.x * b.w - a.x * a.w;
+    let vs = b.y * b.z - a.y * a.z;
+    let vc = b.y * b.w - a.y * a.w;
+    let r1 = om * hc - vs - 2.0 * sg * hs;
+    let r2 = -vc - om * hs - 2.0 * sg * hc;
+    let dd = kap - om * om;
+    let ee = 2.0 * sg * om;
+    let den = dd * dd + ee * ee;
+    return vec2<f32>(dd * r1 + ee * r2, dd * r2 - ee * r1) / den;
+}
+
+/// int h'' Y over the piece for Y = ys sin + yc cos of the drive angle: by parts,
+/// [h' Y] - [h Y'] + int h Y'' with Y'' = -om^2 Y (a, b, tm as in `transient_moments`).
+fn transient_hpp(ys: f32, yc: f32, a: vec4<f32>, b: vec4<f32>, tm: vec2<f32>, om: f32) -> f32 {
+    let hv = b.y * (ys * b.z + yc * b.w) - a.y * (ys * a.z + yc * a.w);
+    let hy = b.x * (ys * b.w - yc * b.z) - a.x * (ys * a.w - yc * a.z);
+    return hv - om * hy - om * om * (ys * tm.x + yc * tm.y);
 }
 
 /// The samples a piece that skipped grid points would have taken: the tray's extremes where
@@ -1754,14 +1896,17 @@ fn skipped_samples(ta: f32, tb: f32, va: f32, vb: f32) {
         }
     }
     if (trial_qs) {
-        // A pressed lump on its periodic response: the maxima of r and of N.
-        if (contains_phase(fa, fb, P.qs_n.z)) {
-            acc[A_MAX_LIFT] = max(acc[A_MAX_LIFT], P.qs.x + P.qs.w);
-        }
-        acc[A_PEAK_N] = max(acc[A_PEAK_N], qs_n_first);
-        if (contains_phase(fa, fb, P.qs_n.w)) {
-            let n_amp = sqrt(P.qs_n.x * P.qs_n.x + P.qs_n.y * P.qs_n.y);
-            acc[A_PEAK_N] = max(acc[A_PEAK_N], pressed_n0() + n_amp);
+        // A pressed lump on its periodic response: the maxima of r and of N (with a ringing
+        // transient the span was kept below the maxima so far).
+        if (qs_quiet) {
+            if (contains_phase(fa, fb, P.qs_n.z)) {
+                acc[A_MAX_LIFT] = max(acc[A_MAX_LIFT], P.qs.x + P.qs.w);
+            }
+            acc[A_PEAK_N] = max(acc[A_PEAK_N], qs_n_first);
+            if (contains_phase(fa, fb, P.qs_n.w)) {
+                let n_amp = sqrt(P.qs_n.x * P.qs_n.x + P.qs_n.y * P.qs_n.y);
+                acc[A_PEAK_N] = max(acc[A_PEAK_N], pressed_n0() + n_amp);
+            }
         }
     } else if (va > 0.0 && vb < 0.0) {
         // The apex: one Newton step on z' = 0 from the secant estimate, kept inside the piece,
@@ -1981,6 +2126,8 @@ var<private> trial_qs: bool;
 /// The contact force at the first grid point of that piece (to first order from its start;
 /// after a rigid landing no sample is taken before: the piece begins at the landing).
 var<private> qs_n_first: f32;
+/// Its transient is negligible (TR_EPS): the span samples r and N.
+var<private> qs_quiet: bool;
 
 /// s0 moves to the end of the trial: RK4's increment added with compensation, the coordinates
 /// of a closed-form flight taken as they are (their compensation void).

@@ -1032,6 +1032,83 @@ fn flights_skip_grid_points_without_changing_rows() {
     });
 }
 
+/// A compliant lump that lifts off and lands every cycle (throw numbers just above 1, where
+/// contact phases are long): the bench's contact, step and friction.
+const LANDINGS: &str = r#"
+[run]
+settle_time = 0.25
+measure_time = 0.25
+dt = 2.0e-5
+[machine]
+kind = "kinematic"
+vibration_angle = 20.0
+[drive]
+frequency = 60.0
+[tray]
+inclination = 0.0
+[material]
+mass = 1.0
+contact = "compliant"
+stiffness = 39478417.60435743
+damping_ratio = 0.2155
+[material.friction]
+static = 0.72
+sliding = 0.6
+[[axis]]
+key = "machine.throw_number"
+values = [1.05, 1.2, 1.4]
+[[axis]]
+key = "machine.vibration_angle"
+values = [15.0, 25.0]
+"#;
+
+#[test]
+fn landing_transients_skip_in_closed_form_without_changing_rows() {
+    with_gpu(
+        "landing_transients_skip_in_closed_form_without_changing_rows",
+        |gpu| {
+            let s = sweep(LANDINGS);
+            let b = batch(&s);
+            // Flights skip either way: only the pressed lump's skipping differs.
+            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+            let skip = gpu.run_batch(&b).unwrap();
+            let skip_raw = gpu.run_raw(&b).unwrap();
+            gpu.set_skip(SKIP_FLIGHT);
+            let every = gpu.run_batch(&b).unwrap();
+            let every_raw = gpu.run_raw(&b).unwrap();
+            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+            for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
+                assert!(every[k].flight > 0.05 && every[k].flight < 0.7, "instance {k} lifts off");
+                // Skipping starts while the landing's transient still rings.
+                assert!(
+                    (a.pieces as f64) < 0.6 * e.pieces as f64,
+                    "instance {k}: {} pieces skipping, {} stepping",
+                    a.pieces,
+                    e.pieces
+                );
+            }
+            for (k, (a, e)) in skip.iter().zip(&every).enumerate() {
+                let near = |x: f64, y: f64, rel: f64, abs: f64, what: &str| {
+                    assert_near(k, what, x, y, rel, abs)
+                };
+                near(a.transport_speed, e.transport_speed, 1e-4, 1e-7, "transport_speed");
+                near(a.flight, e.flight, 1e-4, 0.0, "flight");
+                near(a.slide, e.slide, 1e-4, 1e-6, "slide");
+                near(a.stick, e.stick, 1e-4, 1e-6, "stick");
+                near(a.peak_load_ratio, e.peak_load_ratio, 1e-4, 0.0, "peak_load_ratio");
+                near(a.max_flight_height, e.max_flight_height, 1e-4, 1e-12, "max_flight_height");
+                let scale = 9.81 * e.transport_speed.abs().max(0.01);
+                near(a.drive_power, e.drive_power, 1e-4, 1e-5 * scale, "drive_power");
+                near(a.friction_loss, e.friction_loss, 1e-4, 1e-5 * scale, "friction_loss");
+                near(a.contact_loss, e.contact_loss, 1e-4, 1e-5 * scale, "contact_loss");
+                assert_eq!(a.regime, e.regime, "instance {k}: regime");
+                assert_eq!(a.period, e.period, "instance {k}: period");
+                assert_eq!(a.impacts_per_cycle, e.impacts_per_cycle, "instance {k}: impacts");
+            }
+        },
+    );
+}
+
 /// A compliant lump pressed on a kinematic tray (throw number < 1): sticking throughout, or
 /// sticking and slipping, on a horizontal and an inclined tray, straight and elliptic (the test
 /// runs a rigid lump too).

@@ -256,13 +256,17 @@ pub struct GpuParams {
     /// half-width around y's maximum of the arc where the gap's curvature z'' = g_w - y'' is
     /// positive (< 0: none, throw number <= 1).
     pub fly: [f32; 4],
-    /// A lump pressed on a kinematic tray, once a compliant contact's transient has died out:
+    /// A lump pressed on a kinematic tray, the periodic response of a compliant contact:
     /// the gap r = w - y = R0 + RS sin(2 pi f t) + RC cos(2 pi f t), as (R0, RS, RC,
     /// sqrt(RS^2 + RC^2)) (m); all 0 for a rigid contact.
     pub qs: [f32; 4],
     /// Its contact force N = -m_t g_w + NS sin + NC cos (N = -c r - d r', or m_t (y'' - g_w)
     /// for a rigid contact), as (NS, NC) (N), and the cycle fractions of the maxima of r and N.
     pub qs_n: [f32; 4],
+    /// Its transient h = r - r_p (h'' + 2 sigma h' + kappa h = 0) as RK4 steps of dt carry it:
+    /// (ln rho / dt, theta / dt, sigma, omega_d) with rho e^(i theta) = R(mu dt), R RK4's
+    /// polynomial and mu = -sigma + i omega_d; all 0 unless underdamped and RK4-stable.
+    pub tr: [f32; 4],
 }
 
 /// Everything an instance carries between submissions, and its accumulators: WGSL `State`
@@ -337,7 +341,7 @@ pub struct GpuState {
 /// `GpuDispatch::skip`: flights over a kinematic tray skip grid points where the gap cannot close.
 pub const SKIP_FLIGHT: u32 = 1;
 /// `GpuDispatch::skip`: a lump pressed on a kinematic tray skips grid points (a compliant one
-/// once its contact transient has died out).
+/// with its contact's transient in closed form, or, overdamped, once that has died out).
 pub const SKIP_PRESSED: u32 = 2;
 
 /// One submission: WGSL `Dispatch` in shaders/sweep.wgsl (uniform).
@@ -366,7 +370,7 @@ pub struct GpuDispatch {
 
 const _: () = {
     use std::mem::{offset_of, size_of};
-    assert!(size_of::<GpuParams>() == 240);
+    assert!(size_of::<GpuParams>() == 256);
     assert!(offset_of!(GpuParams, mach0) == 80);
     assert!(offset_of!(GpuParams, drv) == 112);
     assert!(offset_of!(GpuParams, m_t) == 128);
@@ -397,7 +401,7 @@ pub fn field_offsets() -> Vec<StructOffsets> {
             fields!(GpuParams; dt, freq, period, cyc_int, cyc_frac_hi, cyc_frac_lo, layers,
                 period_max, settle_k, settle_tau, end_k, end_tau, imp_k, imp_tau, imp_j, has_imp,
                 sb, cb, g_u, g_w, mach0, mach1, drv, m_t, m_l, c_tray, d_tray, c_layer, d_layer,
-                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, _pad0, _pad1, fly, qs, qs_n),
+                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, _pad0, _pad1, fly, qs, qs_n, tr),
         ),
         (
             "State",

@@ -158,6 +158,35 @@ fn pressed_response(
     )
 }
 
+/// The transient h'' + 2 sigma h' + kappa h = 0 of a pressed compliant contact as RK4 steps of
+/// dt propagate it (`GpuParams::tr`): over n steps RK4 multiplies it by R(A dt)^n, R(z) = 1 + z
+/// + z^2/2 + z^3/6 + z^4/24, which shares A's eigenvectors, so it is the exact solution with
+/// the eigenvalue mu = -sigma + i omega_d's decay and turn replaced by those of R(mu dt).
+/// Zero (not carried in closed form) unless underdamped and RK4-stable.
+fn rk4_transient(kappa: f64, sigma: f64, dt: f64) -> [f32; 4] {
+    rk4_transient_f64(kappa, sigma, dt).map(|x| x as f32)
+}
+
+fn rk4_transient_f64(kappa: f64, sigma: f64, dt: f64) -> [f64; 4] {
+    if !(kappa > 1.0001 * sigma * sigma) {
+        return [0.0; 4];
+    }
+    let wd = (kappa - sigma * sigma).sqrt();
+    let mul = |(a, b): (f64, f64), (c, d): (f64, f64)| (a * c - b * d, a * d + b * c);
+    let z = (-sigma * dt, wd * dt);
+    // Horner: 1 + z (1 + z/2 (1 + z/3 (1 + z/4))).
+    let mut r = (1.0, 0.0);
+    for k in [4.0, 3.0, 2.0, 1.0] {
+        let t = mul(z, r);
+        r = (1.0 + t.0 / k, t.1 / k);
+    }
+    let rho = r.0.hypot(r.1);
+    if !(rho < 1.0) {
+        return [0.0; 4];
+    }
+    [rho.ln() / dt, r.1.atan2(r.0) / dt, sigma, wd]
+}
+
 /// Split an f64 into two f32 (hi + lo).
 fn split(x: f64) -> (f32, f32) {
     let hi = x as f32;
@@ -260,6 +289,7 @@ pub fn params(inst: &Instance, timing: &Timing) -> GpuParams {
                 if let Machine::Kinematic { ay, psi, .. } = inst.machine {
                     (p.qs, p.qs_n) =
                         pressed_response(ay, psi, f, inst.g_w, mat.m_t, Some((c_tray, d_tray)));
+                    p.tr = rk4_transient(c_tray / mat.m_t, 0.5 * d_tray / mat.m_t, dt);
                 }
                 p.c_layer = c_layer as f32;
                 p.d_layer = d_layer as f32;
@@ -399,5 +429,70 @@ impl GpuState {
         s.acc[acc("MAX_NEG_AY")] = -EMPTY;
         s.acc[acc("MAX_LIFT")] = -EMPTY;
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{rk4_transient, rk4_transient_f64};
+
+    /// The closed form with RK4's decay and turn reproduces RK4 steps of the transient (a
+    /// compliant contact of 1 kHz, damping ratio 0.2155, the bench's step) after n steps, and
+    /// differs from the exact solution by RK4's own error.
+    #[test]
+    fn rk4_transient_is_what_rk4_steps_give() {
+        let (kappa, zeta, dt) = ((std::f64::consts::TAU * 1000.0).powi(2), 0.2155, 2e-5);
+        let sigma = zeta * kappa.sqrt();
+        let tr = rk4_transient_f64(kappa, sigma, dt);
+        assert_eq!(rk4_transient(kappa, sigma, dt), tr.map(|x| x as f32));
+        let (sg, wd) = (tr[2], tr[3]);
+        let f = |y: [f64; 2]| [y[1], -kappa * y[0] - 2.0 * sigma * y[1]];
+        let (h0, v0) = (1e-5, -0.3);
+        let mut y = [h0, v0];
+        for n in 1..=400 {
+            let k1 = f(y);
+            let k2 = f([y[0] + 0.5 * dt * k1[0], y[1] + 0.5 * dt * k1[1]]);
+            let k3 = f([y[0] + 0.5 * dt * k2[0], y[1] + 0.5 * dt * k2[1]]);
+            let k4 = f([y[0] + dt * k3[0], y[1] + dt * k3[1]]);
+            for i in 0..2 {
+                y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            let t = n as f64 * dt;
+            let form = |decay: f64, turn: f64| {
+                let (ex, c, s) = ((decay * t).exp(), (turn * t).cos(), (turn * t).sin());
+                [
+                    ex * (h0 * c + (v0 + sg * h0) / wd * s),
+                    ex * (v0 * c - (sg * v0 + kappa * h0) / wd * s),
+                ]
+            };
+            let rk = form(tr[0], tr[1]);
+            let exact = form(-sigma, wd);
+            // Scale: the transient's size then (its energy never grows).
+            let size = transient_size(y, kappa).max(1e-300);
+            // f64 rounding over n steps, on the scale of the transient then.
+            let tol = 1e-11 * size;
+            assert!(
+                (rk[0] - y[0]).abs() * kappa.sqrt() <= tol && (rk[1] - y[1]).abs() <= tol,
+                "step {n}: closed form {rk:?}, RK4 {y:?}"
+            );
+            if n == 100 {
+                // The exact solution is off by RK4's error, ~ n (omega dt)^5 / 120 relative.
+                let off = (exact[1] - y[1]).abs() / size;
+                assert!(off > 1e-6 && off < 1e-3, "exact vs RK4 after 100 steps: {off:e}");
+            }
+        }
+    }
+
+    fn transient_size(y: [f64; 2], kappa: f64) -> f64 {
+        (y[1] * y[1] + kappa * y[0] * y[0]).sqrt()
+    }
+
+    #[test]
+    fn overdamped_or_unstable_transients_are_not_carried() {
+        let kappa = 1e6;
+        assert_eq!(rk4_transient(kappa, 1.0001 * kappa.sqrt(), 1e-5), [0.0; 4]);
+        // omega dt = 3: beyond RK4's stability on the imaginary axis (2.83).
+        assert_eq!(rk4_transient(kappa, 1.0, 3e-3), [0.0; 4]);
+        assert!(rk4_transient(kappa, 100.0, 1e-5)[3] > 0.0);
     }
 }
