@@ -95,6 +95,35 @@ fn host_structs_match_the_wgsl_layout() {
     }
 }
 
+/// The yardstick kernel of benches/naive_kernel.rs validates, and its structs have the sizes
+/// that bench's host side writes and reads (Run: 4 u32 + 4 f32; Lump: 8 f32).
+#[test]
+fn the_naive_benchmark_kernel_validates() {
+    let file = "benches/naive_rk4.wgsl";
+    let src = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(file))
+        .expect(file);
+    let module = naga::front::wgsl::parse_str(&src)
+        .unwrap_or_else(|e| panic!("{file}:\n{}", e.emit_to_string_with_path(&src, file)));
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| panic!("{file}:\n{}", e.emit_to_string_with_path(&src, file)));
+    assert!(module.entry_points.iter().any(|e| e.name == "integrate"));
+    for (name, size) in [("Run", 32), ("Lump", 32)] {
+        let (_, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("{file}: struct {name} missing"));
+        let naga::TypeInner::Struct { span, .. } = ty.inner else {
+            panic!("{name} is not a struct")
+        };
+        assert_eq!(span, size, "{file}: {name}");
+    }
+}
+
 // ---------------------------------------------------------------- helpers
 
 /// One backend per test binary (lavapipe is slow to start; tests share it in turn).

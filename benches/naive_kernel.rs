@@ -1,0 +1,206 @@
+#![expect(
+    missing_docs,
+    reason = "criterion's macros generate undocumented items"
+)]
+//! The yardstick for `gpu_sweep`: instance-steps per second of a naive WGSL kernel of the
+//! bench sweep's equations (benches/naive_rk4.wgsl: fixed-step RK4, four force evaluations per
+//! step, speed only) over the same 8,192 instances, on the same adapter. Issue 3 sets the
+//! engine's bar at this kernel's speed (2.0-2.1e8 on lavapipe on the machine it was measured
+//! on); running both here reads the engine's figure against this machine, not another.
+//! Setup is outside the timed loop; upload, submissions and readback are inside. Without an
+//! adapter it prints a skip message.
+
+use std::path::Path;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use vibrosweep::model::Machine;
+use vibrosweep::sweep::Sweep;
+use wgpu::util::DeviceExt;
+
+/// Steps per submission: under llvmpipe's 65,535 loop iterations per invocation.
+const STEPS_PER_SUBMISSION: u32 = 12_500;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Run {
+    step0: u32,
+    steps: u32,
+    settle: u32,
+    total: u32,
+    dt: f32,
+    t_meas: f32,
+    _pad: [f32; 2],
+}
+
+struct Naive {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+    /// (omega, A cos beta, A sin beta, f_s) per instance.
+    drive: Vec<[f32; 4]>,
+    dt: f64,
+    settle: u32,
+    total: u32,
+}
+
+impl Naive {
+    fn new(adapter: &wgpu::Adapter, sweep: &Sweep) -> Naive {
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("naive.device"),
+            required_limits: adapter.limits(),
+            ..Default::default()
+        }))
+        .expect("device");
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("naive_rk4.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("naive_rk4.wgsl").into()),
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("naive_rk4"),
+            layout: None,
+            module: &module,
+            entry_point: Some("integrate"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        let layout = pipeline.get_bind_group_layout(0);
+        let mut drive = Vec::new();
+        let mut timing = None;
+        for i in 0..sweep.instance_count() {
+            let (inst, t) = sweep.instance(i).expect("instance");
+            let Machine::Kinematic { ax, ay, .. } = inst.machine else {
+                panic!("sweeps/bench.toml: a kinematic machine");
+            };
+            let f_s = inst.material.expect("a lump").f_sliding;
+            drive.push([inst.omega as f32, ax as f32, ay as f32, f_s as f32]);
+            timing = Some(t);
+        }
+        let t = timing.expect("instances");
+        Naive {
+            device,
+            queue,
+            pipeline,
+            layout,
+            drive,
+            dt: t.dt,
+            settle: (t.t_settle / t.dt).round() as u32,
+            total: (t.t_end / t.dt).round() as u32,
+        }
+    }
+
+    /// Integrates every instance; the mean transport speed (m/s), which keeps the work live.
+    fn run(&self) -> f64 {
+        let n = self.drive.len();
+        let d = &self.device;
+        let drive = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("naive.drive"),
+            contents: bytemuck::cast_slice(&self.drive),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let lump_bytes = (n * 32) as u64;
+        let lumps = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("naive.lumps"),
+            contents: &vec![0u8; n * 32],
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        });
+        let read = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("naive.readback"),
+            size: lump_bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let uniform = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("naive.run"),
+            size: std::mem::size_of::<Run>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("naive.bind_group"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: uniform.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: drive.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: lumps.as_entire_binding(),
+                },
+            ],
+        });
+        let mut step0 = 0;
+        while step0 < self.total {
+            let steps = STEPS_PER_SUBMISSION.min(self.total - step0);
+            let r = Run {
+                step0,
+                steps,
+                settle: self.settle,
+                total: self.total,
+                dt: self.dt as f32,
+                t_meas: ((self.total - self.settle) as f64 * self.dt) as f32,
+                _pad: [0.0; 2],
+            };
+            self.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(&r));
+            let mut enc = d.create_command_encoder(&Default::default());
+            {
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                pass.dispatch_workgroups((n as u32).div_ceil(64), 1, 1);
+            }
+            if step0 + steps == self.total {
+                enc.copy_buffer_to_buffer(&lumps, 0, &read, 0, lump_bytes);
+            }
+            self.queue.submit([enc.finish()]);
+            d.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+            step0 += steps;
+        }
+        let slice = read.slice(..);
+        slice.map_async(wgpu::MapMode::Read, |r| r.expect("map"));
+        d.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+        let bytes = slice.get_mapped_range().expect("mapped").to_vec();
+        let lumps: &[[f32; 8]] = bytemuck::cast_slice(&bytes);
+        lumps.iter().map(|l| f64::from(l[5])).sum::<f64>() / n as f64
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml");
+    let sweep = Sweep::load(&path).expect("sweeps/bench.toml");
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let want = std::env::var("VIBROSWEEP_ADAPTER").ok().map(|s| s.to_lowercase());
+    // The adapter gpu_sweep takes: the named one, else hardware before software, Vulkan first.
+    let mut all = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    all.sort_by_key(|a| a.get_info().device_type == wgpu::DeviceType::Cpu);
+    let Some(adapter) = all.into_iter().find(|a| {
+        want.as_ref()
+            .is_none_or(|w| a.get_info().name.to_lowercase().contains(w))
+    }) else {
+        eprintln!("naive_kernel: skipped: no GPU adapter");
+        return;
+    };
+    let info = adapter.get_info();
+    eprintln!("naive_kernel: adapter {} ({:?})", info.name, info.backend);
+    let naive = Naive::new(&adapter, &sweep);
+    let speed = naive.run();
+    eprintln!("naive_kernel: mean transport speed {speed:.4e} m/s");
+    let steps = naive.drive.len() as u64 * u64::from(naive.total);
+    let mut group = c.benchmark_group("naive_kernel");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(steps));
+    group.bench_function("bench_toml_8192", |b| b.iter(|| naive.run()));
+    group.finish();
+}
+
+criterion_group!(
+    name = benches;
+    config = Criterion::default();
+    targets = bench
+);
+criterion_main!(benches);
