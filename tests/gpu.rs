@@ -151,6 +151,7 @@ fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
             b.set_max_chunk(usize::MAX);
             b.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
             b.set_step_budget(None);
+            b.set_work_limit(None);
             f(b)
         }
         None => {
@@ -912,9 +913,30 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
                 "chunked (3 per dispatch) and unchunked rows differ"
             );
             // Many more submissions, each ending wherever its lanes are ready to plan.
-            gpu.set_work_limit(3_000);
+            gpu.set_work_limit(Some(3_000));
             let short = bits(&gpu.run_batch(&b).unwrap());
             assert_eq!(a, short, "rows differ with shorter submissions");
+            // A limit above the one llvmpipe enforces (65,535 loop iterations), on a run
+            // of 100,000 grid steps, every one stepped: the limiter cuts the submission, and
+            // the chunk is rerun from its start at lower limits.
+            let long = batch(&sweep(
+                &RIGID_INCLINED.replace("measure_cycles = 20", "measure_cycles = 230"),
+            ));
+            gpu.set_skip(0);
+            gpu.set_work_limit(None);
+            let whole = bits(&gpu.run_batch(&long).unwrap());
+            gpu.set_work_limit(Some(1_000_000));
+            let cut = bits(&gpu.run_batch(&long).unwrap());
+            assert_eq!(whole, cut, "rows differ after a submission cut by the loop limiter");
+            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+            if gpu.adapter().is_software {
+                let lowered = gpu.work_limit();
+                assert!(
+                    lowered.is_some_and(|l| l < 1_000_000),
+                    "the work limit was not lowered after a cut: {lowered:?}"
+                );
+            }
+            gpu.set_work_limit(None);
             // Submissions of a few hundred grid steps, on sweeps whose pieces skip grid points
             // (flights and pressed lumps, rigid and compliant): a piece never depends on
             // where a submission ends.

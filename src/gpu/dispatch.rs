@@ -27,6 +27,22 @@ pub(crate) struct Buffers {
 /// LP_MAX_TGSI_LOOP_ITERATIONS, shared by all loops), so a submission stops well before.
 pub(crate) const WORK_LIMIT: u32 = 60_000;
 
+/// The lowest work limit tried after cuts: a lane may run STRETCH * WORK_ITER (1,600)
+/// iterations past its limit before it can stop.
+pub(crate) const MIN_WORK_LIMIT: u32 = 3_200;
+
+/// How a chunk ended.
+pub(crate) enum ChunkEnd {
+    /// Every instance finished: final states and Poincare rings.
+    Done(Vec<GpuState>, Vec<f32>),
+    /// The adapter's loop limiter ended a submission before the work limit stopped a lane
+    /// (the state of that lane is lost): the chunk must be rerun with a lower limit.
+    Cut {
+        /// The instance of the chunk that was cut.
+        instance: usize,
+    },
+}
+
 /// Integration iterations of the shader's hot loop between two of its rare phases. A lane
 /// that needs rare work (a mark, a cycle end, a rigid impact) waits for the next rare phase,
 /// and every lane of a SIMD group pays for the rare phase's code once per phase: on llvmpipe
@@ -181,7 +197,7 @@ pub(crate) fn run_chunk(
     work_limit: u32,
     max_steps: f64,
     skip: u32,
-) -> Result<(Vec<GpuState>, Vec<f32>)> {
+) -> Result<ChunkEnd> {
     // Every submission advances each unfinished instance by at least one piece; this many
     // submissions without finishing means something is wrong (reported as nonfinite).
     let max_passes = (max_steps as u64).saturating_mul(4).max(1000);
@@ -256,10 +272,9 @@ pub(crate) fn run_chunk(
         }
         let cut_bit = bit(STATUS, "CUT");
         if let Some(k) = st.iter().position(|s| s.status & cut_bit != 0) {
-            return Err(Error::Run(format!(
-                "GPU submission cut short by the adapter's loop limit (instance {k} of the chunk); \
-                 WORK_ITER in src/gpu/shaders.rs underestimates the shader's loops"
-            )));
+            // Pop the scope so that it does not outlive this chunk.
+            let _ = pollster::block_on(scope.pop());
+            return Ok(ChunkEnd::Cut { instance: k });
         }
         let all_done = st.iter().all(|s| s.status & done_bit != 0);
         if all_done || passes > max_passes {
@@ -276,7 +291,7 @@ pub(crate) fn run_chunk(
             if let Some(e) = pollster::block_on(scope.pop()) {
                 return Err(Error::Run(format!("GPU dispatch: {e}")));
             }
-            return Ok((st, ring));
+            return Ok(ChunkEnd::Done(st, ring));
         }
     }
 }

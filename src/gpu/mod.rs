@@ -82,10 +82,16 @@ impl GpuBackend {
         self.max_chunk = n.max(1);
     }
 
-    /// Loop-iteration budget of one submission in place of the adapter's (tests use a small
-    /// one to put many more submission boundaries into a run: the rows must not change).
-    pub fn set_work_limit(&mut self, n: u32) {
-        self.work_limit = Some(n);
+    /// Loop-iteration budget of one submission in place of the adapter's (None: the
+    /// adapter's). Tests use a small one to put many more submission boundaries into a run,
+    /// and one above the limiter's to make it cut: the rows must not change.
+    pub fn set_work_limit(&mut self, n: Option<u32>) {
+        self.work_limit = n;
+    }
+
+    /// The work limit in use when set or lowered after a cut (None: the adapter's default).
+    pub fn work_limit(&self) -> Option<u32> {
+        self.work_limit
     }
 
     /// Grid steps per submission in place of the measured pace (None: measured). Tests use a
@@ -200,23 +206,43 @@ impl GpuBackend {
             let max_steps = part.iter().map(|(_, t)| t.t_end / t.dt).fold(0.0, f64::max) + 2.0;
             let pipeline = self.pipelines.get(&self.device, &variant)?;
             let b = self.buffers.as_ref().expect("buffers");
-            let (st, ring) = dispatch::run_chunk(
-                &self.device,
-                &self.queue,
-                pipeline,
-                b,
-                &mut self.pacer,
-                &params,
-                &states,
-                lags as u32,
-                self.work_limit.unwrap_or(if self.summary.is_software {
+            // A limiter that counts more loop iterations than WORK_ITER estimates (llvmpipe
+            // behind OpenGL, whose GLSL keeps the constant loops) cuts a submission: the chunk
+            // is rerun from its start with half the limit, which the backend keeps. Rows do not
+            // depend on where submissions end.
+            let (st, ring) = loop {
+                let limit = self.work_limit.unwrap_or(if self.summary.is_software {
                     dispatch::WORK_LIMIT
                 } else {
                     0
-                }),
-                max_steps,
-                self.skip,
-            )?;
+                });
+                match dispatch::run_chunk(
+                    &self.device,
+                    &self.queue,
+                    pipeline,
+                    b,
+                    &mut self.pacer,
+                    &params,
+                    &states,
+                    lags as u32,
+                    limit,
+                    max_steps,
+                    self.skip,
+                )? {
+                    dispatch::ChunkEnd::Done(st, ring) => break (st, ring),
+                    dispatch::ChunkEnd::Cut { instance } => {
+                        let lower = if limit == 0 { dispatch::WORK_LIMIT } else { limit / 2 };
+                        if lower < dispatch::MIN_WORK_LIMIT {
+                            return Err(Error::Run(format!(
+                                "GPU submission cut short by the adapter's loop limit (instance \
+                                 {instance} of the chunk) even at a work limit of {limit}; \
+                                 WORK_ITER in src/gpu/shaders.rs underestimates the shader's loops"
+                            )));
+                        }
+                        self.work_limit = Some(lower);
+                    }
+                }
+            };
             if let Some(r) = self.raw.as_mut() {
                 r.extend_from_slice(&st);
             }
