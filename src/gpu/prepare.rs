@@ -159,16 +159,17 @@ fn pressed_response(
 }
 
 /// The transient h'' + 2 sigma h' + kappa h = 0 of a pressed compliant contact as RK4 steps of
-/// dt propagate it (`GpuParams::tr`): over n steps RK4 multiplies it by R(A dt)^n, R(z) = 1 + z
-/// + z^2/2 + z^3/6 + z^4/24, which shares A's eigenvectors, so it is the exact solution with
-/// the eigenvalue mu = -sigma + i omega_d's decay and turn replaced by those of R(mu dt).
-/// Zero (not carried in closed form) unless underdamped and RK4-stable.
+/// dt propagate it (`GpuParams::tr`): over n steps RK4 multiplies it by R(A dt)^n, with
+/// R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24, which shares A's eigenvectors, so it is the exact
+/// solution with the eigenvalue mu = -sigma + i omega_d's decay and turn replaced by those of
+/// R(mu dt). Zero (not carried in closed form) unless underdamped and RK4-stable.
 fn rk4_transient(kappa: f64, sigma: f64, dt: f64) -> [f32; 4] {
     rk4_transient_f64(kappa, sigma, dt).map(|x| x as f32)
 }
 
 fn rk4_transient_f64(kappa: f64, sigma: f64, dt: f64) -> [f64; 4] {
-    if !(kappa > 1.0001 * sigma * sigma) {
+    // Written so that NaN parameters fall through to "not carried".
+    if kappa.is_nan() || sigma.is_nan() || kappa <= 1.0001 * sigma * sigma {
         return [0.0; 4];
     }
     let wd = (kappa - sigma * sigma).sqrt();
@@ -181,7 +182,7 @@ fn rk4_transient_f64(kappa: f64, sigma: f64, dt: f64) -> [f64; 4] {
         r = (1.0 + t.0 / k, t.1 / k);
     }
     let rho = r.0.hypot(r.1);
-    if !(rho < 1.0) {
+    if rho.is_nan() || rho >= 1.0 {
         return [0.0; 4];
     }
     [rho.ln() / dt, r.1.atan2(r.0) / dt, sigma, wd]
