@@ -1611,15 +1611,11 @@ fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
     let rp = P.qs.x + P.qs.y * sn + P.qs.z * cs;
     let vp = om * (P.qs.y * cs - P.qs.z * sn);
     let n0 = pressed_n0();
-    // Bounds on the transient over the span (0 for a rigid contact): |h'| <= vt, |N_h| <= nt,
-    // |h^(k)| <= bk.
+    // Bounds on the transient over the span (0 for a rigid contact): |h'| <= vt, |N_h| <= nt.
     var vt = 0.0;
     var nt = 0.0;
     var dr = 0.0;
     var dv = 0.0;
-    var b2 = 0.0;
-    var b3 = 0.0;
-    var b4 = 0.0;
     var n_h = vec2<f32>(0.0);
     var quiet = true;
     if (CONTACT == 1u) {
@@ -1628,16 +1624,13 @@ fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
         dv = s0[I_RV] - vp;
         if (transient_closed()) {
             // h'^2 + kappa h^2 never grows (d/dt = -2 sg h'^2): |h| <= vt / sqrt(kappa),
-            // |h'| <= vt; h'' = -kappa h - 2 sg h' bounds the higher derivatives in turn.
+            // |h'| <= vt, and N_h = m h'' = -m (kappa h + 2 sg h') is bounded by them.
             vt = sqrt(dv * dv + kap * dr * dr);
-            let sg2 = 2.0 * P.tr.z;
-            b2 = vt * (sqrt(kap) + sg2);
-            b3 = kap * vt + sg2 * b2;
-            b4 = kap * b2 + sg2 * b3;
-            nt = P.m_t * b2;
+            nt = P.m_t * vt * (sqrt(kap) + 2.0 * P.tr.z);
             let n_top = n0 + sqrt(P.qs_n.x * P.qs_n.x + P.qs_n.y * P.qs_n.y);
             quiet = nt <= TR_EPS * (abs(n0) + abs(n_top));
-            // N_h and its rate at the start (N_h' = -c h' - d N_h / m).
+            // N_h and its rate at the start (N_h' = -c h' - d N_h / m), for the contact force
+            // sampled at the span's first grid point.
             let nh = -P.c_tray * dr - P.d_tray * dv;
             n_h = vec2<f32>(nh, -P.c_tray * dv - P.d_tray * nh / P.m_t);
         } else {
@@ -1659,23 +1652,18 @@ fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
     let fs = -P.m_t * P.mach0.x * om * om;
     let f = -P.m_t * P.g_u + fs * sn;
     let f1 = fs * om * cs;
-    // Each function's first root is kept out two ways, and the later bound holds: its
-    // periodic part bounded by its second derivative, the transient by its size (a small
-    // ringing); or the whole function by its value, slope and a bound on its second derivative
-    // (a large one).
+    // Each function's first root is kept out by a bound on its periodic part's second
+    // derivative, with the transient's share bounded by its size. (Bounding the whole
+    // function by its value, slope and a Taylor bound on its curvature as well lets a large
+    // ringing skip sooner, 7 % faster on bench.toml, but moved enough chaotic rows to fail
+    // `check` on its fixed sample: docs/performance.md.)
     let gn = om * om * n_amp;
-    let gn_t = gn + P.m_t * b4;
-    let ne = n + n_h.x;
-    let ne1 = n1 + n_h.y;
-    var t_safe = max(safe_time(n - nt, n1, gn), safe_time(ne, ne1, gn_t));
+    var t_safe = safe_time(n - nt, n1, gn);
     if (fric == STICK) {
         let g2 = om * om * abs(fs) + P.f_k * gn;
-        let g2_t = g2 + P.f_k * P.m_t * b4;
         let fn0 = P.f_k * (n - nt);
-        t_safe = min(t_safe, max(safe_time(fn0 - f, P.f_k * n1 - f1, g2),
-            safe_time(P.f_k * ne - f, P.f_k * ne1 - f1, g2_t)));
-        t_safe = min(t_safe, max(safe_time(fn0 + f, P.f_k * n1 + f1, g2),
-            safe_time(P.f_k * ne + f, P.f_k * ne1 + f1, g2_t)));
+        t_safe = min(t_safe, safe_time(fn0 - f, P.f_k * n1 - f1, g2));
+        t_safe = min(t_safe, safe_time(fn0 + f, P.f_k * n1 + f1, g2));
     } else {
         // Sliding: sigma v_r until it reaches 0, with v_r' = K0 + KS sin + KC cos for the
         // periodic part; the transient adds -f_s sigma (h' - h'(start)).
@@ -1684,18 +1672,15 @@ fn pressed_skip(t_next: f32, d: f32, m: f32) -> u32 {
         let vr1 = k.x + k.y * sn + k.z * cs;
         let gv = om * sqrt(k.y * k.y + k.z * k.z);
         let g0 = sigma * vr - P.f_s * (vt + abs(dv));
-        t_safe = min(t_safe, max(safe_time(g0, sigma * vr1, gv),
-            safe_time(sigma * vr, sigma * vr1 - P.f_s * n_h.x / P.m_t, gv + P.f_s * b3)));
+        t_safe = min(t_safe, safe_time(g0, sigma * vr1, gv));
     }
     if (!quiet && started()) {
         // The maxima sampled in a skipped span would leave the transient out, so it samples
         // none (`qs_quiet`) and ends before N or r could reach the window's maxima so far.
         let ht = vt * inverseSqrt(P.c_tray / P.m_t);
         let gr = om * om * P.qs.w;
-        t_safe = min(t_safe, max(safe_time(acc[A_PEAK_N] - nt - n, -n1, gn),
-            safe_time(acc[A_PEAK_N] - ne, -ne1, gn_t)));
-        t_safe = min(t_safe, max(safe_time(acc[A_MAX_LIFT] - ht - rp, -vp, gr),
-            safe_time(acc[A_MAX_LIFT] - (rp + dr), -(vp + dv), gr + b2)));
+        t_safe = min(t_safe, safe_time(acc[A_PEAK_N] - nt - n, -n1, gn));
+        t_safe = min(t_safe, safe_time(acc[A_MAX_LIFT] - ht - rp, -vp, gr));
     }
     let room = tau + t_safe - t_next;
     if (!(room >= P.dt)) {
