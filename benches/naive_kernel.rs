@@ -173,8 +173,11 @@ impl Naive {
 fn bench(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml");
     let sweep = Sweep::load(&path).expect("sweeps/bench.toml");
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    let want = std::env::var("VIBROSWEEP_ADAPTER").ok().map(|s| s.to_lowercase());
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let want = std::env::var("VIBROSWEEP_ADAPTER")
+        .ok()
+        .map(|s| s.to_lowercase());
     // The adapter gpu_sweep takes: the named one, else hardware before software, Vulkan first.
     let mut all = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
     all.sort_by_key(|a| a.get_info().device_type == wgpu::DeviceType::Cpu);

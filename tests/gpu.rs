@@ -100,8 +100,8 @@ fn host_structs_match_the_wgsl_layout() {
 #[test]
 fn the_naive_benchmark_kernel_validates() {
     let file = "benches/naive_rk4.wgsl";
-    let src = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(file))
-        .expect(file);
+    let src =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(file)).expect(file);
     let module = naga::front::wgsl::parse_str(&src)
         .unwrap_or_else(|e| panic!("{file}:\n{}", e.emit_to_string_with_path(&src, file)));
     naga::valid::Validator::new(
@@ -927,7 +927,10 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
             let whole = bits(&gpu.run_batch(&long).unwrap());
             gpu.set_work_limit(Some(1_000_000));
             let cut = bits(&gpu.run_batch(&long).unwrap());
-            assert_eq!(whole, cut, "rows differ after a submission cut by the loop limiter");
+            assert_eq!(
+                whole, cut,
+                "rows differ after a submission cut by the loop limiter"
+            );
             gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
             if gpu.adapter().is_software {
                 let lowered = gpu.work_limit();
@@ -1129,7 +1132,10 @@ fn landing_transients_skip_in_closed_form_without_changing_rows() {
             let every_raw = gpu.run_raw(&b).unwrap();
             gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
             for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
-                assert!(every[k].flight > 0.05 && every[k].flight < 0.7, "instance {k} lifts off");
+                assert!(
+                    every[k].flight > 0.05 && every[k].flight < 0.7,
+                    "instance {k} lifts off"
+                );
                 // Skipping starts while the landing's transient still rings.
                 assert!(
                     (a.pieces as f64) < 0.6 * e.pieces as f64,
@@ -1142,19 +1148,58 @@ fn landing_transients_skip_in_closed_form_without_changing_rows() {
                 let near = |x: f64, y: f64, rel: f64, abs: f64, what: &str| {
                     assert_near(k, what, x, y, rel, abs)
                 };
-                near(a.transport_speed, e.transport_speed, 1e-4, 1e-7, "transport_speed");
+                near(
+                    a.transport_speed,
+                    e.transport_speed,
+                    1e-4,
+                    1e-7,
+                    "transport_speed",
+                );
                 near(a.flight, e.flight, 1e-4, 0.0, "flight");
                 near(a.slide, e.slide, 1e-4, 1e-6, "slide");
                 near(a.stick, e.stick, 1e-4, 1e-6, "stick");
-                near(a.peak_load_ratio, e.peak_load_ratio, 1e-4, 0.0, "peak_load_ratio");
-                near(a.max_flight_height, e.max_flight_height, 1e-4, 1e-12, "max_flight_height");
+                near(
+                    a.peak_load_ratio,
+                    e.peak_load_ratio,
+                    1e-4,
+                    0.0,
+                    "peak_load_ratio",
+                );
+                near(
+                    a.max_flight_height,
+                    e.max_flight_height,
+                    1e-4,
+                    1e-12,
+                    "max_flight_height",
+                );
                 let scale = 9.81 * e.transport_speed.abs().max(0.01);
-                near(a.drive_power, e.drive_power, 1e-4, 1e-5 * scale, "drive_power");
-                near(a.friction_loss, e.friction_loss, 1e-4, 1e-5 * scale, "friction_loss");
-                near(a.contact_loss, e.contact_loss, 1e-4, 1e-5 * scale, "contact_loss");
+                near(
+                    a.drive_power,
+                    e.drive_power,
+                    1e-4,
+                    1e-5 * scale,
+                    "drive_power",
+                );
+                near(
+                    a.friction_loss,
+                    e.friction_loss,
+                    1e-4,
+                    1e-5 * scale,
+                    "friction_loss",
+                );
+                near(
+                    a.contact_loss,
+                    e.contact_loss,
+                    1e-4,
+                    1e-5 * scale,
+                    "contact_loss",
+                );
                 assert_eq!(a.regime, e.regime, "instance {k}: regime");
                 assert_eq!(a.period, e.period, "instance {k}: period");
-                assert_eq!(a.impacts_per_cycle, e.impacts_per_cycle, "instance {k}: impacts");
+                assert_eq!(
+                    a.impacts_per_cycle, e.impacts_per_cycle,
+                    "instance {k}: impacts"
+                );
             }
         },
     );

@@ -231,7 +231,11 @@ impl GpuBackend {
                 )? {
                     dispatch::ChunkEnd::Done(st, ring) => break (st, ring),
                     dispatch::ChunkEnd::Cut { instance } => {
-                        let lower = if limit == 0 { dispatch::WORK_LIMIT } else { limit / 2 };
+                        let lower = if limit == 0 {
+                            dispatch::WORK_LIMIT
+                        } else {
+                            limit / 2
+                        };
                         if lower < dispatch::MIN_WORK_LIMIT {
                             return Err(Error::Run(format!(
                                 "GPU submission cut short by the adapter's loop limit (instance \

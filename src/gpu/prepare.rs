@@ -479,7 +479,10 @@ mod tests {
             if n == 100 {
                 // The exact solution is off by RK4's error, ~ n (omega dt)^5 / 120 relative.
                 let off = (exact[1] - y[1]).abs() / size;
-                assert!(off > 1e-6 && off < 1e-3, "exact vs RK4 after 100 steps: {off:e}");
+                assert!(
+                    off > 1e-6 && off < 1e-3,
+                    "exact vs RK4 after 100 steps: {off:e}"
+                );
             }
         }
     }
