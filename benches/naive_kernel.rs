@@ -45,13 +45,7 @@ struct Naive {
 }
 
 impl Naive {
-    fn new(adapter: &wgpu::Adapter, sweep: &Sweep) -> Naive {
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("naive.device"),
-            required_limits: adapter.limits(),
-            ..Default::default()
-        }))
-        .expect("device");
+    fn new(device: wgpu::Device, queue: wgpu::Queue, sweep: &Sweep) -> Naive {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("naive_rk4.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("naive_rk4.wgsl").into()),
@@ -173,24 +167,20 @@ impl Naive {
 fn bench(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml");
     let sweep = Sweep::load(&path).expect("sweeps/bench.toml");
-    let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    let want = std::env::var("VIBROSWEEP_ADAPTER")
-        .ok()
-        .map(|s| s.to_lowercase());
-    // The adapter gpu_sweep takes: the named one, else hardware before software, Vulkan first.
-    let mut all = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
-    all.sort_by_key(|a| a.get_info().device_type == wgpu::DeviceType::Cpu);
-    let Some(adapter) = all.into_iter().find(|a| {
-        want.as_ref()
-            .is_none_or(|w| a.get_info().name.to_lowercase().contains(w))
-    }) else {
-        eprintln!("naive_kernel: skipped: no GPU adapter");
-        return;
+    // The adapter gpu_sweep takes (the backend's own choice).
+    let want = std::env::var("VIBROSWEEP_ADAPTER").ok();
+    let (summary, device, queue) = match vibrosweep::gpu::open(want.as_deref()) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("naive_kernel: skipped: no GPU adapter ({e})");
+            return;
+        }
     };
-    let info = adapter.get_info();
-    eprintln!("naive_kernel: adapter {} ({:?})", info.name, info.backend);
-    let naive = Naive::new(&adapter, &sweep);
+    eprintln!(
+        "naive_kernel: adapter {} ({}, {})",
+        summary.name, summary.backend, summary.device_type
+    );
+    let naive = Naive::new(device, queue, &sweep);
     let speed = naive.run();
     eprintln!("naive_kernel: mean transport speed {speed:.4e} m/s");
     let steps = naive.drive.len() as u64 * u64::from(naive.total);

@@ -113,3 +113,11 @@ pub(crate) fn device(adapter: &wgpu::Adapter) -> Result<(wgpu::Device, wgpu::Que
     pollster::block_on(adapter.request_device(&desc))
         .map_err(|e| Error::Run(format!("GPU device on {:?}: {e}", adapter.get_info().name)))
 }
+
+/// The adapter a name picks (`choose`), its summary, and a device on it: what the backend runs
+/// on, and what benches/naive_kernel.rs runs its yardstick kernel on.
+pub fn open(want: Option<&str>) -> Result<(AdapterSummary, wgpu::Device, wgpu::Queue)> {
+    let a = choose(&instance(), want)?;
+    let (device, queue) = device(&a)?;
+    Ok((summarize(&a), device, queue))
+}

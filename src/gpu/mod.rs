@@ -16,7 +16,7 @@ pub mod shaders;
 
 use std::collections::BTreeMap;
 
-pub use context::{list_adapters, AdapterSummary};
+pub use context::{list_adapters, open, AdapterSummary};
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};
@@ -49,10 +49,7 @@ impl GpuBackend {
     /// then software). `Err(Error::Run(..))` naming what was found when nothing matches or
     /// there is no adapter.
     pub fn new(adapter: Option<&str>) -> Result<GpuBackend> {
-        let instance = context::instance();
-        let a = context::choose(&instance, adapter)?;
-        let summary = context::summarize(&a);
-        let (device, queue) = context::device(&a)?;
+        let (summary, device, queue) = context::open(adapter)?;
         let pipelines = pipeline::Pipelines::new(&device);
         Ok(GpuBackend {
             summary,
