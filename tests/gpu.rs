@@ -955,12 +955,14 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
     );
 }
 
-/// Rows and raw states of a batch run skipping the grid points `bits` allow, and stepping
-/// every one: (skipping rows, skipping states, stepping rows, stepping states).
+/// Rows and raw states of a batch run skipping the grid points `bits` allow, and skipping
+/// only those `stepping` allows (0: stepping every one): (skipping rows, skipping states,
+/// stepping rows, stepping states).
 fn skip_and_step(
     gpu: &mut GpuBackend,
     b: &[(Instance, Timing)],
     bits: u32,
+    stepping: u32,
 ) -> (
     Vec<Metrics>,
     Vec<vibrosweep::gpu::layout::GpuState>,
@@ -970,7 +972,7 @@ fn skip_and_step(
     gpu.set_skip(bits);
     let skip = gpu.run_batch(b).unwrap();
     let skip_raw = gpu.run_raw(b).unwrap();
-    gpu.set_skip(0);
+    gpu.set_skip(stepping);
     let every = gpu.run_batch(b).unwrap();
     let every_raw = gpu.run_raw(b).unwrap();
     gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
@@ -1029,7 +1031,7 @@ fn flights_skip_grid_points_without_changing_rows() {
             let s = sweep(&text);
             let b = batch(&s);
             // Flights alone (a pressed lump's skipping has a test of its own).
-            let (skip, skip_raw, every, every_raw) = skip_and_step(gpu, &b, SKIP_FLIGHT);
+            let (skip, skip_raw, every, every_raw) = skip_and_step(gpu, &b, SKIP_FLIGHT, 0);
             // Skipping happened where the lump flies, and only there.
             for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
                 let (fl, steps) = (every[k].flight, 22.0 * 500.0);
@@ -1124,13 +1126,8 @@ fn landing_transients_skip_in_closed_form_without_changing_rows() {
             let s = sweep(LANDINGS);
             let b = batch(&s);
             // Flights skip either way: only the pressed lump's skipping differs.
-            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
-            let skip = gpu.run_batch(&b).unwrap();
-            let skip_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_skip(SKIP_FLIGHT);
-            let every = gpu.run_batch(&b).unwrap();
-            let every_raw = gpu.run_raw(&b).unwrap();
-            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+            let (skip, skip_raw, every, every_raw) =
+                skip_and_step(gpu, &b, SKIP_FLIGHT | SKIP_PRESSED, SKIP_FLIGHT);
             for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
                 assert!(
                     every[k].flight > 0.05 && every[k].flight < 0.7,
@@ -1253,7 +1250,7 @@ fn a_pressed_lump_skips_grid_points_without_changing_rows() {
             for text in [PRESSED.to_string(), rigid] {
                 let s = sweep(&text);
                 let b = batch(&s);
-                let (skip, skip_raw, every, every_raw) = skip_and_step(gpu, &b, SKIP_PRESSED);
+                let (skip, skip_raw, every, every_raw) = skip_and_step(gpu, &b, SKIP_PRESSED, 0);
                 let steps = 22.0 * 500.0;
                 let mut sticking = 0;
                 for (k, (a, e)) in skip_raw.iter().zip(&every_raw).enumerate() {
