@@ -280,6 +280,123 @@ fn sensitive_instances_are_judged_by_range_and_regime_means() {
 }
 
 #[test]
+fn one_instance_in_another_attractor_does_not_decide_a_small_regime_mean_but_a_shared_bias_does() {
+    // What a changing-seed CI run met: six sensitive hop instances, each ensemble within a few
+    // mm/s, and the GPU on one of them in an attractor 0.07 m/s away that no member reached
+    // (the 90 % range verdict allows such instances). The ensembles' scatter alone (SE 1.3e-3)
+    // would call that mean 0.012 m/s off; the paired differences' own scatter says it is one
+    // instance. The same 0.012 m/s shared by all six is a bias, and it fails.
+    let e = 24;
+    let centres = [-0.116, -0.13, -0.10, -0.12, -0.11, -0.12];
+    let mut ens = Vec::new();
+    for &c in &centres {
+        for j in 0..e {
+            let mut m = Metrics::nan();
+            m.transport_speed = c + 3e-3 * ((j as f64 / (e - 1) as f64) - 0.5) * 2.0;
+            m.amp_x = 1e-3;
+            m.amp_y = 0.5e-3;
+            m.period = 1;
+            m.regime = Some(Regime::Hop);
+            ens.push(m);
+        }
+    }
+    let cands: Vec<Candidate> = sample_sweep(&bench(), centres.len(), 0).unwrap();
+    assert_eq!(cands.len(), centres.len());
+    let opts = CheckOptions {
+        ensemble: e,
+        ..CheckOptions::default()
+    };
+    let mean_of = |offsets: &[f64]| {
+        let gpu: Vec<Metrics> = centres
+            .iter()
+            .zip(offsets)
+            .enumerate()
+            .map(|(i, (&c, &o))| {
+                let mut m = ens[i * e].clone();
+                m.transport_speed = c + o;
+                m
+            })
+            .collect();
+        let r = judge(&cands, &gpu, &ens, &opts);
+        assert!(r.instances.iter().all(|x| !x.robust));
+        r.verdicts
+            .iter()
+            .find(|v| matches!(v, Verdict::Mean { .. }))
+            .unwrap()
+            .clone()
+    };
+    let outlier = mean_of(&[0.0, 0.0, 0.0, 0.0, 0.0, -0.0714]);
+    assert!(outlier.passed(), "{outlier}");
+    let Verdict::Mean {
+        n,
+        gpu,
+        reference,
+        tolerance,
+        std_error,
+        noise_sigmas,
+        paired_error,
+        paired_sigmas,
+        ..
+    } = outlier.clone()
+    else {
+        panic!()
+    };
+    assert_eq!(n, 6);
+    let d = (gpu - reference).abs();
+    assert!(
+        d > tolerance + noise_sigmas * std_error,
+        "the ensembles' scatter alone would fail it: {outlier}"
+    );
+    // One outlier x among n: mean x/n, paired SE about x/n, so it sits near one paired SE.
+    assert!(
+        (paired_error - 0.0714 / 6.0).abs() < 0.1 * 0.0714 / 6.0,
+        "{outlier}"
+    );
+    assert!(
+        paired_sigmas > noise_sigmas,
+        "5 degrees of freedom: {paired_sigmas}"
+    );
+    assert!(
+        outlier.to_string().contains("scatter of the differences"),
+        "{outlier}"
+    );
+    let bias = mean_of(&[-0.0119; 6]);
+    assert!(!bias.passed(), "{bias}");
+    // A bias within the tolerance passes, as before.
+    let small = mean_of(&[-0.001; 6]);
+    assert!(small.passed(), "{small}");
+}
+
+#[test]
+fn student_t_sigmas_match_closed_forms() {
+    use vibrosweep::check::student_t_sigmas;
+    let tail = 0.5 * statrs_free_erfc(3.0 / std::f64::consts::SQRT_2);
+    let p = 1.0 - tail;
+    // dof 1 is Cauchy: F(x) = 1/2 + atan(x)/pi.
+    let t1 = (std::f64::consts::PI * (p - 0.5)).tan();
+    assert!((student_t_sigmas(3.0, 1) - t1).abs() < 1e-6 * t1, "{t1}");
+    // dof 2: F(x) = 1/2 + x / (2 sqrt(2 + x^2)), so x = a sqrt(2 / (1 - a^2)), a = 2p - 1.
+    let a = 2.0 * p - 1.0;
+    let t2 = a * (2.0 / (1.0 - a * a)).sqrt();
+    assert!((student_t_sigmas(3.0, 2) - t2).abs() < 1e-6 * t2, "{t2}");
+    // Many degrees of freedom: the normal 3 sigma.
+    assert!((student_t_sigmas(3.0, 100_000) - 3.0).abs() < 1e-3);
+    assert!(student_t_sigmas(3.0, 0).is_nan());
+}
+
+/// erfc by its series, for the test's own closed forms (independent of the library's).
+fn statrs_free_erfc(x: f64) -> f64 {
+    // erf(x) = 2/sqrt(pi) sum (-1)^n x^(2n+1) / (n! (2n+1)); fine for x ~ 2.
+    let mut term = x;
+    let mut sum = x;
+    for n in 1..200 {
+        term *= -x * x / n as f64;
+        sum += term / (2 * n + 1) as f64;
+    }
+    1.0 - 2.0 / std::f64::consts::PI.sqrt() * sum
+}
+
+#[test]
 fn nan_and_stopped_instances_compare_as_documented() {
     let tol = Tolerances::default();
     let mut a = Metrics::nan();

@@ -24,10 +24,15 @@
 //!
 //! Verdicts, per sweep (a call of [`check`]): the point-by-point rate on robust instances at
 //! least 97 %, the in-range rate on sensitive instances at least 90 %, and per reference regime of the
-//! sensitive instances the mean transport speed (GPU vs ensemble mean) within `max(2 %, 0.5 mm/s)` plus 3 standard errors of the sampling noise that one run per instance
-//! carries (measured from the ensembles; without it the reference fails against itself: see
-//! [`Tolerances::mean_noise_sigmas`]). A sample drawn with a seed that changes every run is held
-//! to the rates less the `margin_sigmas` binomial margin of its size ([`required_passes`]).
+//! sensitive instances the mean transport speed (GPU vs ensemble mean) within
+//! `max(2 %, 0.5 mm/s)` plus the sampling noise that one run per instance carries (without it
+//! the reference fails against itself: see [`Tolerances::mean_noise_sigmas`]): the larger of 3
+//! standard errors predicted from the ensembles' scatter and the Student-t multiple (same
+//! one-sided level, n - 1 degrees of freedom) of the observed standard error of the paired
+//! differences. The second is what a paired test uses; it matters in small regime groups, where
+//! one instance in another attractor (allowed by the 90 % range verdict) would otherwise decide
+//! the mean. A sample drawn with a seed that changes every run is held to the rates less the
+//! `margin_sigmas` binomial margin of its size ([`required_passes`]).
 
 mod perturb;
 pub mod ranges;
@@ -181,27 +186,9 @@ pub fn rate_threshold(p0: f64, n: usize, sigmas: f64) -> f64 {
     p0 - sigmas * (p0 * (1.0 - p0) / n as f64).sqrt()
 }
 
-/// The complementary error function (the Chebyshev fit `erfcc` of Numerical Recipes;
-/// relative error < 1.2e-7).
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t
-        * (-z * z - 1.265_512_23
-            + t * (1.000_023_68
-                + t * (0.374_091_96
-                    + t * (0.096_784_18
-                        + t * (-0.186_288_06
-                            + t * (0.278_868_07
-                                + t * (-1.135_203_98
-                                    + t * (1.488_515_87
-                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-            .exp();
-    if x >= 0.0 {
-        r
-    } else {
-        2.0 - r
-    }
+/// The one-sided standard normal tail `Phi(-sigmas)`.
+fn normal_tail(sigmas: f64) -> f64 {
+    0.5 * statrs::function::erf::erfc(sigmas / std::f64::consts::SQRT_2)
 }
 
 /// Passes required of `n` trials for a required rate `p0` less a margin of `sigmas`: with
@@ -220,7 +207,7 @@ pub fn required_passes(p0: f64, n: usize, sigmas: f64) -> usize {
     if p0 >= 1.0 {
         return n;
     }
-    let alpha = 0.5 * erfc(sigmas / std::f64::consts::SQRT_2);
+    let alpha = normal_tail(sigmas);
     let mut lg = vec![0.0f64; n + 1];
     for i in 1..=n {
         lg[i] = lg[i - 1] + (i as f64).ln();
@@ -328,6 +315,14 @@ pub enum Verdict {
         std_error: f64,
         /// Standard errors added to `tolerance` ([`Tolerances::mean_noise_sigmas`]).
         noise_sigmas: f64,
+        /// Standard error of the mean of the paired differences `gpu - ensemble mean` as they
+        /// scatter over the sample (NaN below 2 instances), m/s: it also carries the GPU's own
+        /// scatter, which can exceed a member's (an f32 run reaching an attractor that no
+        /// 2^-24 f64 perturbation reached, as the range verdict allows for 10 %).
+        paired_error: f64,
+        /// Student-t quantile (n - 1 degrees of freedom) at the one-sided level of
+        /// `noise_sigmas` standard normal deviations, applied to `paired_error`.
+        paired_sigmas: f64,
     },
 }
 
@@ -338,15 +333,46 @@ impl Verdict {
             Verdict::Rate {
                 passes, min_passes, ..
             } => passes >= min_passes,
+            Verdict::Mean { gpu, reference, .. } => {
+                (gpu - reference).abs() <= self.mean_allowance().unwrap_or(0.0)
+            }
+        }
+    }
+
+    /// A mean verdict's allowed |difference|: the tolerance plus the larger of the two noise
+    /// terms, `noise_sigmas x std_error` (the ensembles' scatter) and `paired_sigmas x
+    /// paired_error` (the observed scatter of the differences); None for a rate.
+    pub fn mean_allowance(&self) -> Option<f64> {
+        match self {
+            Verdict::Rate { .. } => None,
             Verdict::Mean {
-                gpu,
-                reference,
                 tolerance,
                 std_error,
                 noise_sigmas,
+                paired_error,
+                paired_sigmas,
                 ..
-            } => (gpu - reference).abs() <= tolerance + noise_sigmas * std_error,
+            } => {
+                let paired = paired_sigmas * paired_error;
+                let paired = if paired.is_finite() { paired } else { 0.0 };
+                Some(tolerance + (noise_sigmas * std_error).max(paired))
+            }
         }
+    }
+}
+
+/// The Student-t quantile with `dof` degrees of freedom at the one-sided tail of `sigmas`
+/// standard normal deviations (`Phi(-sigmas)`), so that a small sample's own scatter estimate
+/// is held to the same false-alarm rate as the normal 3 sigma; NaN for `dof < 1`.
+pub fn student_t_sigmas(sigmas: f64, dof: usize) -> f64 {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    if dof < 1 {
+        return f64::NAN;
+    }
+    let tail = normal_tail(sigmas);
+    match StudentsT::new(0.0, 1.0, dof as f64) {
+        Ok(t) => t.inverse_cdf(1.0 - tail),
+        Err(_) => f64::NAN,
     }
 }
 
@@ -879,6 +905,7 @@ pub fn judge(
     for regime in [Regime::Stick, Regime::Slide, Regime::Hop, Regime::Aperiodic] {
         let mut n = 0usize;
         let (mut sg, mut sr, mut var) = (0.0, 0.0, 0.0);
+        let mut diffs: Vec<f64> = Vec::new();
         for (c, r) in instances.iter().enumerate() {
             if r.robust || r.reference.regime != Some(regime) {
                 continue;
@@ -889,6 +916,7 @@ pub fn judge(
             n += 1;
             sg += r.gpu.transport_speed;
             sr += r.ensemble_speed_mean;
+            diffs.push(r.gpu.transport_speed - r.ensemble_speed_mean);
             // Scatter of one ensemble member around the ensemble mean.
             let members = &ens[c * e..(c + 1) * e];
             let v: Vec<f64> = members
@@ -905,6 +933,14 @@ pub fn judge(
             continue;
         }
         let (gm, rm) = (sg / n as f64, sr / n as f64);
+        // The paired differences' own scatter: the sample variance of gpu - ensemble mean.
+        let paired_error = if n > 1 {
+            let md = gm - rm;
+            let v = diffs.iter().map(|d| (d - md).powi(2)).sum::<f64>() / (n - 1) as f64;
+            (v / n as f64).sqrt()
+        } else {
+            f64::NAN
+        };
         verdicts.push(Verdict::Mean {
             name: format!(
                 "sensitive {} instances: mean transport speed",
@@ -918,6 +954,8 @@ pub fn judge(
             // SE of the difference of the means = sqrt(sum var (1 + 1/e)) / n.
             std_error: (var * (1.0 + 1.0 / e as f64)).sqrt() / n as f64,
             noise_sigmas: tol.mean_noise_sigmas,
+            paired_error,
+            paired_sigmas: student_t_sigmas(tol.mean_noise_sigmas, n - 1),
         });
     }
     let diffs = metric_diffs(&instances);

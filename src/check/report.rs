@@ -52,14 +52,23 @@ impl fmt::Display for Verdict {
                 tolerance,
                 std_error,
                 noise_sigmas,
+                paired_error,
+                paired_sigmas,
             } => {
                 let d = (gpu - reference).abs();
                 write!(
                     f,
                     "{tag} {name} (n = {n}): gpu {gpu:.6e} m/s, ensemble {reference:.6e} m/s, \
-                     |difference| {d:.3e} m/s, allowed {tolerance:.3e} + {noise_sigmas} x {std_error:.3e} \
-                     (sampling noise) m/s"
+                     |difference| {d:.3e} m/s, allowed {tolerance:.3e} + max({noise_sigmas} x \
+                     {std_error:.3e} (ensemble scatter)"
                 )?;
+                if paired_error.is_finite() {
+                    write!(
+                        f,
+                        ", {paired_sigmas:.2} x {paired_error:.3e} (scatter of the differences)"
+                    )?;
+                }
+                write!(f, ") m/s")?;
                 if d > *tolerance && self.passed() {
                     write!(f, " [beyond max(2 %, 0.5 mm/s) alone]")?;
                 }
