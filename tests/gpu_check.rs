@@ -9,8 +9,8 @@
 //! instances per bundled sweep (256); `VIBROSWEEP_CHECK_SEED` replays a changing-seed run.
 //! `VIBROSWEEP_CHECK_ENSEMBLE` sets the ensemble (default `CheckOptions`'s, 24).
 //! Cost: the reference runs 24 members per instance (about 2.5e4 steps each over the table), so
-//! 2000 per kind is 1.2e9 reference steps per kind and seed: the whole file takes about 20
-//! minutes on 2 cores (lavapipe), most of it in the reference.
+//! 2000 per kind is 1.2e9 reference steps per kind and seed: the whole file takes 20 to 50
+//! minutes on 2 cores (lavapipe, by the VM), most of it in the reference.
 
 use std::io::Write;
 use std::path::PathBuf;

@@ -3,6 +3,8 @@
 //! clamping, bilinear kinks, gap closure, diode blocking) and every time mark met exactly
 //! (cycle boundaries, window start and end, impulse time).
 
+use std::cell::RefCell;
+
 use nalgebra::Vector2;
 
 use super::accum::Window;
@@ -117,6 +119,17 @@ pub struct Integrator<'a, O: Observer> {
     impulse_done: bool,
     /// The last impact left the material sticking (v_r = 0).
     last_impact_stuck: bool,
+    /// Buffers of event location, reused: a root search evaluates an event some ten times per
+    /// located event, and fresh zeroed buffers each time were a tenth of a bulk run's time.
+    loc: RefCell<Box<LocScratch>>,
+}
+
+/// What one event evaluation inside a step needs besides the integrator (see `loc`).
+struct LocScratch {
+    sc: Scratch,
+    se: State,
+    kd: State,
+    ev: Events,
 }
 
 /// Copy the active part of a state in whole blocks of 4 (inline vector moves; a library memcpy
@@ -403,6 +416,12 @@ impl<'a, O: Observer> Integrator<'a, O> {
             stop: None,
             impulse_done: false,
             last_impact_stuck: false,
+            loc: RefCell::new(Box::new(LocScratch {
+                sc: Scratch::new(),
+                se: [0.0; NS],
+                kd: [0.0; NS],
+                ev: Events::new(),
+            })),
         };
         let has_contact =
             it.ctx.k > 0 && (it.mode.rigid_contact || it.mode.phase[0] == Phase::Pressing);
@@ -856,12 +875,12 @@ impl<'a, O: Observer> Integrator<'a, O> {
 
     /// The value of event `kind` and its rounding noise after a sub-step of `theta * h`.
     fn event_and_noise_at(&self, k1: &State, h: f64, kind: Ev, theta: f64) -> (f64, f64) {
-        let mut se = [0.0; NS];
-        let mut kd = [0.0; NS];
-        let mut ev = Events::new();
-        self.substep(k1, theta * h, &mut se);
-        let aux = self.eval(self.t + theta * h, &se, &self.mode, &mut kd);
-        self.events(&se, &aux, &self.mode, &mut ev);
+        let mut loc = self.loc.borrow_mut();
+        let LocScratch { sc, se, kd, ev } = &mut **loc;
+        // The sub-step's end phase is the phase at t + theta h: no third sin/cos.
+        let end = self.substep_with(k1, theta * h, se, sc);
+        let aux = self.ctx.eval_at(&end, se, &self.mode, kd).0;
+        self.events(se, &aux, &self.mode, ev);
         (0..ev.n)
             .find(|&i| ev.kind[i] == kind)
             .map(|i| (ev.val[i], ev.noise[i]))
@@ -888,14 +907,18 @@ impl<'a, O: Observer> Integrator<'a, O> {
     /// One RK4 sub-step of length h from the current state (event location; phases computed
     /// directly from t).
     fn substep(&self, k1: &State, h: f64, out: &mut State) {
+        let mut loc = self.loc.borrow_mut();
+        self.substep_with(k1, h, out, &mut loc.sc);
+    }
+
+    /// [`Self::substep`] with the stage buffers given; returns the drive phase at its end.
+    fn substep_with(&self, k1: &State, h: f64, out: &mut State, sc: &mut Scratch) -> Clock {
         let f = self.ctx.inst.frequency;
         let mid = Clock::at(f, self.t + 0.5 * h);
         let end = Clock::at(f, self.t + h);
-        let mut sc = Scratch::new();
         *out = self.s;
-        rk4(
-            &self.ctx, &mid, &end, &self.s, k1, &self.mode, h, out, &mut sc,
-        );
+        rk4(&self.ctx, &mid, &end, &self.s, k1, &self.mode, h, out, sc);
+        end
     }
 
     /// Look for a point inside the step where the event function is positive, nearest the
