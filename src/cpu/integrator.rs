@@ -868,11 +868,6 @@ impl<'a, O: Observer> Integrator<'a, O> {
         m
     }
 
-    /// The value of event `kind` after a sub-step of `theta * h` from the step start.
-    fn event_at(&self, k1: &State, h: f64, kind: Ev, theta: f64) -> f64 {
-        self.event_and_noise_at(k1, h, kind, theta).0
-    }
-
     /// The value of event `kind` and its rounding noise after a sub-step of `theta * h`.
     fn event_and_noise_at(&self, k1: &State, h: f64, kind: Ev, theta: f64) -> (f64, f64) {
         let mut loc = self.loc.borrow_mut();
@@ -936,7 +931,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
     }
 
     /// Locate the root of an event function in [a, 1] (fraction of h), with g(a) > 0 >= g(1),
-    /// by the Illinois method; returns the first point found on the fired side.
+    /// by the Illinois method; returns the first point found on the fired side, or sooner a
+    /// point on the fired side within the value's rounding noise of zero: closer than that the
+    /// function has no sign to follow. (A layer's penetration is a difference of two positions:
+    /// near its root it is exactly zero over a stretch of rounding, where the secant stalls on
+    /// g = 0 and bisection ground on to the stretch's edge, some 35 sub-steps per event.)
     fn locate(&self, k1: &State, h: f64, kind: Ev, a: f64, ga: f64, g1: f64) -> f64 {
         let (mut a, mut ga, mut b, mut gb) = (a, ga, 1.0f64, g1);
         let mut side = 0i8;
@@ -949,7 +948,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
             if !(c > a && c < b) {
                 c = 0.5 * (a + b);
             }
-            let gc = self.event_at(k1, h, kind, c);
+            let (gc, noise) = self.event_and_noise_at(k1, h, kind, c);
+            if gc <= 0.0 && gc >= -noise {
+                return c;
+            }
             if gc > 0.0 {
                 a = c;
                 ga = gc;
