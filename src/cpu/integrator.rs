@@ -119,8 +119,8 @@ pub struct Integrator<'a, O: Observer> {
     impulse_done: bool,
     /// The last impact left the material sticking (v_r = 0).
     last_impact_stuck: bool,
-    /// Buffers of event location, reused: a root search evaluates an event some ten times per
-    /// located event, and fresh zeroed buffers each time were a tenth of a bulk run's time.
+    /// Buffers of event location, reused: a root search evaluates an event several times per
+    /// located event, and zeroing fresh buffers each time took 6 % of a bulk run's time.
     loc: RefCell<Box<LocScratch>>,
 }
 
