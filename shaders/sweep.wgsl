@@ -2328,7 +2328,12 @@ fn end_of_trial() {
         }
         lit += 1u;
         trial_req = loc_next();
-        return;
+        // A final trial to lb right after this one ended there would repeat it bit for bit:
+        // this trial's end is the event point.
+        if (!(loc_final && gc <= 0.0)) {
+            return;
+        }
+        trial_req = -1.0;
     }
     // s0 moves to the trial's end: the piece's end (no event), or the located event's time
     // (aux at the new s0, mode before the event). One place for both: on llvmpipe every
