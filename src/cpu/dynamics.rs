@@ -699,18 +699,19 @@ impl Ctx {
             let layers = if plain { 1 } else { self.k };
             let vu = s[VU];
             d[U] = vu;
-            // Drag on each layer, from its absolute velocity: -kappa_l |v_j| v_j.
+            // Bounded by the arrays' size, so that the layer loops need no bounds checks.
+            let layers = layers.min(MAX_LAYERS);
+            // Drag on each layer, from its absolute velocity: -kappa_l |v_j| v_j (each layer's
+            // speed |v_j| taken once, for both components).
             let drag = !plain && self.kappa_l > 0.0;
-            let drag_w = |j: usize| {
-                let vwj = s[vw(j)];
-                -self.kappa_l * (vu * vu + vwj * vwj).sqrt() * vwj
-            };
+            let mut speed = [0.0; MAX_LAYERS];
             let mut d_u = 0.0;
             if drag {
                 let mut p_drag = 0.0;
                 for j in 0..layers {
                     let vwj = s[vw(j)];
                     let sp = (vu * vu + vwj * vwj).sqrt();
+                    speed[j] = sp;
                     d_u -= self.kappa_l * sp * vu;
                     p_drag += self.kappa_l * sp * sp * sp;
                 }
@@ -718,6 +719,7 @@ impl Ctx {
             } else {
                 d[quad::DRAG] = 0.0;
             }
+            let drag_w = |j: usize| -self.kappa_l * speed[j] * s[vw(j)];
             let g_ut = self.m_t * self.g_u + d_u;
             if C == CON_RIGID || C == CON_RIGID_PLAIN {
                 let g_wt = self.m_t * self.g_w + if drag { drag_w(0) } else { 0.0 };
@@ -755,11 +757,14 @@ impl Ctx {
                 let (f_t, _, star, _) = self.bottom_forces(b, Some(n1), mode);
                 ft = f_t;
                 aux.f_t_star = star;
-                for j in 0..layers {
-                    let above = if j + 1 < layers { aux.n[j + 1] } else { 0.0 };
+                // Top down, each layer's contact force handed to the one below.
+                let mut above = 0.0;
+                for j in (0..layers).rev() {
+                    let nj = aux.n[j];
                     d[w(j)] = s[vw(j)];
                     let dw = if drag { drag_w(j) } else { 0.0 };
-                    d[vw(j)] = (aux.n[j] - above + dw) * self.inv_ml + self.g_w;
+                    d[vw(j)] = (nj - above + dw) * self.inv_ml + self.g_w;
+                    above = nj;
                 }
             }
             d[VU] = (ft + g_ut) * self.inv_mt;
