@@ -699,7 +699,12 @@ impl Ctx {
             let layers = if plain { 1 } else { self.k };
             let vu = s[VU];
             d[U] = vu;
-            // Bounded by the arrays' size, so that the layer loops need no bounds checks.
+            // Bounded by the arrays' size, so that the layer loops need no bounds checks (the
+            // sweep file's validation keeps layers within it).
+            debug_assert!(
+                layers <= MAX_LAYERS,
+                "{layers} layers, at most {MAX_LAYERS}"
+            );
             let layers = layers.min(MAX_LAYERS);
             // Drag on each layer, from its absolute velocity: -kappa_l |v_j| v_j (each layer's
             // speed |v_j| taken once, for both components).
