@@ -2164,30 +2164,39 @@ fn hot() {
     let ev = need_eval;
     let h = select(h_trial, 0.0, ev);
     let te = select(t_end, tau, ev);
-    // A lump in closed-form flight over a kinematic tray needs no stages: its end comes from
-    // the lift-off state (rhs patches st); the stages below are then discarded.
+    // A lump in closed-form flight needs no stages for itself: its end comes from the
+    // lift-off state (over a kinematic tray rhs patches st).
     let fly = CF && (flags & F_FLIGHT) != 0u && !ev;
     trial_fly = fly;
     let qs = CF && MACHINE == 0u && pc_qs && !ev;
     trial_qs = qs;
     cf_patch = false;
-    rk_stage1(h);
-    rhs(tau + 0.5 * h);
-    var pl = ax_pl;
-    rk_stage2(h);
-    rhs(tau + 0.5 * h);
-    pl = pl || ax_pl;
-    rk_stage3(h);
-    rhs(te);
-    pl = pl || ax_pl;
-    rk_final(h);
+    // Over a kinematic tray a closed-form trial needs no stages: the lump's end state comes
+    // from its closed form, and the quadratures from it too (pressed) or stay as they are (in
+    // flight their rates are exactly zero, so RK4 added zeros). Where the driver skips a branch
+    // that no lane takes (llvmpipe of Mesa 25; 22.3 runs every branch masked), a SIMD group of
+    // closed-form lanes skips three evaluations. Rows are bit-identical to running them.
+    let closed = CF && MACHINE == 0u && (fly || qs) && (disp.skip & SKIP_STAGES) != 0u;
+    var pl = false;
+    if (!closed) {
+        rk_stage1(h);
+        rhs(tau + 0.5 * h);
+        pl = ax_pl;
+        rk_stage2(h);
+        rhs(tau + 0.5 * h);
+        pl = pl || ax_pl;
+        rk_stage3(h);
+        rhs(te);
+        pl = pl || ax_pl;
+        rk_final(h);
+    }
     if (CF && MACHINE != 0u && fly) {
         flight_fix_s1();
     }
     if (qs) {
         pressed_patch_s1(te);
     }
-    if (ev) {
+    if (ev || (closed && fly)) {
         copy_s0_st();
     } else {
         copy_s1_st();

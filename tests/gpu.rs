@@ -9,12 +9,15 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use vibrosweep::backend::Backend;
-use vibrosweep::gpu::layout::{field_offsets, SKIP_FLIGHT, SKIP_PRESSED};
+use vibrosweep::gpu::layout::{field_offsets, SKIP_FLIGHT, SKIP_PRESSED, SKIP_STAGES};
 use vibrosweep::gpu::shaders::{Variant, SHADERS, WORKGROUP_SIZE};
 use vibrosweep::gpu::GpuBackend;
 use vibrosweep::metrics::{Metrics, Regime};
 use vibrosweep::model::Instance;
 use vibrosweep::sweep::{Sweep, Timing};
+
+/// The backend's default: every kind of skipping on.
+const ALL_SKIPS: u32 = SKIP_FLIGHT | SKIP_PRESSED | SKIP_STAGES;
 
 // ---------------------------------------------------------------- naga, no GPU needed
 
@@ -149,7 +152,7 @@ fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
     match g.as_mut().unwrap() {
         Some(b) => {
             b.set_max_chunk(usize::MAX);
-            b.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+            b.set_skip(ALL_SKIPS);
             b.set_step_budget(None);
             b.set_work_limit(None);
             f(b)
@@ -931,7 +934,7 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
                 whole, cut,
                 "rows differ after a submission cut by the loop limiter"
             );
-            gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+            gpu.set_skip(ALL_SKIPS);
             if gpu.adapter().is_software {
                 let lowered = gpu.work_limit();
                 assert!(
@@ -969,13 +972,14 @@ fn skip_and_step(
     Vec<Metrics>,
     Vec<vibrosweep::gpu::layout::GpuState>,
 ) {
-    gpu.set_skip(bits);
+    // Both with the unused stages skipped, as runs are (that has a test of its own).
+    gpu.set_skip(bits | SKIP_STAGES);
     let skip = gpu.run_batch(b).unwrap();
     let skip_raw = gpu.run_raw(b).unwrap();
-    gpu.set_skip(stepping);
+    gpu.set_skip(stepping | SKIP_STAGES);
     let every = gpu.run_batch(b).unwrap();
     let every_raw = gpu.run_raw(b).unwrap();
-    gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+    gpu.set_skip(ALL_SKIPS);
     (skip, skip_raw, every, every_raw)
 }
 
@@ -1336,6 +1340,59 @@ fn a_pressed_lump_skips_grid_points_without_changing_rows() {
                     );
                     assert_eq!(a.regime, e.regime, "instance {k}: regime");
                     assert_eq!(a.period, e.period, "instance {k}: period");
+                }
+            }
+        },
+    );
+}
+
+/// A closed-form trial over a kinematic tray (a flight, or a pressed lump skipping grid points)
+/// leaves out the RK4 stages it would discard: rows and final states are bit for bit those of
+/// running them, on flights of compliant and rigid lumps, pressed and sliding lumps, and a
+/// sample of the benchmark sweep (whose lanes fly, bounce, slide and stick).
+#[test]
+fn closed_form_trials_skip_their_stages_without_changing_rows() {
+    with_gpu(
+        "closed_form_trials_skip_their_stages_without_changing_rows",
+        |gpu| {
+            let rigid = LONG_FLIGHTS
+                .replace(
+                    "contact = \"compliant\"",
+                    "contact = \"rigid\"\nrestitution = 0.4",
+                )
+                .replace("stiffness = 4.0e6\ndamping_ratio = 0.2\n", "");
+            let bench =
+                Sweep::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml"))
+                    .unwrap_or_else(|e| panic!("{e}"));
+            let sets = [
+                ("long flights, compliant", batch(&sweep(LONG_FLIGHTS))),
+                ("long flights, rigid", batch(&sweep(&rigid))),
+                ("rigid, inclined", batch(&sweep(RIGID_INCLINED))),
+                (
+                    "bench.toml, every 64th",
+                    batch(&bench).into_iter().step_by(64).collect(),
+                ),
+            ];
+            for (name, b) in &sets {
+                gpu.set_skip(SKIP_FLIGHT | SKIP_PRESSED);
+                let staged = gpu.run_batch(b).unwrap();
+                let staged_raw = gpu.run_raw(b).unwrap();
+                gpu.set_skip(ALL_SKIPS);
+                let lean = gpu.run_batch(b).unwrap();
+                let lean_raw = gpu.run_raw(b).unwrap();
+                assert_eq!(staged.len(), lean.len());
+                for (k, (a, e)) in lean.iter().zip(&staged).enumerate() {
+                    assert_eq!(
+                        format!("{:?}", a.cells()),
+                        format!("{:?}", e.cells()),
+                        "{name}, instance {k}: rows differ with the stages skipped"
+                    );
+                }
+                for (k, (a, e)) in lean_raw.iter().zip(&staged_raw).enumerate() {
+                    assert!(
+                        bytemuck::bytes_of(a) == bytemuck::bytes_of(e),
+                        "{name}, instance {k}: final states differ with the stages skipped"
+                    );
                 }
             }
         },

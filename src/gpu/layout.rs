@@ -343,6 +343,9 @@ pub const SKIP_FLIGHT: u32 = 1;
 /// `GpuDispatch::skip`: a lump pressed on a kinematic tray skips grid points (a compliant one
 /// with its contact's transient in closed form, or, overdamped, once that has died out).
 pub const SKIP_PRESSED: u32 = 2;
+/// `GpuDispatch::skip`: a closed-form trial over a kinematic tray (flight or pressed) does not
+/// run the RK4 stages, whose results it would discard (rows are bit-identical either way).
+pub const SKIP_STAGES: u32 = 4;
 
 /// One submission: WGSL `Dispatch` in shaders/sweep.wgsl (uniform).
 #[repr(C)]
@@ -363,8 +366,10 @@ pub struct GpuDispatch {
     /// Always 0, but unknown to the shader compiler: it keeps compensated sums (Kahan, two-sum)
     /// from being simplified away by the algebraic optimisations of fast-math compilers.
     pub opaque_zero: u32,
-    /// Which pieces may skip grid points (tests compare with stepping every one): bit 0 a
-    /// lump in closed-form flight over a kinematic tray, bit 1 a lump pressed on one, see [`SKIP_FLIGHT`] and [`SKIP_PRESSED`].
+    /// Which work may be skipped (tests compare with doing it): bit 0 grid points of a lump
+    /// in closed-form flight over a kinematic tray, bit 1 those of a lump pressed on one, bit 2
+    /// the unused RK4 stages of such closed-form trials; see [`SKIP_FLIGHT`], [`SKIP_PRESSED`]
+    /// and [`SKIP_STAGES`].
     pub skip: u32,
 }
 

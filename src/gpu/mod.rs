@@ -64,7 +64,7 @@ impl GpuBackend {
             },
             max_chunk: usize::MAX,
             work_limit: None,
-            skip: layout::SKIP_FLIGHT | layout::SKIP_PRESSED,
+            skip: layout::SKIP_FLIGHT | layout::SKIP_PRESSED | layout::SKIP_STAGES,
             raw: None,
         })
     }
@@ -98,8 +98,8 @@ impl GpuBackend {
         self.pacer.fixed = steps;
     }
 
-    /// Which pieces may skip grid points, bits `layout::SKIP_*` (tests compare with stepping
-    /// every one; the default is all).
+    /// Which work may be skipped, bits `layout::SKIP_*` (tests compare with doing it; the
+    /// default is all).
     #[doc(hidden)]
     pub fn set_skip(&mut self, bits: u32) {
         self.skip = bits;

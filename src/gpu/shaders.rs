@@ -219,6 +219,7 @@ impl Variant {
         c(&mut h, "STATE_SLOTS", layout::STATE_SLOTS as u32);
         c(&mut h, "SKIP_FLIGHT", layout::SKIP_FLIGHT);
         c(&mut h, "SKIP_PRESSED", layout::SKIP_PRESSED);
+        c(&mut h, "SKIP_STAGES", layout::SKIP_STAGES);
         c(&mut h, "ACC_SLOTS", layout::ACC_SLOTS as u32);
         c(&mut h, "MAXL", layout::MAX_LAYERS as u32);
         for (name, idx) in layout::ACC {
