@@ -2171,14 +2171,17 @@ fn hot() {
     let qs = CF && MACHINE == 0u && pc_qs && !ev;
     trial_qs = qs;
     cf_patch = false;
-    // Over a kinematic tray a closed-form trial needs no stages: the lump's end state comes
-    // from its closed form, and the quadratures from it too (pressed) or stay as they are (in
-    // flight their rates are exactly zero, so RK4 added zeros). Where the driver skips a branch
-    // that no lane takes (llvmpipe of Mesa 25; 22.3 runs every branch masked), a SIMD group of
-    // closed-form lanes skips three evaluations. Rows are bit-identical to running them.
-    let closed = CF && MACHINE == 0u && (fly || qs) && (disp.skip & SKIP_STAGES) != 0u;
+    // Trials that would discard their RK4 stages do not run them: an evaluation at s0 (it
+    // uses the end evaluation only), and over a kinematic tray a closed-form trial, whose
+    // lump's end state comes from its closed form and whose quadratures come from it too
+    // (pressed) or stay as they are (in flight their rates are exactly zero: RK4 added zeros).
+    // Where the driver skips a branch that no lane takes (llvmpipe of Mesa 25; 22.3 runs every
+    // branch masked), a SIMD group of such lanes skips three evaluations. Rows are
+    // bit-identical to running them (SKIP_STAGES off).
+    let lean_ok = (disp.skip & SKIP_STAGES) != 0u;
+    let closed = CF && MACHINE == 0u && (fly || qs) && lean_ok;
     var pl = false;
-    if (!closed) {
+    if (!(closed || (ev && lean_ok))) {
         rk_stage1(h);
         rhs(tau + 0.5 * h);
         pl = ax_pl;

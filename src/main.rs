@@ -447,8 +447,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     "hardware"
                 };
                 println!(
-                    "{} | {} | {} ({kind}) | {}",
-                    a.name, a.backend, a.device_type, a.limits
+                    "{} | {} | {} ({kind}) | {} | {}",
+                    a.name, a.backend, a.device_type, a.driver, a.limits
                 );
             }
             Ok(ExitCode::SUCCESS)

@@ -1346,10 +1346,11 @@ fn a_pressed_lump_skips_grid_points_without_changing_rows() {
     );
 }
 
-/// A closed-form trial over a kinematic tray (a flight, or a pressed lump skipping grid points)
-/// leaves out the RK4 stages it would discard: rows and final states are bit for bit those of
-/// running them, on flights of compliant and rigid lumps, pressed and sliding lumps, and a
-/// sample of the benchmark sweep (whose lanes fly, bounce, slide and stick).
+/// A trial leaves out the RK4 stages it would discard (an evaluation at s0; over a kinematic
+/// tray a flight or a pressed lump in closed form): rows and final states are bit for bit those
+/// of running them, on flights of compliant and rigid lumps, pressed and sliding lumps, a
+/// sample of the benchmark sweep (whose lanes fly, bounce, slide and stick), and machines with
+/// dynamics (lump and bulk on one_mass, a two-mass electromagnet).
 #[test]
 fn closed_form_trials_skip_their_stages_without_changing_rows() {
     with_gpu(
@@ -1361,16 +1362,38 @@ fn closed_form_trials_skip_their_stages_without_changing_rows() {
                     "contact = \"rigid\"\nrestitution = 0.4",
                 )
                 .replace("stiffness = 4.0e6\ndamping_ratio = 0.2\n", "");
-            let bench =
-                Sweep::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml"))
-                    .unwrap_or_else(|e| panic!("{e}"));
+            let bundled = |name: &str| {
+                Sweep::load(
+                    &Path::new(env!("CARGO_MANIFEST_DIR"))
+                        .join("sweeps")
+                        .join(name),
+                )
+                .unwrap_or_else(|e| panic!("{e}"))
+            };
             let sets = [
                 ("long flights, compliant", batch(&sweep(LONG_FLIGHTS))),
                 ("long flights, rigid", batch(&sweep(&rigid))),
                 ("rigid, inclined", batch(&sweep(RIGID_INCLINED))),
                 (
                     "bench.toml, every 64th",
-                    batch(&bench).into_iter().step_by(64).collect(),
+                    batch(&bundled("bench.toml"))
+                        .into_iter()
+                        .step_by(64)
+                        .collect(),
+                ),
+                (
+                    "one_mass.toml, every 8th",
+                    batch(&bundled("one_mass.toml"))
+                        .into_iter()
+                        .step_by(8)
+                        .collect(),
+                ),
+                (
+                    "two_mass.toml, every 4th",
+                    batch(&bundled("two_mass.toml"))
+                        .into_iter()
+                        .step_by(4)
+                        .collect(),
                 ),
             ];
             for (name, b) in &sets {

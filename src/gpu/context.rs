@@ -12,6 +12,9 @@ pub struct AdapterSummary {
     pub backend: String,
     /// Device type (DiscreteGpu, IntegratedGpu, Cpu, ...).
     pub device_type: String,
+    /// Driver and its version as it reports them (lavapipe: "llvmpipe, Mesa 25.0.7 ..."):
+    /// the same adapter name hides drivers of different speed.
+    pub driver: String,
     /// A software rasteriser (llvmpipe/lavapipe, SwiftShader, WARP): buffers live in host memory.
     pub is_software: bool,
     /// The limits that matter here: max storage binding, workgroups per dimension, max buffer.
@@ -59,6 +62,12 @@ pub(crate) fn summarize(a: &wgpu::Adapter) -> AdapterSummary {
         name: info.name.clone(),
         backend: format!("{:?}", info.backend),
         device_type: format!("{:?}", info.device_type),
+        driver: [info.driver.as_str(), info.driver_info.as_str()]
+            .iter()
+            .filter(|s| !s.is_empty())
+            .copied()
+            .collect::<Vec<_>>()
+            .join(", "),
         is_software: is_software(&info),
         limits: format!(
             "max_storage_buffer_binding_size={} max_compute_workgroups_per_dimension={} max_buffer_size={}",

@@ -343,8 +343,9 @@ pub const SKIP_FLIGHT: u32 = 1;
 /// `GpuDispatch::skip`: a lump pressed on a kinematic tray skips grid points (a compliant one
 /// with its contact's transient in closed form, or, overdamped, once that has died out).
 pub const SKIP_PRESSED: u32 = 2;
-/// `GpuDispatch::skip`: a closed-form trial over a kinematic tray (flight or pressed) does not
-/// run the RK4 stages, whose results it would discard (rows are bit-identical either way).
+/// `GpuDispatch::skip`: a trial that would discard its RK4 stages does not run them: an
+/// evaluation at s0, and a closed-form trial over a kinematic tray (flight or pressed). Rows
+/// are bit-identical either way.
 pub const SKIP_STAGES: u32 = 4;
 
 /// One submission: WGSL `Dispatch` in shaders/sweep.wgsl (uniform).
@@ -368,7 +369,7 @@ pub struct GpuDispatch {
     pub opaque_zero: u32,
     /// Which work may be skipped (tests compare with doing it): bit 0 grid points of a lump
     /// in closed-form flight over a kinematic tray, bit 1 those of a lump pressed on one, bit 2
-    /// the unused RK4 stages of such closed-form trials; see [`SKIP_FLIGHT`], [`SKIP_PRESSED`]
+    /// RK4 stages that a trial would discard; see [`SKIP_FLIGHT`], [`SKIP_PRESSED`]
     /// and [`SKIP_STAGES`].
     pub skip: u32,
 }

@@ -267,8 +267,8 @@ impl Backend for GpuBackend {
 
     fn device(&self) -> String {
         format!(
-            "{} ({}, {})",
-            self.summary.name, self.summary.device_type, self.summary.backend
+            "{} ({}, {}; {})",
+            self.summary.name, self.summary.device_type, self.summary.backend, self.summary.driver
         )
     }
 
