@@ -22,8 +22,15 @@ pub struct AdapterSummary {
 }
 
 /// The instance, configured from the environment (`WGPU_BACKEND` and friends).
+///
+/// The flags are a release build's in every build: with wgpu's debug-build default (`DEBUG`),
+/// naga writes the source line of every statement into the SPIR-V, looking each up by a scan of
+/// the shader's text, which made pipeline creation in the test profile several times slower.
+/// `WGPU_DEBUG=1` and `WGPU_VALIDATION=1` still turn debugging on.
 pub(crate) fn instance() -> wgpu::Instance {
-    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.flags = wgpu::InstanceFlags::VALIDATION_INDIRECT_CALL;
+    wgpu::Instance::new(desc.with_env())
 }
 
 /// Every adapter the instance can see, best first (hardware before software).
