@@ -121,6 +121,10 @@ struct Dispatch {
 @group(0) @binding(1) var<storage, read> params: array<Params>;
 @group(0) @binding(2) var<storage, read_write> states: array<State>;
 @group(0) @binding(3) var<storage, read_write> ring: array<f32>;
+/// What the host reads after each submission instead of every state: [0] instances not done,
+/// [1] and [2] grid steps taken (low word, carries), [3] 1 + the index of an instance the loop
+/// limiter cut (0: none). Zeroed by the host before each submission.
+@group(0) @binding(4) var<storage, read_write> progress: array<atomic<u32>, 4>;
 
 const PI: f32 = 3.14159265358979;
 const TWO_PI: f32 = 6.28318530717959;
@@ -2526,6 +2530,14 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (!stop && (status & S_DONE) == 0u) {
         // The loop ended neither at a stop nor at the end: the adapter's loop limiter cut it.
         status |= S_CUT;
+        atomicMax(&progress[3], idx + 1u);
     }
     store();
+    if ((status & S_DONE) == 0u) {
+        atomicAdd(&progress[0], 1u);
+    }
+    let lo = atomicAdd(&progress[1], steps);
+    if (lo + steps < lo) {
+        atomicAdd(&progress[2], 1u);
+    }
 }

@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use super::layout::{bit, GpuDispatch, GpuParams, GpuState, STATUS};
+use super::layout::{GpuDispatch, GpuParams, GpuState};
 use super::shaders::WORKGROUP_SIZE;
 use crate::error::{Error, Result};
 
@@ -19,8 +19,14 @@ pub(crate) struct Buffers {
     ring: wgpu::Buffer,
     read_states: wgpu::Buffer,
     read_ring: wgpu::Buffer,
+    /// The shader's progress counters (instances not done, steps taken, a cut instance).
+    progress: wgpu::Buffer,
+    read_progress: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
 }
+
+/// Bytes of the progress counters: four u32.
+const PROGRESS_BYTES: u64 = 16;
 
 /// Loop iterations one invocation may spend per submission on a software adapter: llvmpipe
 /// ends every loop of an invocation after 65,535 iterations in all (gallivm's
@@ -105,6 +111,16 @@ impl Buffers {
             ring_bytes,
             U::MAP_READ | U::COPY_DST,
         );
+        let progress = buf(
+            "sweep.integrate.progress",
+            PROGRESS_BYTES,
+            U::STORAGE | U::COPY_SRC | U::COPY_DST,
+        );
+        let read_progress = buf(
+            "sweep.integrate.progress.readback",
+            PROGRESS_BYTES,
+            U::MAP_READ | U::COPY_DST,
+        );
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("sweep.integrate.bind_group"),
             layout,
@@ -125,6 +141,10 @@ impl Buffers {
                     binding: 3,
                     resource: ring.as_entire_binding(),
                 },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: progress.as_entire_binding(),
+                },
             ],
         });
         Buffers {
@@ -136,6 +156,8 @@ impl Buffers {
             ring,
             read_states,
             read_ring,
+            progress,
+            read_progress,
             bind_group,
         }
     }
@@ -215,15 +237,6 @@ pub(crate) fn run_chunk(
     }
     queue.submit([enc.finish()]);
     let groups = (n as u32).div_ceil(WORKGROUP_SIZE);
-    let done_bit = bit(STATUS, "DONE");
-    let progress = |st: &GpuState, p: &GpuParams| {
-        st.cyc as f64 * (p.cyc_int as f64 + p.cyc_frac_hi as f64) + st.i_next as f64
-    };
-    let mut before: Vec<f64> = states
-        .iter()
-        .zip(params)
-        .map(|(s, p)| progress(s, p))
-        .collect();
     let mut passes = 0u64;
     loop {
         let budget = pacer.budget(n);
@@ -241,6 +254,7 @@ pub(crate) fn run_chunk(
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("sweep.integrate.pass"),
         });
+        enc.clear_buffer(&b.progress, 0, None);
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("sweep.integrate.pass"),
@@ -250,34 +264,32 @@ pub(crate) fn run_chunk(
             pass.set_bind_group(0, &b.bind_group, &[]);
             pass.dispatch_workgroups(groups, 1, 1);
         }
+        // Between submissions only the progress counters come back (16 bytes, not every
+        // state: that readback took a fifth of a bench.toml run on lavapipe).
+        enc.copy_buffer_to_buffer(&b.progress, 0, &b.read_progress, 0, PROGRESS_BYTES);
         let t0 = Instant::now();
         queue.submit([enc.finish()]);
-        device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Run(format!("GPU poll: {e}")))?;
+        let words: Vec<u32> =
+            bytemuck::pod_collect_to_vec(&map_read(device, &b.read_progress, PROGRESS_BYTES)?);
         let secs = t0.elapsed().as_secs_f64();
         passes += 1;
-        let bytes = map_read_states(device, queue, b, n)?;
-        let st: Vec<GpuState> = bytemuck::pod_collect_to_vec(&bytes);
+        let (left, cut) = (words[0], words[3]);
         // Instance-steps this submission took, for sizing the next one.
-        let mut taken = 0.0;
-        for (k, s) in st.iter().enumerate() {
-            let p = progress(s, &params[k]);
-            taken += (p - before[k]).max(0.0);
-            before[k] = p;
-        }
+        let taken = ((words[2] as u64) << 32 | words[1] as u64) as f64;
         if secs > 1e-3 && taken > 0.0 {
             let rate = taken / secs;
             pacer.rate = Some(pacer.rate.map_or(rate, |r| 0.5 * (r + rate)));
         }
-        let cut_bit = bit(STATUS, "CUT");
-        if let Some(k) = st.iter().position(|s| s.status & cut_bit != 0) {
+        if cut != 0 {
             // Pop the scope so that it does not outlive this chunk.
             let _ = pollster::block_on(scope.pop());
-            return Ok(ChunkEnd::Cut { instance: k });
+            return Ok(ChunkEnd::Cut {
+                instance: cut as usize - 1,
+            });
         }
-        let all_done = st.iter().all(|s| s.status & done_bit != 0);
-        if all_done || passes > max_passes {
+        if left == 0 || passes > max_passes {
+            let bytes = map_read_states(device, queue, b, n)?;
+            let st: Vec<GpuState> = bytemuck::pod_collect_to_vec(&bytes);
             let ring = if ring_bytes > 0 {
                 let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("sweep.integrate.readback"),

@@ -16,6 +16,8 @@ pub mod shaders;
 
 use std::collections::BTreeMap;
 
+use rayon::prelude::*;
+
 pub use context::{list_adapters, open, AdapterSummary};
 
 use crate::backend::Backend;
@@ -194,10 +196,13 @@ impl GpuBackend {
         self.pipelines.get(&self.device, &variant)?;
         let mut out = Vec::with_capacity(items.len());
         for part in items.chunks(chunk) {
-            let params: Vec<layout::GpuParams> =
-                part.iter().map(|(i, t)| prepare::params(i, t)).collect();
+            // On the host's threads (a tenth of a bench.toml run on one): the adapter waits.
+            let params: Vec<layout::GpuParams> = part
+                .par_iter()
+                .map(|(i, t)| prepare::params(i, t))
+                .collect();
             let states: Vec<layout::GpuState> = part
-                .iter()
+                .par_iter()
                 .map(|(i, _)| prepare::initial_state(i))
                 .collect();
             let max_steps = part.iter().map(|(_, t)| t.t_end / t.dt).fold(0.0, f64::max) + 2.0;

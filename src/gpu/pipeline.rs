@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 
 /// The pipelines of one device.
 pub(crate) struct Pipelines {
-    /// Layout of group 0: dispatch uniform, params, states, Poincare ring.
+    /// Layout of group 0: dispatch uniform, params, states, Poincare ring, progress counters.
     pub layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
     cache: HashMap<Variant, wgpu::ComputePipeline>,
@@ -36,6 +36,7 @@ impl Pipelines {
                 entry(1, wgpu::BufferBindingType::Storage { read_only: true }),
                 entry(2, wgpu::BufferBindingType::Storage { read_only: false }),
                 entry(3, wgpu::BufferBindingType::Storage { read_only: false }),
+                entry(4, wgpu::BufferBindingType::Storage { read_only: false }),
             ],
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
