@@ -541,6 +541,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let f = self.ctx.inst.frequency;
         let mut grid: u64 = 0; // index of the last grid point reached
         let mut next_cycle: u64 = 1;
+        // The next cycle boundary's time, divided out once per cycle rather than per step (the
+        // division sat on every step's critical path, ahead of its length).
+        let mut t_cycle = (next_cycle as f64) / f;
         // Boxed: handing the end derivatives to the next step is a pointer swap.
         let mut k1 = Box::new([0.0; NS]);
         // Boxed: handing the end forces to the next step is a pointer swap.
@@ -605,7 +608,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
         while self.stop.is_none() {
             // Next time to reach: the grid point or a mark, whichever comes first.
             let t_grid = (grid + 1) as f64 * dt;
-            let mut t_mark = (next_cycle as f64) / f;
+            let mut t_mark = t_cycle;
             if !self.window.started && self.timing.t_settle < t_mark {
                 t_mark = self.timing.t_settle;
             }
@@ -814,9 +817,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     self.window
                         .start(&self.ctx, t_next, &self.s, &aux0, &self.mode);
                 }
-                if ((next_cycle as f64) / f - t_next).abs() <= merge {
+                if (t_cycle - t_next).abs() <= merge {
                     self.window.cycle_boundary(&self.ctx, &self.s, &aux0);
                     next_cycle += 1;
+                    t_cycle = (next_cycle as f64) / f;
                 }
                 if let Some(imp) = self.ctx.inst.impulse {
                     if !self.impulse_done && (imp.time - t_next).abs() <= merge {
