@@ -99,7 +99,12 @@ fn rhs<T: Real>(s: [T; 4], a: T, p: [T; 4]) -> [T; 4] {
 
 #[inline(always)]
 fn axpy<T: Real>(s: [T; 4], h: T, k: [T; 4]) -> [T; 4] {
-    [s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3]]
+    [
+        s[0] + h * k[0],
+        s[1] + h * k[1],
+        s[2] + h * k[2],
+        s[3] + h * k[3],
+    ]
 }
 
 /// One instance from rest on the tray over `total` steps of `dt`; its transport speed over the

@@ -174,7 +174,7 @@ impl Window {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn sample(&mut self, ctx: &Ctx, s: &State, aux: &Aux) {
         self.x.add(aux.x);
         self.y.add(aux.y);

@@ -122,6 +122,9 @@ pub struct Integrator<'a, O: Observer> {
     /// Buffers of event location, reused: a root search evaluates an event several times per
     /// located event, and zeroing fresh buffers each time took 6 % of a bulk run's time.
     loc: RefCell<Box<LocScratch>>,
+    /// Closed-form flight takes whole grid steps in a loop of its own (see `run_gen`); off only
+    /// to prove that it changes no bit.
+    lean_flight: bool,
 }
 
 /// What one event evaluation inside a step needs besides the integrator (see `loc`).
@@ -416,6 +419,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
             stop: None,
             impulse_done: false,
             last_impact_stuck: false,
+            lean_flight: true,
             loc: RefCell::new(Box::new(LocScratch {
                 sc: Scratch::new(),
                 se: [0.0; NS],
@@ -528,6 +532,30 @@ impl<'a, O: Observer> Integrator<'a, O> {
         }
     }
 
+    /// Without the lean loop of closed-form flight: every step through the general step, for
+    /// tests that compare the two bit for bit.
+    pub fn without_lean_flight(mut self) -> Self {
+        self.lean_flight = false;
+        self
+    }
+
+    /// The next mark: the next cycle boundary (`t_cycle`), the window's start, an impulse or the
+    /// end, whichever comes first.
+    #[inline(always)]
+    fn next_mark(&self, t_cycle: f64) -> f64 {
+        let mut t_mark = t_cycle;
+        if !self.window.started && self.timing.t_settle < t_mark {
+            t_mark = self.timing.t_settle;
+        }
+        t_mark = t_mark.min(self.timing.t_end);
+        if let Some(imp) = self.ctx.inst.impulse {
+            if !self.impulse_done && imp.time < t_mark {
+                t_mark = imp.time;
+            }
+        }
+        t_mark
+    }
+
     /// Run to the end of the window and return the metrics.
     pub fn run(self) -> Metrics {
         super::dynamics::with_kinds!(self.ctx, |B, C| self.run_gen::<B, C>())
@@ -605,20 +633,87 @@ impl<'a, O: Observer> Integrator<'a, O> {
             };
         }
         let mut events_here = 0u32;
+        let merge = 1e-9 * dt;
         while self.stop.is_none() {
-            // Next time to reach: the grid point or a mark, whichever comes first.
-            let t_grid = (grid + 1) as f64 * dt;
-            let mut t_mark = t_cycle;
-            if !self.window.started && self.timing.t_settle < t_mark {
-                t_mark = self.timing.t_settle;
-            }
-            t_mark = t_mark.min(t_end);
-            if let Some(imp) = self.ctx.inst.impulse {
-                if !self.impulse_done && imp.time < t_mark {
-                    t_mark = imp.time;
+            if self.lean_flight
+                && ev_fresh
+                && suppressed.is_none()
+                && events_here == 0
+                && self.mode.friction != Friction::Stick
+                && !self.mode.rigid_contact
+                && self.ballistic_gen::<B, C>()
+            {
+                // Closed-form flight in a loop of its own: whole grid steps with no mark and no
+                // event in them, each the same arithmetic as the general step below takes for
+                // it (which redoes, bit for bit, the step this loop leaves at). Its few live
+                // values stay in registers, where the general step keeps its many on the stack.
+                let n = self.ctx.len;
+                let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
+                // No mark passes inside the loop, so the next one stays where it is.
+                let t_mark = self.next_mark(t_cycle);
+                // Only the four coordinates of the parabola move: s1 and the state agree on the
+                // rest from here on (the mode, and with it snap, leaves them alone in flight).
+                copy_active(&mut s1, &self.s, n);
+                loop {
+                    let t_grid = (grid + 1) as f64 * dt;
+                    if (t_grid - t_mark).abs() <= merge || t_grid >= t_mark {
+                        break;
+                    }
+                    let h = t_grid - self.t;
+                    if !(h > 0.0 && (h - dt).abs() <= merge) {
+                        break;
+                    }
+                    if self.ctx.rigid
+                        && self.s[w(0)] - aux0.y <= 0.0
+                        && self.s[vw(0)] - aux0.vy < 0.0
+                    {
+                        break;
+                    }
+                    let end = clk0.rotate(&rot_full);
+                    s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
+                    s1[VU] = self.s[VU] + h * gu;
+                    s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
+                    s1[vw(0)] = self.s[vw(0)] + h * gw;
+                    if self.ctx.aux_gen::<B, C>(&end, &s1, &self.mode, &mut aux1) {
+                        break;
+                    }
+                    if !s1[..n].iter().sum::<f64>().is_finite() {
+                        break;
+                    }
+                    self.events_gen::<B, C>(&s1, &aux1, &self.mode, &mut ev1);
+                    if (0..ev0.n).any(|i| ev1.val[i] <= 0.0) {
+                        break;
+                    }
+                    self.window
+                        .segment(&self.ctx, self.t, t_grid, &s1, &aux1, &self.mode);
+                    for i in [U, VU, w(0), vw(0)] {
+                        self.s[i] = s1[i];
+                    }
+                    self.t = t_grid;
+                    k1_at = Some(end);
+                    if let Some(e) = &mut k1_expect {
+                        let mut a = Aux::default();
+                        self.ctx.eval_gen::<B, C>(&end, &s1, &self.mode, e, &mut a);
+                    }
+                    std::mem::swap(&mut aux0, &mut aux1);
+                    clk0 = end;
+                    self.snap(&aux0);
+                    std::mem::swap(&mut ev0, &mut ev1);
+                    grid += 1;
+                    #[cfg(test)]
+                    tests::LEAN_STEPS.with(|c| c.set(c.get() + 1));
+                    self.obs.sample(&Sample {
+                        t: self.t,
+                        s: &self.s,
+                        aux: &aux0,
+                        mode: &self.mode,
+                        ctx: &self.ctx,
+                    });
                 }
             }
-            let merge = 1e-9 * dt;
+            // Next time to reach: the grid point or a mark, whichever comes first.
+            let t_grid = (grid + 1) as f64 * dt;
+            let t_mark = self.next_mark(t_cycle);
             let (t_next, on_grid, on_mark) = if (t_grid - t_mark).abs() <= merge {
                 (t_mark, true, true)
             } else if t_grid < t_mark {
@@ -1227,5 +1322,83 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 self.settle_contact(false);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::Cell;
+    use std::path::Path;
+
+    use super::{Integrator, NoObserver, Observer, Sample};
+    use crate::metrics::{Cell as Value, Metrics};
+    use crate::sweep::Sweep;
+
+    thread_local! {
+        /// Grid steps the lean flight loop took on this thread.
+        pub(super) static LEAN_STEPS: Cell<u64> = const { Cell::new(0) };
+    }
+
+    /// A row, its reals as bit patterns.
+    fn bits(m: &Metrics) -> Vec<String> {
+        m.cells()
+            .iter()
+            .map(|c| match c {
+                Value::Real(v) => format!("{:016x}", v.to_bits()),
+                Value::Int(v) => v.to_string(),
+                Value::Flag(v) => v.to_string(),
+                Value::Text(t) => format!("{t:?}"),
+            })
+            .collect()
+    }
+
+    /// Every state the integrator shows, bit for bit.
+    #[derive(Default)]
+    struct Path_(Vec<u64>);
+    impl Observer for Path_ {
+        fn sample(&mut self, p: &Sample<'_>) {
+            self.0.push(p.t.to_bits());
+            self.0.extend(p.s[..p.ctx.len].iter().map(|x| x.to_bits()));
+        }
+    }
+
+    /// The lean loop of closed-form flight changes no bit: rows and every step's time and state
+    /// are those of the general step, on compliant lumps (bench.toml), rigid lumps
+    /// (default.toml) and the kinematic sweep; and it takes most of bench.toml's steps.
+    #[test]
+    fn lean_flight_changes_no_bit() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let mut lean_share = 0.0;
+        for (name, stride) in [("bench", 97usize), ("default", 29), ("kinematic", 3)] {
+            let sweep = Sweep::load(&root.join(format!("sweeps/{name}.toml"))).unwrap();
+            let (mut steps, mut lean) = (0.0, 0u64);
+            for i in (0..sweep.instance_count()).step_by(stride) {
+                let (inst, timing) = sweep.instance(i).unwrap();
+                let before = LEAN_STEPS.with(Cell::get);
+                let fast = Integrator::new(&inst, &timing, &mut NoObserver).run();
+                lean += LEAN_STEPS.with(Cell::get) - before;
+                steps += timing.t_end / timing.dt;
+                let general = Integrator::new(&inst, &timing, &mut NoObserver)
+                    .without_lean_flight()
+                    .run();
+                assert_eq!(bits(&fast), bits(&general), "{name} #{i}: rows differ");
+                if i % (stride as u64 * 8) == 0 {
+                    let (mut a, mut b) = (Path_::default(), Path_::default());
+                    Integrator::new(&inst, &timing, &mut a).run();
+                    Integrator::new(&inst, &timing, &mut b)
+                        .without_lean_flight()
+                        .run();
+                    assert!(a.0 == b.0, "{name} #{i}: trajectories differ");
+                }
+            }
+            if name == "bench" {
+                lean_share = lean as f64 / steps;
+            }
+        }
+        // bench.toml's lumps fly 78 % of the time.
+        assert!(
+            lean_share > 0.5,
+            "lean loop took {lean_share:.2} of bench's steps"
+        );
     }
 }
