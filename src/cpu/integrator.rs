@@ -1354,8 +1354,8 @@ mod tests {
 
     /// Every state the integrator shows, bit for bit.
     #[derive(Default)]
-    struct Path_(Vec<u64>);
-    impl Observer for Path_ {
+    struct Trajectory(Vec<u64>);
+    impl Observer for Trajectory {
         fn sample(&mut self, p: &Sample<'_>) {
             self.0.push(p.t.to_bits());
             self.0.extend(p.s[..p.ctx.len].iter().map(|x| x.to_bits()));
@@ -1383,7 +1383,7 @@ mod tests {
                     .run();
                 assert_eq!(bits(&fast), bits(&general), "{name} #{i}: rows differ");
                 if i % (stride as u64 * 8) == 0 {
-                    let (mut a, mut b) = (Path_::default(), Path_::default());
+                    let (mut a, mut b) = (Trajectory::default(), Trajectory::default());
                     Integrator::new(&inst, &timing, &mut a).run();
                     Integrator::new(&inst, &timing, &mut b)
                         .without_lean_flight()
