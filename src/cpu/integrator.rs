@@ -577,13 +577,19 @@ impl<'a, O: Observer> Integrator<'a, O> {
         // Boxed: handing the end forces to the next step is a pointer swap.
         let mut aux0 = Box::new(self.eval(0.0, &self.s, &self.mode, &mut k1));
         let mut aux1 = Box::new(Aux::default());
-        self.obs.sample(&Sample {
-            t: 0.0,
-            s: &self.s,
-            aux: &aux0,
-            mode: &self.mode,
-            ctx: &self.ctx,
-        });
+        // Show the current time and state to the observer (after each step and event).
+        macro_rules! show {
+            () => {
+                self.obs.sample(&Sample {
+                    t: self.t,
+                    s: &self.s,
+                    aux: &aux0,
+                    mode: &self.mode,
+                    ctx: &self.ctx,
+                })
+            };
+        }
+        show!();
         if self.timing.t_settle <= 0.0 {
             self.window
                 .start(&self.ctx, 0.0, &self.s, &aux0, &self.mode);
@@ -702,13 +708,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     grid += 1;
                     #[cfg(test)]
                     tests::LEAN_STEPS.with(|c| c.set(c.get() + 1));
-                    self.obs.sample(&Sample {
-                        t: self.t,
-                        s: &self.s,
-                        aux: &aux0,
-                        mode: &self.mode,
-                        ctx: &self.ctx,
-                    });
+                    show!();
                 }
             }
             // Next time to reach: the grid point or a mark, whichever comes first.
@@ -868,13 +868,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     clk0 = Clock::at(f, self.t);
                     k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
-                    self.obs.sample(&Sample {
-                        t: self.t,
-                        s: &self.s,
-                        aux: &aux0,
-                        mode: &self.mode,
-                        ctx: &self.ctx,
-                    });
+                    show!();
                     continue;
                 }
                 self.window
@@ -930,23 +924,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     ev_fresh = false;
                 }
                 if (t_end - t_next).abs() <= merge || t_next >= t_end {
-                    self.obs.sample(&Sample {
-                        t: self.t,
-                        s: &self.s,
-                        aux: &aux0,
-                        mode: &self.mode,
-                        ctx: &self.ctx,
-                    });
+                    show!();
                     break;
                 }
             }
-            self.obs.sample(&Sample {
-                t: self.t,
-                s: &self.s,
-                aux: &aux0,
-                mode: &self.mode,
-                ctx: &self.ctx,
-            });
+            show!();
         }
         if let Some(stop) = self.stop {
             let mut m = Metrics::nan();
