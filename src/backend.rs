@@ -23,6 +23,9 @@ pub trait Backend {
 pub struct CpuBackend {
     pool: rayon::ThreadPool,
     threads: usize,
+    /// Relative state noise after every step (0: the reference itself); see
+    /// [`CpuBackend::with_step_noise`].
+    step_noise: f64,
 }
 
 impl CpuBackend {
@@ -36,7 +39,19 @@ impl CpuBackend {
             .build()
             .map_err(|e| crate::Error::Run(format!("thread pool: {e}")))?;
         let threads = pool.current_num_threads();
-        Ok(CpuBackend { pool, threads })
+        Ok(CpuBackend {
+            pool,
+            threads,
+            step_noise: 0.0,
+        })
+    }
+
+    /// The reference with every state component multiplied by 1 + eps r after every step
+    /// (r uniform in [-1, 1), seeded by each instance): what a backend that rounds its state
+    /// at every step would give, for `check --calibrate --step-noise`. Not a reference.
+    pub fn with_step_noise(mut self, eps: f64) -> CpuBackend {
+        self.step_noise = eps;
+        self
     }
 }
 
@@ -46,7 +61,12 @@ impl Backend for CpuBackend {
     }
     fn device(&self) -> String {
         format!(
-            "f64 reference, {} thread{}",
+            "f64 reference{}, {} thread{}",
+            if self.step_noise > 0.0 {
+                format!(" with step noise {:.1e}", self.step_noise)
+            } else {
+                String::new()
+            },
             self.threads,
             if self.threads == 1 { "" } else { "s" }
         )
@@ -57,7 +77,13 @@ impl Backend for CpuBackend {
             batch
                 .par_iter()
                 .with_min_len(1)
-                .map(|(inst, timing)| crate::cpu::simulate(inst, timing))
+                .map(|(inst, timing)| {
+                    if self.step_noise > 0.0 {
+                        crate::cpu::simulate_with_step_noise(inst, timing, self.step_noise)
+                    } else {
+                        crate::cpu::simulate(inst, timing)
+                    }
+                })
                 .collect()
         }))
     }

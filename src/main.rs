@@ -105,6 +105,11 @@ enum Command {
         /// rounding); larger values show which robust instances are only weakly chaotic.
         #[arg(long, default_value_t = vibrosweep::check::F32_EPS)]
         perturbation: f64,
+        /// With --calibrate: also multiply every state component by 1 + EPS r (r uniform in
+        /// [-1, 1)) after every step, a stand-in for a backend that rounds its state at every
+        /// step (an f32 integrator: about 6e-8); shows what agreement such rounding allows.
+        #[arg(long, default_value_t = 0.0)]
+        step_noise: f64,
         /// Reference runs per sampled instance: the unperturbed one and ENSEMBLE - 1 perturbed
         /// ones (at least 8). Larger ensembles estimate a sensitive instance's range better.
         #[arg(long, default_value_t = vibrosweep::check::CheckOptions::default().ensemble)]
@@ -385,11 +390,24 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             threads,
             calibrate,
             perturbation,
+            step_noise,
             ensemble,
         } => {
             if !(perturbation > 0.0 && perturbation < 1e-2) {
                 return Err(Error::Usage(format!(
                     "check: --perturbation {perturbation}: must be in (0, 0.01) (relative size)"
+                ))
+                .into());
+            }
+            if !(0.0..1e-2).contains(&step_noise) {
+                return Err(Error::Usage(format!(
+                    "check: --step-noise {step_noise:e}: must be in [0, 0.01) (relative size)"
+                ))
+                .into());
+            }
+            if step_noise > 0.0 && !calibrate {
+                return Err(Error::Usage(format!(
+                    "check: --step-noise {step_noise:e} needs --calibrate (it perturbs the calibrating reference, not --backend)"
                 ))
                 .into());
             }
@@ -402,7 +420,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let sw = load(&sweep)?;
             let mut checked: Box<dyn Backend> = if calibrate {
                 Box::new(vibrosweep::check::Perturbed::new(
-                    CpuBackend::new(threads)?,
+                    CpuBackend::new(threads)?.with_step_noise(step_noise),
                     seed,
                     perturbation,
                 ))

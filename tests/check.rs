@@ -137,6 +137,53 @@ fn perturbed_reference_calibrates_the_thresholds() {
 }
 
 #[test]
+fn step_noise_stands_in_for_per_step_rounding() {
+    // `check --calibrate --step-noise EPS`: the reference with every state component multiplied
+    // by 1 + EPS r after every step. At 0 it is the reference bit for bit; otherwise it moves
+    // the rows, the same way on every run (seeded by the instance), and by an amount that scales
+    // with EPS: noise at the f32 scale moves sensitive rows by per cent and steady ones not at all
+    // to the tolerance.
+    let cands = small_set();
+    let inputs: Vec<_> = cands.iter().map(|c| (c.instance, c.timing)).collect();
+    let plain = cpu().run_batch(&inputs).unwrap();
+    let quiet = cpu().with_step_noise(0.0).run_batch(&inputs).unwrap();
+    assert_eq!(format!("{plain:?}"), format!("{quiet:?}"), "zero noise changed rows");
+    let run = |eps: f64| cpu().with_step_noise(eps).run_batch(&inputs).unwrap();
+    let once = run(F32_EPS);
+    assert_eq!(format!("{once:?}"), format!("{:?}", run(F32_EPS)), "not reproducible");
+    assert!(cpu().with_step_noise(F32_EPS).device().contains("step noise 6.0e-8"));
+    // Relative speed change per row, over the rows whose speed is not tiny.
+    let moved = |rows: &[Metrics]| -> Vec<f64> {
+        let mut d: Vec<f64> = plain
+            .iter()
+            .zip(rows)
+            .filter(|(p, _)| p.transport_speed.abs() > 1e-3)
+            .map(|(p, q)| ((q.transport_speed - p.transport_speed) / p.transport_speed).abs())
+            .collect();
+        d.sort_by(f64::total_cmp);
+        d
+    };
+    let (tiny, f32) = (moved(&run(1e-12)), moved(&once));
+    let n = tiny.len();
+    assert!(n > 20, "{n} moving rows");
+    let moved_rows = f32.iter().filter(|d| **d > 0.0).count();
+    assert!(moved_rows > n / 2, "only {moved_rows} of {n} rows moved");
+    // Noise 6e4 times smaller moves the median row far less (the steady rows in proportion).
+    let (m_tiny, m_f32) = (tiny[n / 2], f32[n / 2]);
+    println!(
+        "{n} rows, {moved_rows} moved; median relative speed change {m_tiny:e} at 1e-12, \
+         {m_f32:e} at 2^-24; lower quartile {:e}, {:e}",
+        tiny[n / 4],
+        f32[n / 4]
+    );
+    assert!(
+        m_f32 > 0.0 && m_tiny < m_f32 / 1000.0,
+        "median relative speed change {m_tiny:e} at 1e-12, {m_f32:e} at 2^-24"
+    );
+    assert!(tiny[n / 4] < 1e-6, "a quarter of the rows moved by {:e} at 1e-12", tiny[n / 4]);
+}
+
+#[test]
 fn biased_backends_fail_the_right_verdicts() {
     let cands = sample_sweep(&bench(), 32, 3).unwrap();
     let opts = CheckOptions::default();

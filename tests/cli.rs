@@ -191,9 +191,10 @@ fn bad_input_is_refused_with_one_line_and_exit_code_2() {
     assert!(stderr(&o).contains("missing.toml"));
     // A check option out of range: named with its value and what is allowed, before any work.
     let (dir, _) = temp_with("small.toml", SMALL);
-    let cases: [(&str, &[&str], &str); 2] = [
+    let cases: [(&str, &[&str], &str); 3] = [
         ("--perturbation", &["0", "-1e-7", "0.5", "NaN"], "(0, 0.01)"),
         ("--ensemble", &["7", "0", "5000"], "8..=4096"),
+        ("--step-noise", &["-1e-7", "0.5", "NaN"], "[0, 0.01)"),
     ];
     for (flag, bads, allowed) in cases {
         for bad in bads {
@@ -205,6 +206,12 @@ fn bad_input_is_refused_with_one_line_and_exit_code_2() {
             assert!(err.contains(flag) && err.contains(allowed), "{arg}: {err}");
         }
     }
+    // Step noise perturbs the calibrating reference: without --calibrate it would do nothing.
+    let o = run_in(dir.path(), &["check", "small.toml", "--step-noise=1e-7"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
+    assert!(err.contains("--step-noise 1e-7 needs --calibrate"), "{err}");
 }
 
 #[test]

@@ -125,6 +125,11 @@ pub struct Integrator<'a, O: Observer> {
     /// Closed-form flight takes whole grid steps in a loop of its own (see `run_gen`); off only
     /// to prove that it changes no bit.
     lean_flight: bool,
+    /// Relative size of the noise put on every state component after every step (0: none);
+    /// see [`Self::with_step_noise`].
+    step_noise: f64,
+    /// State of the noise's generator (xorshift64*).
+    noise_rng: u64,
 }
 
 /// What one event evaluation inside a step needs besides the integrator (see `loc`).
@@ -420,6 +425,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
             impulse_done: false,
             last_impact_stuck: false,
             lean_flight: true,
+            step_noise: 0.0,
+            noise_rng: 0,
             loc: RefCell::new(Box::new(LocScratch {
                 sc: Scratch::new(),
                 se: [0.0; NS],
@@ -539,6 +546,32 @@ impl<'a, O: Observer> Integrator<'a, O> {
         self
     }
 
+    /// With every state component multiplied by 1 + eps r after every step (r uniform in
+    /// [-1, 1), drawn from `seed`): a stand-in for a backend that rounds its state at every
+    /// step, as an f32 integrator does at eps = 2^-24 (`check --calibrate --step-noise`).
+    pub fn with_step_noise(mut self, eps: f64, seed: u64) -> Self {
+        self.step_noise = eps;
+        // splitmix64 of the seed: a nonzero, well-mixed start for xorshift.
+        let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        self.noise_rng = (z ^ (z >> 31)) | 1;
+        self
+    }
+
+    /// The step noise of [`Self::with_step_noise`] on a new state.
+    fn jitter(&mut self, s: &mut State) {
+        for x in &mut s[..self.ctx.len] {
+            let mut r = self.noise_rng;
+            r ^= r >> 12;
+            r ^= r << 25;
+            r ^= r >> 27;
+            self.noise_rng = r;
+            let u = (r.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 52) as f64;
+            *x *= 1.0 + self.step_noise * (u - 1.0);
+        }
+    }
+
     /// The next mark: the next cycle boundary (`t_cycle`), the window's start, an impulse or the
     /// end, whichever comes first.
     #[inline(always)]
@@ -642,6 +675,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let merge = 1e-9 * dt;
         while self.stop.is_none() {
             if self.lean_flight
+                && self.step_noise == 0.0
                 && ev_fresh
                 && suppressed.is_none()
                 && events_here == 0
@@ -775,6 +809,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         self.stop = Some(Stop::Painleve);
                         break;
                     }
+                }
+                if self.step_noise > 0.0 {
+                    self.jitter(&mut s1);
                 }
                 // A flight step needs only the end forces (for events and the window) unless
                 // the state would be snapped after it: then the end derivatives now.

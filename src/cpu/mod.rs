@@ -20,3 +20,18 @@ pub fn simulate(inst: &Instance, timing: &Timing) -> Metrics {
 pub fn simulate_observed<O: Observer>(inst: &Instance, timing: &Timing, obs: &mut O) -> Metrics {
     integrator::Integrator::new(inst, timing, obs).run()
 }
+
+/// Integrate one instance with the state noise of `Integrator::with_step_noise` (relative size
+/// `eps` after every step), seeded by the instance itself, so that the same inputs give the
+/// same run and perturbed inputs runs of their own.
+pub fn simulate_with_step_noise(inst: &Instance, timing: &Timing, eps: f64) -> Metrics {
+    // FNV-1a over the instance's printed parameters (Debug prints every f64 exactly).
+    let key = format!("{inst:?}")
+        .bytes()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        });
+    integrator::Integrator::new(inst, timing, &mut NoObserver)
+        .with_step_noise(eps, key)
+        .run()
+}
