@@ -140,18 +140,28 @@ fn perturbed_reference_calibrates_the_thresholds() {
 fn step_noise_stands_in_for_per_step_rounding() {
     // `check --calibrate --step-noise EPS`: the reference with every state component multiplied
     // by 1 + EPS r after every step. At 0 it is the reference bit for bit; otherwise it moves
-    // the rows, the same way on every run (seeded by the instance), and by an amount that scales
-    // with EPS: noise at the f32 scale moves sensitive rows by per cent and steady ones not at all
-    // to the tolerance.
+    // the rows, the same way on every run (seeded by the instance), and by an amount that grows
+    // with EPS.
     let cands = small_set();
     let inputs: Vec<_> = cands.iter().map(|c| (c.instance, c.timing)).collect();
     let plain = cpu().run_batch(&inputs).unwrap();
     let quiet = cpu().with_step_noise(0.0).run_batch(&inputs).unwrap();
-    assert_eq!(format!("{plain:?}"), format!("{quiet:?}"), "zero noise changed rows");
+    assert_eq!(
+        format!("{plain:?}"),
+        format!("{quiet:?}"),
+        "zero noise changed rows"
+    );
     let run = |eps: f64| cpu().with_step_noise(eps).run_batch(&inputs).unwrap();
     let once = run(F32_EPS);
-    assert_eq!(format!("{once:?}"), format!("{:?}", run(F32_EPS)), "not reproducible");
-    assert!(cpu().with_step_noise(F32_EPS).device().contains("step noise 6.0e-8"));
+    assert_eq!(
+        format!("{once:?}"),
+        format!("{:?}", run(F32_EPS)),
+        "not reproducible"
+    );
+    assert!(cpu()
+        .with_step_noise(F32_EPS)
+        .device()
+        .contains("step noise 6.0e-8"));
     // Relative speed change per row, over the rows whose speed is not tiny.
     let moved = |rows: &[Metrics]| -> Vec<f64> {
         let mut d: Vec<f64> = plain
@@ -168,7 +178,9 @@ fn step_noise_stands_in_for_per_step_rounding() {
     assert!(n > 20, "{n} moving rows");
     let moved_rows = f32.iter().filter(|d| **d > 0.0).count();
     assert!(moved_rows > n / 2, "only {moved_rows} of {n} rows moved");
-    // Noise 6e4 times smaller moves the median row far less (the steady rows in proportion).
+    // Noise 6e4 times smaller moves the median row over 1000 times less, and a quarter of the
+    // rows by under 1e-6 (measured: 1.3e-9 against 7.8e-5 at the median, 4.8e-11 at the
+    // quartile).
     let (m_tiny, m_f32) = (tiny[n / 2], f32[n / 2]);
     println!(
         "{n} rows, {moved_rows} moved; median relative speed change {m_tiny:e} at 1e-12, \
@@ -180,7 +192,11 @@ fn step_noise_stands_in_for_per_step_rounding() {
         m_f32 > 0.0 && m_tiny < m_f32 / 1000.0,
         "median relative speed change {m_tiny:e} at 1e-12, {m_f32:e} at 2^-24"
     );
-    assert!(tiny[n / 4] < 1e-6, "a quarter of the rows moved by {:e} at 1e-12", tiny[n / 4]);
+    assert!(
+        tiny[n / 4] < 1e-6,
+        "a quarter of the rows moved by {:e} at 1e-12",
+        tiny[n / 4]
+    );
 }
 
 #[test]
