@@ -50,8 +50,13 @@ impl CpuBackend {
     /// (r uniform in [-1, 1), seeded by each instance): what a backend that rounds its state
     /// at every step would give, for `check --calibrate --step-noise`. Not a reference.
     pub fn with_step_noise(mut self, eps: f64) -> CpuBackend {
-        self.step_noise = eps;
+        self.set_step_noise(eps);
         self
+    }
+
+    /// Set the step noise of [`CpuBackend::with_step_noise`] in place (0: the reference).
+    pub fn set_step_noise(&mut self, eps: f64) {
+        self.step_noise = eps;
     }
 }
 

@@ -110,6 +110,12 @@ enum Command {
         /// step (an f32 integrator: about 6e-8); shows what agreement such rounding allows.
         #[arg(long, default_value_t = 0.0)]
         step_noise: f64,
+        /// Give the perturbed ensemble members also a relative state noise of EPS after every
+        /// step (default 0: members differ by their inputs only, as issue 3 defines them). At
+        /// about 6e-8 they round all along as an f32 run does, so that chaotic instances whose
+        /// runs part late are found sensitive; not what CI checks.
+        #[arg(long, default_value_t = 0.0)]
+        member_step_noise: f64,
         /// Reference runs per sampled instance: the unperturbed one and ENSEMBLE - 1 perturbed
         /// ones (at least 8). Larger ensembles estimate a sensitive instance's range better.
         #[arg(long, default_value_t = vibrosweep::check::CheckOptions::default().ensemble)]
@@ -391,6 +397,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             calibrate,
             perturbation,
             step_noise,
+            member_step_noise,
             ensemble,
         } => {
             if !(perturbation > 0.0 && perturbation < 1e-2) {
@@ -402,6 +409,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             if !(0.0..1e-2).contains(&step_noise) {
                 return Err(Error::Usage(format!(
                     "check: --step-noise {step_noise:e}: must be in [0, 0.01) (relative size)"
+                ))
+                .into());
+            }
+            if !(0.0..1e-2).contains(&member_step_noise) {
+                return Err(Error::Usage(format!(
+                    "check: --member-step-noise {member_step_noise:e}: must be in [0, 0.01) (relative size)"
                 ))
                 .into());
             }
@@ -432,6 +445,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 sample,
                 seed,
                 perturbation,
+                member_step_noise,
                 ensemble,
                 ..Default::default()
             };

@@ -200,6 +200,52 @@ fn step_noise_stands_in_for_per_step_rounding() {
 }
 
 #[test]
+fn members_with_step_noise_round_all_along() {
+    // `check --member-step-noise EPS`: the perturbed members also carry state noise after every
+    // step. Member 0 stays the reference value; the members spread at least as far as without
+    // it, so no instance turns robust that was sensitive; and a backend that rounds every step
+    // (the reference with step noise on inputs of its own) then matches every robust instance.
+    let cands = small_set();
+    let noisy = CheckOptions {
+        member_step_noise: F32_EPS,
+        ..CheckOptions::default()
+    };
+    let rounding = || Perturbed::new(cpu().with_step_noise(F32_EPS), 5, F32_EPS);
+    let plain = check(
+        &cands,
+        &mut rounding(),
+        &mut cpu(),
+        &CheckOptions::default(),
+    )
+    .unwrap();
+    let report = check(&cands, &mut rounding(), &mut cpu(), &noisy).unwrap();
+    println!("{report}");
+    assert!(report.to_string().contains("with step noise 6.0e-8"));
+    let mut widened = 0;
+    for (a, b) in plain.instances.iter().zip(&report.instances) {
+        assert_eq!(
+            format!("{:?}", a.reference),
+            format!("{:?}", b.reference),
+            "{}: member 0 changed",
+            a.label
+        );
+        assert!(a.robust || !b.robust, "{}: turned robust", a.label);
+        widened += usize::from(a.robust && !b.robust);
+        let (lo, hi) = (a.ensemble_speed_range, b.ensemble_speed_range);
+        assert!(
+            hi.1 - hi.0 >= 0.5 * (lo.1 - lo.0),
+            "{}: the noisy members spread {:e}, the plain ones {:e}",
+            a.label,
+            hi.1 - hi.0,
+            lo.1 - lo.0
+        );
+    }
+    println!("{widened} instances turned sensitive");
+    let (passes, n) = rate(&report.verdicts[0]);
+    assert!(n > 10 && passes == n, "robust agreement {passes}/{n}");
+}
+
+#[test]
 fn biased_backends_fail_the_right_verdicts() {
     let cands = sample_sweep(&bench(), 32, 3).unwrap();
     let opts = CheckOptions::default();

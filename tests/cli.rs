@@ -191,10 +191,11 @@ fn bad_input_is_refused_with_one_line_and_exit_code_2() {
     assert!(stderr(&o).contains("missing.toml"));
     // A check option out of range: named with its value and what is allowed, before any work.
     let (dir, _) = temp_with("small.toml", SMALL);
-    let cases: [(&str, &[&str], &str); 3] = [
+    let cases: [(&str, &[&str], &str); 4] = [
         ("--perturbation", &["0", "-1e-7", "0.5", "NaN"], "(0, 0.01)"),
         ("--ensemble", &["7", "0", "5000"], "8..=4096"),
         ("--step-noise", &["-1e-7", "0.5", "NaN"], "[0, 0.01)"),
+        ("--member-step-noise", &["-1e-7", "0.5", "NaN"], "[0, 0.01)"),
     ];
     for (flag, bads, allowed) in cases {
         for bad in bads {

@@ -43,7 +43,7 @@ use std::time::Instant;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::backend::Backend;
+use crate::backend::{Backend, CpuBackend};
 use crate::error::{Error, Result};
 use crate::metrics::{Metrics, Regime};
 use crate::model::Instance;
@@ -118,6 +118,12 @@ pub struct CheckOptions {
     pub margin_sigmas: f64,
     /// Relative size of the perturbations (2^-24).
     pub perturbation: f64,
+    /// Relative state noise after every step of each perturbed member (0, the default: the
+    /// issue's ensemble, whose members differ from the reference value by their inputs only).
+    /// At the f32 scale it makes the members round as an f32 run does all along, not once at
+    /// the start: on chaotic instances whose runs part only late, a single kick leaves the
+    /// ensemble agreeing where any f32 run departs (see docs/performance.md).
+    pub member_step_noise: f64,
     /// Tolerances and required rates.
     pub tolerances: Tolerances,
 }
@@ -130,6 +136,7 @@ impl Default for CheckOptions {
             ensemble: 24,
             margin_sigmas: 0.0,
             perturbation: F32_EPS,
+            member_step_noise: 0.0,
             tolerances: Tolerances::default(),
         }
     }
@@ -522,7 +529,7 @@ fn run_chunked(backend: &mut dyn Backend, inputs: &[(Instance, Timing)]) -> Resu
 pub fn check(
     cands: &[Candidate],
     gpu: &mut dyn Backend,
-    reference: &mut dyn Backend,
+    reference: &mut CpuBackend,
     opts: &CheckOptions,
 ) -> Result<CheckReport> {
     if opts.ensemble < 2 {
@@ -536,7 +543,7 @@ pub fn check(
     let gpu_out = run_chunked(gpu, &plain)?;
     let gpu_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let ens = run_chunked(reference, &ensemble_inputs(cands, opts))?;
+    let ens = run_ensembles(reference, &ensemble_inputs(cands, opts), opts)?;
     let reference_seconds = t1.elapsed().as_secs_f64();
     let mut report = judge(cands, &gpu_out, &ens, opts);
     report.gpu_device = format!("{}: {}", gpu.name(), gpu.device());
@@ -546,12 +553,41 @@ pub fn check(
     Ok(report)
 }
 
+/// The ensembles' runs (`inputs` as [`ensemble_inputs`] lays them out): member 0 on the
+/// reference itself, the perturbed members with `opts.member_step_noise` where it is set.
+fn run_ensembles(
+    reference: &mut CpuBackend,
+    inputs: &[(Instance, Timing)],
+    opts: &CheckOptions,
+) -> Result<Vec<Metrics>> {
+    let eps = opts.member_step_noise;
+    if eps <= 0.0 {
+        return run_chunked(reference, inputs);
+    }
+    let e = opts.ensemble;
+    let (plain, perturbed): (Vec<_>, Vec<_>) =
+        inputs.iter().enumerate().partition(|(i, _)| i % e == 0);
+    let plain: Vec<_> = plain.into_iter().map(|(_, x)| *x).collect();
+    let perturbed: Vec<_> = perturbed.into_iter().map(|(_, x)| *x).collect();
+    let values = run_chunked(reference, &plain)?;
+    reference.set_step_noise(eps);
+    let members = run_chunked(reference, &perturbed);
+    reference.set_step_noise(0.0);
+    let mut members = members?.into_iter();
+    let mut out = Vec::with_capacity(inputs.len());
+    for v in values {
+        out.push(v);
+        out.extend(members.by_ref().take(e - 1));
+    }
+    Ok(out)
+}
+
 /// `check` on a sample of a sweep: [`sample_sweep`] then [`check`] (what `vibrosweep check`
 /// runs; exit code 1 when `!report.passed()`).
 pub fn check_sweep(
     sweep: &Sweep,
     gpu: &mut dyn Backend,
-    reference: &mut dyn Backend,
+    reference: &mut CpuBackend,
     opts: &CheckOptions,
 ) -> Result<CheckReport> {
     let cands = sample_sweep(sweep, opts.sample, opts.seed)?;

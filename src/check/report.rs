@@ -85,11 +85,16 @@ impl fmt::Display for CheckReport {
         writeln!(
             f,
             "check: {n} instances (seed {}), reference ensembles of {} (the unperturbed run and {} \
-             perturbed by {:.3e} relative)",
+             perturbed by {:.3e} relative{})",
             o.seed,
             o.ensemble,
             o.ensemble - 1,
-            o.perturbation
+            o.perturbation,
+            if o.member_step_noise > 0.0 {
+                format!(", with step noise {:.1e}", o.member_step_noise)
+            } else {
+                String::new()
+            }
         )?;
         writeln!(
             f,
