@@ -58,6 +58,11 @@ impl CpuBackend {
     pub fn set_step_noise(&mut self, eps: f64) {
         self.step_noise = eps;
     }
+
+    /// The step noise in use (0: the reference).
+    pub fn step_noise(&self) -> f64 {
+        self.step_noise
+    }
 }
 
 impl Backend for CpuBackend {

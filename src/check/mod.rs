@@ -570,9 +570,10 @@ fn run_ensembles(
     let plain: Vec<_> = plain.into_iter().map(|(_, x)| *x).collect();
     let perturbed: Vec<_> = perturbed.into_iter().map(|(_, x)| *x).collect();
     let values = run_chunked(reference, &plain)?;
+    let own = reference.step_noise();
     reference.set_step_noise(eps);
     let members = run_chunked(reference, &perturbed);
-    reference.set_step_noise(0.0);
+    reference.set_step_noise(own);
     let mut members = members?.into_iter();
     let mut out = Vec::with_capacity(inputs.len());
     for v in values {
