@@ -424,12 +424,7 @@ impl CheckReport {
 }
 
 /// SplitMix64: decorrelates the per-member seeds.
-fn splitmix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+pub(crate) use crate::cpu::splitmix;
 
 /// The reference ensemble of every candidate: member 0 unperturbed, then `ensemble - 1`
 /// perturbed ones; `out[c * ensemble + m]`.

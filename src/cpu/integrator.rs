@@ -551,11 +551,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
     /// step, as an f32 integrator does at eps = 2^-24 (`check --calibrate --step-noise`).
     pub fn with_step_noise(mut self, eps: f64, seed: u64) -> Self {
         self.step_noise = eps;
-        // splitmix64 of the seed: a nonzero, well-mixed start for xorshift.
-        let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        self.noise_rng = (z ^ (z >> 31)) | 1;
+        // A nonzero, well-mixed start for xorshift.
+        self.noise_rng = super::splitmix(seed) | 1;
         self
     }
 

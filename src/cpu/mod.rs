@@ -11,6 +11,15 @@ use crate::metrics::Metrics;
 use crate::model::Instance;
 use crate::sweep::Timing;
 
+/// SplitMix64: a well-mixed 64-bit value from a seed (the check ensembles' keys, the step
+/// noise's start).
+pub(crate) fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// Integrate one instance over its settling and measured parts; returns its metrics.
 pub fn simulate(inst: &Instance, timing: &Timing) -> Metrics {
     integrator::Integrator::new(inst, timing, &mut NoObserver).run()
