@@ -115,6 +115,10 @@ struct Dispatch {
     hot_iters: u32,
     opaque_zero: u32,
     skip: u32,
+    cut_after: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> disp: Dispatch;
@@ -2507,15 +2511,18 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     // to plan a piece, which is never more than STRETCH iterations away.
     let limit = select(disp.work_limit, 0xffffffffu, disp.work_limit == 0u);
     stop_at = select(0u, limit - STRETCH * WORK_ITER, limit > STRETCH * WORK_ITER);
+    // Tests stand in for that limiter where the driver has none (cut_after, 0 = never).
+    let cut_at = select(0xffffffffu, disp.cut_after, disp.cut_after != 0u);
     loop {
-        if ((status & S_DONE) != 0u || stop) {
+        if ((status & S_DONE) != 0u || stop || work >= cut_at) {
             break;
         }
         // The hot loop: integration only. A lane that needs rare work leaves it and waits;
         // the loop ends when every lane waits or after hot_iters iterations.
         var it = 0u;
         loop {
-            if (rare != R_NONE || stop || (status & S_DONE) != 0u || it >= disp.hot_iters) {
+            if (rare != R_NONE || stop || (status & S_DONE) != 0u || it >= disp.hot_iters
+                || work >= cut_at) {
                 break;
             }
             it += 1u;

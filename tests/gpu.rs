@@ -919,9 +919,10 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
             gpu.set_work_limit(Some(3_000));
             let short = bits(&gpu.run_batch(&b).unwrap());
             assert_eq!(a, short, "rows differ with shorter submissions");
-            // A limit above the one llvmpipe enforces (65,535 loop iterations), on a run
-            // of 100,000 grid steps, every one stepped: the limiter cuts the submission, and
-            // the chunk is rerun from its start at lower limits.
+            // A limit above the one Mesa 22.3's llvmpipe enforces (65,535 loop iterations),
+            // on a run of 100,000 grid steps, every one stepped: that limiter cuts the
+            // submission, and the chunk is rerun from its start at lower limits. Drivers
+            // without a limiter (Mesa 25's llvmpipe, hardware) run it whole.
             let long = batch(&sweep(
                 &RIGID_INCLINED.replace("measure_cycles = 20", "measure_cycles = 230"),
             ));
@@ -932,16 +933,24 @@ fn runs_are_deterministic_and_chunking_does_not_change_rows() {
             let cut = bits(&gpu.run_batch(&long).unwrap());
             assert_eq!(
                 whole, cut,
-                "rows differ after a submission cut by the loop limiter"
+                "rows differ with a work limit above the loop limiter's"
+            );
+            // The same cut on every driver: each invocation abandons its loops where it is
+            // after 65,535 units of work, as that limiter does.
+            gpu.set_work_limit(Some(1_000_000));
+            gpu.set_cut_after(Some(65_535));
+            let emulated = bits(&gpu.run_batch(&long).unwrap());
+            gpu.set_cut_after(None);
+            let lowered = gpu.work_limit();
+            assert!(
+                lowered.is_some_and(|l| l < 65_535),
+                "the work limit was not lowered after a cut: {lowered:?}"
+            );
+            assert_eq!(
+                whole, emulated,
+                "rows differ after submissions cut as by a loop limiter"
             );
             gpu.set_skip(ALL_SKIPS);
-            if gpu.adapter().is_software {
-                let lowered = gpu.work_limit();
-                assert!(
-                    lowered.is_some_and(|l| l < 1_000_000),
-                    "the work limit was not lowered after a cut: {lowered:?}"
-                );
-            }
             gpu.set_work_limit(None);
             // Submissions of a few hundred grid steps, on sweeps whose pieces skip grid points
             // (flights and pressed lumps, rigid and compliant): a piece never depends on

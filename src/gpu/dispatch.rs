@@ -219,6 +219,7 @@ pub(crate) fn run_chunk(
     work_limit: u32,
     max_steps: f64,
     skip: u32,
+    cut_after: u32,
 ) -> Result<ChunkEnd> {
     // Every submission advances each unfinished instance by at least one piece; this many
     // submissions without finishing means something is wrong (reported as nonfinite).
@@ -248,6 +249,7 @@ pub(crate) fn run_chunk(
             work_limit,
             hot_iters: HOT_ITERS,
             skip,
+            cut_after,
             ..GpuDispatch::default()
         };
         queue.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&d));

@@ -372,6 +372,16 @@ pub struct GpuDispatch {
     /// RK4 stages that a trial would discard; see [`SKIP_FLIGHT`], [`SKIP_PRESSED`]
     /// and [`SKIP_STAGES`].
     pub skip: u32,
+    /// Work (as `work_limit` counts it) after which an invocation abandons its loops where it
+    /// is, as the loop limiter of Mesa 22.3's llvmpipe does (0: never). Tests use it to cut
+    /// submissions on drivers without such a limiter: the chunk must be rerun, rows unchanged.
+    pub cut_after: u32,
+    /// Padding to 16 bytes.
+    pub _pad0: u32,
+    /// Padding.
+    pub _pad1: u32,
+    /// Padding.
+    pub _pad2: u32,
 }
 
 const _: () = {
@@ -387,7 +397,7 @@ const _: () = {
     assert!(offset_of!(GpuState, phase) == 4 * STATE_SLOTS);
     assert!(offset_of!(GpuState, acc) == 4 * (STATE_SLOTS + MAX_LAYERS));
     assert!(offset_of!(GpuState, cyc) == 4 * (STATE_SLOTS + MAX_LAYERS + ACC_SLOTS));
-    assert!(size_of::<GpuDispatch>() == 32);
+    assert!(size_of::<GpuDispatch>() == 48);
 };
 
 /// One host-shared struct: its WGSL name, its size, and (member, offset) pairs, in bytes.
@@ -419,7 +429,8 @@ pub fn field_offsets() -> Vec<StructOffsets> {
         (
             "Dispatch",
             size_of::<GpuDispatch>(),
-            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, opaque_zero, skip),
+            fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, opaque_zero, skip,
+                cut_after, _pad0, _pad1, _pad2),
         ),
     ]
 }

@@ -43,6 +43,7 @@ pub struct GpuBackend {
     max_chunk: usize,
     work_limit: Option<u32>,
     skip: u32,
+    cut_after: u32,
     raw: Option<Vec<layout::GpuState>>,
 }
 
@@ -67,6 +68,7 @@ impl GpuBackend {
             max_chunk: usize::MAX,
             work_limit: None,
             skip: layout::SKIP_FLIGHT | layout::SKIP_PRESSED | layout::SKIP_STAGES,
+            cut_after: 0,
             raw: None,
         })
     }
@@ -91,6 +93,14 @@ impl GpuBackend {
     /// The work limit in use when set or lowered after a cut (None: the adapter's default).
     pub fn work_limit(&self) -> Option<u32> {
         self.work_limit
+    }
+
+    /// Work after which every invocation abandons its loops, as the loop limiter of Mesa
+    /// 22.3's llvmpipe does after 65,535 iterations (None: never). Tests use it on drivers
+    /// without such a limiter, so that the rerun of a cut chunk is exercised on every adapter.
+    #[doc(hidden)]
+    pub fn set_cut_after(&mut self, work: Option<u32>) {
+        self.cut_after = work.unwrap_or(0);
     }
 
     /// Grid steps per submission in place of the measured pace (None: measured). Tests use a
@@ -230,6 +240,7 @@ impl GpuBackend {
                     limit,
                     max_steps,
                     self.skip,
+                    self.cut_after,
                 )? {
                     dispatch::ChunkEnd::Done(st, ring) => break (st, ring),
                     dispatch::ChunkEnd::Cut { instance } => {
