@@ -166,13 +166,20 @@ fn make_backend(
     adapter: Option<&str>,
 ) -> anyhow::Result<Box<dyn Backend>> {
     let cpu = || -> anyhow::Result<Box<dyn Backend>> { Ok(Box::new(CpuBackend::new(threads)?)) };
+    let gpu = |name: Option<&str>| -> vibrosweep::error::Result<Box<dyn Backend>> {
+        let g = GpuBackend::new(name)?;
+        if let Some(hint) = g.adapter().driver_hint() {
+            eprintln!("vibrosweep: note: {hint}");
+        }
+        Ok(Box::new(g))
+    };
     match choice {
         BackendChoice::Cpu => cpu(),
-        BackendChoice::Gpu => Ok(Box::new(GpuBackend::new(adapter)?)),
+        BackendChoice::Gpu => Ok(gpu(adapter)?),
         BackendChoice::Auto => {
             // A hardware GPU, else a software adapter, else the CPU reference; say which and why.
             if let Some(name) = adapter {
-                return Ok(Box::new(GpuBackend::new(Some(name))?));
+                return Ok(gpu(Some(name))?);
             }
             let found = vibrosweep::gpu::list_adapters();
             let pick = found
@@ -190,8 +197,8 @@ fn make_backend(
                         "vibrosweep: --backend auto: {why} {} ({}, {})",
                         a.name, a.device_type, a.backend
                     );
-                    match GpuBackend::new(Some(&a.name)) {
-                        Ok(g) => Ok(Box::new(g)),
+                    match gpu(Some(&a.name)) {
+                        Ok(g) => Ok(g),
                         Err(e) => {
                             eprintln!("vibrosweep: --backend auto: {e}; using the CPU reference");
                             cpu()

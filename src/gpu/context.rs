@@ -21,6 +21,22 @@ pub struct AdapterSummary {
     pub limits: String,
 }
 
+impl AdapterSummary {
+    /// A line for the user where the driver is known to run this integrator slowly: llvmpipe of
+    /// Mesa 22 or older runs every branch of the shader masked (README: Which lavapipe).
+    pub fn driver_hint(&self) -> Option<String> {
+        let rest = self.driver.split("Mesa ").nth(1)?;
+        let major: u32 = rest.split('.').next()?.parse().ok()?;
+        (self.driver.contains("llvmpipe") && major <= 22).then(|| {
+            format!(
+                "lavapipe of Mesa {major} runs every branch of the shader for every SIMD group; \
+                 Mesa 25's (Debian: bookworm-backports) skips those no lane takes and runs \
+                 sweeps/bench.toml 1.8x faster, rows bit-identical (README: Which lavapipe)"
+            )
+        })
+    }
+}
+
 /// The instance, configured from the environment (`WGPU_BACKEND` and friends).
 ///
 /// The flags are a release build's in every build: with wgpu's debug-build default (`DEBUG`),
@@ -136,4 +152,35 @@ pub fn open(want: Option<&str>) -> Result<(AdapterSummary, wgpu::Device, wgpu::Q
     let a = choose(&instance(), want)?;
     let (device, queue) = device(&a)?;
     Ok((summarize(&a), device, queue))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::AdapterSummary;
+
+    fn summary(driver: &str) -> AdapterSummary {
+        AdapterSummary {
+            name: "llvmpipe (LLVM 15.0.6, 256 bits)".into(),
+            backend: "Vulkan".into(),
+            device_type: "Cpu".into(),
+            driver: driver.into(),
+            is_software: true,
+            limits: String::new(),
+        }
+    }
+
+    #[test]
+    fn slow_lavapipe_is_named() {
+        let old = summary("llvmpipe, Mesa 22.3.6 (LLVM 15.0.6)");
+        let hint = old.driver_hint().expect("Mesa 22.3 is the slow one");
+        assert!(hint.contains("Mesa 22") && hint.contains("bookworm-backports"));
+        for driver in [
+            "llvmpipe, Mesa 25.0.7-2~bpo12+1 (LLVM 15.0.6)",
+            "4.5 (Core Profile) Mesa 25.0.7",
+            "NVIDIA, 550.54.14",
+            "",
+        ] {
+            assert_eq!(summary(driver).driver_hint(), None, "{driver}");
+        }
+    }
 }
