@@ -413,17 +413,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 ))
                 .into());
             }
-            if !(0.0..1e-2).contains(&step_noise) {
-                return Err(Error::Usage(format!(
-                    "check: --step-noise {step_noise:e}: must be in [0, 0.01) (relative size)"
-                ))
-                .into());
-            }
-            if !(0.0..1e-2).contains(&member_step_noise) {
-                return Err(Error::Usage(format!(
-                    "check: --member-step-noise {member_step_noise:e}: must be in [0, 0.01) (relative size)"
-                ))
-                .into());
+            for (flag, eps) in [
+                ("--step-noise", step_noise),
+                ("--member-step-noise", member_step_noise),
+            ] {
+                if !(0.0..1e-2).contains(&eps) {
+                    return Err(Error::Usage(format!(
+                        "check: {flag} {eps:e}: must be in [0, 0.01) (relative size)"
+                    ))
+                    .into());
+                }
             }
             if step_noise > 0.0 && !calibrate {
                 return Err(Error::Usage(format!(

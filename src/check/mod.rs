@@ -44,6 +44,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::backend::{Backend, CpuBackend};
+use crate::cpu::splitmix;
 use crate::error::{Error, Result};
 use crate::metrics::{Metrics, Regime};
 use crate::model::Instance;
@@ -423,9 +424,6 @@ impl CheckReport {
     }
 }
 
-/// SplitMix64: decorrelates the per-member seeds.
-pub(crate) use crate::cpu::splitmix;
-
 /// The reference ensemble of every candidate: member 0 unperturbed, then `ensemble - 1`
 /// perturbed ones; `out[c * ensemble + m]`.
 pub fn ensemble_inputs(cands: &[Candidate], opts: &CheckOptions) -> Vec<(Instance, Timing)> {
@@ -560,10 +558,12 @@ fn run_ensembles(
         return run_chunked(reference, inputs);
     }
     let e = opts.ensemble;
-    let (plain, perturbed): (Vec<_>, Vec<_>) =
-        inputs.iter().enumerate().partition(|(i, _)| i % e == 0);
-    let plain: Vec<_> = plain.into_iter().map(|(_, x)| *x).collect();
-    let perturbed: Vec<_> = perturbed.into_iter().map(|(_, x)| *x).collect();
+    let plain: Vec<_> = inputs.iter().step_by(e).copied().collect();
+    let perturbed: Vec<_> = inputs
+        .chunks(e)
+        .flat_map(|members| &members[1..])
+        .copied()
+        .collect();
     let values = run_chunked(reference, &plain)?;
     let own = reference.step_noise();
     reference.set_step_noise(eps);

@@ -14,7 +14,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Deserialize;
 
-use super::{splitmix, Candidate};
+use super::Candidate;
+use crate::cpu::splitmix;
 use crate::error::{Error, Result};
 use crate::model::params::{
     ContactKind, DriveKind, InitialParams, MachineKind, Params, SpringParams, Supply, SCALAR_KEYS,
