@@ -1,23 +1,23 @@
 #!/usr/bin/env bash
-# Run a command on the newer lavapipe of Debian bookworm-backports (Mesa 25.0), unpacked into a
-# local directory: no root, the system's Mesa untouched.
+# Run a command on the lavapipe of Debian bookworm-backports (Mesa 25), unpacked into a local
+# directory: no root, the system's Mesa untouched.
 #
 #   scripts/lavapipe25.sh vibrosweep run sweeps/bench.toml --backend gpu
 #   scripts/lavapipe25.sh cargo bench --bench gpu_sweep
 #
 # Why: llvmpipe of Mesa 25 jumps over a branch that no lane of a SIMD group takes, where Mesa
-# 22.3 (bookworm's own) runs every branch masked. The integrator's rows are bit-identical on
-# both; long runs are faster on 25 (bench.toml 1.5x), but it compiles each shader variant 4-6x
-# slower (10-40 s instead of 2-6 s, once per variant: Mesa caches it on disk), so short runs and
-# the test suite are faster on 22.3. See README.md (Which backend) and docs/performance.md.
+# 22.3 (bookworm's own) runs every branch masked: the integrator runs bench.toml 1.8x faster on
+# 25, rows bit-identical (README: Which lavapipe). It compiles each shader variant 4-6x slower
+# (once per variant: Mesa caches it on disk).
 #
-# VIBROSWEEP_LAVAPIPE_DIR sets where it is unpacked (default ~/.cache/vibrosweep/lavapipe25).
-# Root may instead install it system-wide: add "deb http://deb.debian.org/debian
-# bookworm-backports main" to the apt sources, then apt-get install -t bookworm-backports
-# mesa-vulkan-drivers.
+# The packages come through apt-get download (signature-checked, as any apt install) from the
+# backports suite of the archive this machine's apt sources already use
+# (scripts/backports-source.sh), with apt's lists kept in the local directory.
+# VIBROSWEEP_LAVAPIPE_DIR sets that directory (default ~/.cache/vibrosweep/lavapipe25).
+# Root may instead install it system-wide, as .ci/run does.
 set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
 dir=${VIBROSWEEP_LAVAPIPE_DIR:-$HOME/.cache/vibrosweep/lavapipe25}
-mirror=http://deb.debian.org/debian
 lib=$dir/root/usr/lib/x86_64-linux-gnu
 if [ "$#" -eq 0 ]; then
     echo "usage: $0 COMMAND [ARGS...]" >&2
@@ -25,20 +25,19 @@ if [ "$#" -eq 0 ]; then
 fi
 if [ ! -f "$dir/lvp_icd.json" ]; then
     [ "$(uname -m)" = x86_64 ] || { echo "$0: x86_64 only" >&2; exit 1; }
-    mkdir -p "$dir"
+    mkdir -p "$dir/lists/partial" "$dir/cache/archives/partial" "$dir/debs"
+    "$here/backports-source.sh" > "$dir/backports.sources"
+    apt=(-o Dir::Etc::SourceList=/dev/null -o Dir::Etc::SourceParts="$dir/parts"
+        -o Dir::State::Lists="$dir/lists" -o Dir::Cache="$dir/cache" -o Debug::NoLocking=1)
+    mkdir -p "$dir/parts" && mv "$dir/backports.sources" "$dir/parts/"
     echo "$0: fetching lavapipe from bookworm-backports into $dir" >&2
-    curl -fsS "$mirror/dists/bookworm-backports/main/binary-amd64/Packages.xz" \
-        | xz -dc > "$dir/Packages"
+    apt-get "${apt[@]}" update -qq
     # Mesa 25's Vulkan drivers need a newer libdrm than bookworm's; both come from backports.
-    for pkg in mesa-vulkan-drivers libdrm2 libdrm-amdgpu1; do
-        file=$(awk -v p="$pkg" '
-            $1 == "Package:" { hit = ($2 == p) }
-            hit && $1 == "Filename:" && !done { print $2; done = 1 }' "$dir/Packages")
-        [ -n "$file" ] || { echo "$0: $pkg not found in bookworm-backports" >&2; exit 1; }
-        curl -fsS "$mirror/$file" -o "$dir/$pkg.deb"
-        dpkg-deb -x "$dir/$pkg.deb" "$dir/root"
-        rm -f "$dir/$pkg.deb"
+    (cd "$dir/debs" && apt-get "${apt[@]}" download mesa-vulkan-drivers libdrm2 libdrm-amdgpu1)
+    for deb in "$dir"/debs/*.deb; do
+        dpkg-deb -x "$deb" "$dir/root"
     done
+    rm -rf "$dir/debs"
     [ -f "$lib/libvulkan_lvp.so" ] || { echo "$0: no libvulkan_lvp.so unpacked" >&2; exit 1; }
     cat > "$dir/lvp_icd.json" <<JSON
 { "file_format_version": "1.0.0",

@@ -75,7 +75,7 @@ struct Params {
 struct State {
     y: array<f32, 48>,
     phase: array<u32, 16>,
-    acc: array<f32, 48>,
+    acc: array<f32, 56>,
     cyc: u32,
     i_next: u32,
     tau: f32,
@@ -557,6 +557,7 @@ fn rhs(t: f32) {
         dv[Q_DRIVE] = force * (v1 - v2);
         dv[Q_DAMPING] = P.mach0.w * (v1 - v2) * (v1 - v2) + P.mach1.y * v1 * v1 + P.mach1.w * v2 * v2;
     }
+    dv[Q_DRIVE_ABS] = abs(dv[Q_DRIVE]);
     if (KMAX > 0u) {
         for (var j = 0u; j < KMAX; j++) {
             if (j >= P.layers) {
@@ -693,6 +694,7 @@ fn halt(bits: u32) {
 
 /// Time fractions and samples of the piece that ends at s0 (aux at s0, mode of the piece).
 fn segment(h: f32) {
+    impact_scale_sample();
     if (!started()) {
         return;
     }
@@ -822,6 +824,8 @@ fn window_start() {
 fn zero_cycle_quads() {
     s0[Q_DRIVE] = 0.0;
     cmp[Q_DRIVE] = 0.0;
+    s0[Q_DRIVE_ABS] = 0.0;
+    cmp[Q_DRIVE_ABS] = 0.0;
     if (HAS_Q_DAMPING) {
         s0[Q_DAMPING] = 0.0;
         cmp[Q_DAMPING] = 0.0;
@@ -851,6 +855,7 @@ fn zero_cycle_quads() {
 /// Move the quadratures and time fractions of the running cycle into the window totals.
 fn fold_cycle() {
     acc[A_QW + QQ_DRIVE] += s0[Q_DRIVE];
+    acc[A_QW + QQ_DRIVE_ABS] += s0[Q_DRIVE_ABS];
     if (HAS_Q_DAMPING) {
         acc[A_QW + QQ_DAMPING] += s0[Q_DAMPING];
     }
@@ -966,6 +971,14 @@ fn half_range(lo: f32, hi: f32) -> f32 {
 
 /// The boundary t = cyc / f (cyc >= 1), after the clock moved on (aux at s0).
 fn cycle_boundary() {
+    if (MACHINE != 0u) {
+        acc[A_TD_AMP] = max(half_range(acc[A_TD_X_LO], acc[A_TD_X_HI]),
+            half_range(acc[A_TD_Y_LO], acc[A_TD_Y_HI]));
+        acc[A_TD_X_LO] = ax_x;
+        acc[A_TD_X_HI] = ax_x;
+        acc[A_TD_Y_LO] = ax_y;
+        acc[A_TD_Y_HI] = ax_y;
+    }
     if (!started()) {
         // Keep the pre-window partials bounded; they are discarded at the window start.
         zero_cycle_quads();
@@ -989,6 +1002,13 @@ fn cycle_boundary() {
     let d = along();
     acc[A_CD_LO] = d;
     acc[A_CD_HI] = d;
+    // Impacts at the first boundaries (after the Poincare ring) and at the last: the count
+    // over whole periods (src/metrics.rs, impacts_per_cycle).
+    let lags = disp.ring_lags;
+    if (n_points <= min(P.period_max, lags)) {
+        ring[idx * disp.ring_stride + 3u * lags + (lags + 1u) * PD + n_points] = f32(impacts);
+    }
+    acc[A_IMP_LAST] = f32(impacts);
     poincare();
 }
 
@@ -1049,9 +1069,47 @@ fn impact(e: f32) -> bool {
     return true;
 }
 
-fn count_impact() {
-    if (started()) {
+/// A touchdown with normal relative speed v_n counts as an impact when |v_n| >= IMPACT_SPEED
+/// A_ref omega (MODEL.md section 4). A_ref: a kinematic tray's prescribed amplitude; on a
+/// machine with dynamics max(half range of x, of y) over the last whole cycle (the running
+/// cycle's before the first), as the reference takes it.
+fn count_impact(v_n: f32) {
+    if (started() && abs(v_n) >= impact_speed()) {
         impacts += 1u;
+    }
+}
+
+/// The least normal speed of a touchdown that counts as an impact.
+fn impact_speed() -> f32 {
+    var a = max(abs(P.mach0.x), abs(P.mach0.y));
+    if (MACHINE != 0u) {
+        a = acc[A_TD_AMP];
+        if (a < 0.0) {
+            a = max(half_range(acc[A_TD_X_LO], acc[A_TD_X_HI]),
+                half_range(acc[A_TD_Y_LO], acc[A_TD_Y_HI]));
+        }
+    }
+    return IMPACT_SPEED * a * TWO_PI * P.freq;
+}
+
+/// A chatter taken as plastic at a touchdown of speed v_n: the impacts its rebounds would
+/// have counted, e^k |v_n| >= the impact speed for k >= 1 (src/metrics.rs,
+/// chatter_rebounds), so that the count does not depend on where the chatter is cut off.
+fn count_chatter_tail(v_n: f32) {
+    let v = abs(v_n);
+    let v_min = impact_speed();
+    if (started() && P.e > 0.0 && P.e < 1.0 && v_min > 0.0 && v >= v_min) {
+        impacts += u32(floor(log(v / v_min) / log(1.0 / P.e)));
+    }
+}
+
+/// The tray's range over the running cycle for the impact rule, over the whole run.
+fn impact_scale_sample() {
+    if (MACHINE != 0u) {
+        acc[A_TD_X_LO] = min(acc[A_TD_X_LO], ax_x);
+        acc[A_TD_X_HI] = max(acc[A_TD_X_HI], ax_x);
+        acc[A_TD_Y_LO] = min(acc[A_TD_Y_LO], ax_y);
+        acc[A_TD_Y_HI] = max(acc[A_TD_Y_HI], ax_y);
     }
 }
 
@@ -1149,6 +1207,7 @@ fn load() {
         }
     }
     s0[Q_DRIVE] = (*s).y[SL_Q + QQ_DRIVE];
+    s0[Q_DRIVE_ABS] = (*s).y[SL_Q + QQ_DRIVE_ABS];
     if (HAS_Q_DAMPING) {
         s0[Q_DAMPING] = (*s).y[SL_Q + QQ_DAMPING];
     }
@@ -1216,6 +1275,7 @@ fn store() {
         }
     }
     (*s).y[SL_Q + QQ_DRIVE] = s0[Q_DRIVE];
+    (*s).y[SL_Q + QQ_DRIVE_ABS] = s0[Q_DRIVE_ABS];
     if (HAS_Q_DAMPING) {
         (*s).y[SL_Q + QQ_DAMPING] = s0[Q_DAMPING];
     }
@@ -1326,7 +1386,7 @@ fn touchdown() {
         plastic();
         return;
     }
-    count_impact();
+    count_impact(v_n);
     copy_s0_saved();
     saved_imp = vec3<f32>(acc[A_IMP_FRIC], acc[A_IMP_CONT], acc[A_IMP_DRIVE]);
     if (!impact(P.e)) {
@@ -1378,7 +1438,7 @@ fn transition(i: u32) {
                         phase[j] = CLAMPED;
                     }
                     if (j == 0u) {
-                        count_impact();
+                        count_impact(p.y);
                         resolve = phase[0] == PRESSING;
                     }
                 } else if (phase[j] == PRESSING) {
@@ -1739,6 +1799,7 @@ fn pressed_patch_s1(te: f32) {
     }
     let dh = trb.x - tra.x;
     let dhv = trb.y - tra.y;
+    s1[Q_DRIVE_ABS] = s0[Q_DRIVE_ABS] + pressed_gross(h, s_a, c_a, tra);
     s1[I_R] = P.qs.x + P.qs.y * s_b + P.qs.z * c_b + trb.x;
     s1[I_RV] = vp_b + trb.y;
     let xa = P.mach0.x * s_a;
@@ -1820,6 +1881,60 @@ fn pressed_patch_s1(te: f32) {
             + P.d_tray * om * om * (rs * rs * i_cc - 2.0 * rs * rc * i_sc + rc * rc * i_ss)
             + (2.0 * P.d_tray * cross - own);
     }
+}
+
+/// The gross drive power int |F_t x' + N y'| over a pressed piece of length h (drive angle's
+/// sin and cos s_a, c_a at its start; the transient's h, h' there in tra.xy): |P| has kinks
+/// where P changes sign, so it is sampled, by the trapezoid rule on 16 sub-intervals per
+/// cycle (at least 2), rotations for the drive angle and the transient. It only scales the
+/// energy residual: a few per cent of it change no verdict.
+fn pressed_gross(h: f32, s_a: f32, c_a: f32, tra: vec4<f32>) -> f32 {
+    let om = TWO_PI * P.freq;
+    let m = clamp(u32(ceil(16.0 * h * P.freq)), 2u, 32u);
+    work += m;
+    let dt = h / f32(m);
+    let rd = vec2<f32>(cos(om * dt), sin(om * dt));
+    var tr_on = CONTACT == 1u && transient_closed();
+    let kap = P.c_tray / P.m_t;
+    let sg = P.tr.z;
+    let wd = P.tr.w;
+    let rt = vec2<f32>(cos(P.tr.y * dt), sin(P.tr.y * dt));
+    let decay = exp(P.tr.x * dt);
+    let n0 = pressed_n0();
+    let ax_om = P.mach0.x * om;
+    let ay_om = P.mach0.y * om;
+    let stuck = fric == STICK;
+    let fsg = P.f_s * sigma;
+    var sc = vec2<f32>(s_a, c_a);
+    // The transient as h(s) = ex (h0 cos + b sin), h'(s) = ex (v0 cos - c sin) of wd s.
+    let h0 = tra.x;
+    let v0 = tra.y;
+    let bh = (v0 + sg * h0) / wd;
+    let ch = (sg * v0 + kap * h0) / wd;
+    var ct = vec2<f32>(1.0, 0.0);
+    var ex = 1.0;
+    var sum = 0.0;
+    for (var i = 0u; i <= m; i++) {
+        var nh = 0.0;
+        if (tr_on) {
+            let hh = ex * (h0 * ct.x + bh * ct.y);
+            let hv = ex * (v0 * ct.x - ch * ct.y);
+            nh = -P.m_t * (2.0 * sg * hv + kap * hh);
+        }
+        let n = n0 + P.qs_n.x * sc.x + P.qs_n.y * sc.y + nh;
+        let vx = ax_om * sc.y;
+        let vy = ay_om * (P.mach0.w * sc.y - P.mach0.z * sc.x);
+        var ft = -fsg * n;
+        if (stuck) {
+            ft = P.m_t * (-ax_om * om * sc.x - P.g_u);
+        }
+        let w = select(1.0, 0.5, i == 0u || i == m);
+        sum += w * abs(ft * vx + n * vy);
+        sc = vec2<f32>(sc.x * rd.x + sc.y * rd.y, sc.y * rd.x - sc.x * rd.y);
+        ct = vec2<f32>(ct.x * rt.x - ct.y * rt.y, ct.y * rt.x + ct.x * rt.y);
+        ex *= decay;
+    }
+    return sum * dt;
 }
 
 /// Integrals over a piece (s from 0 to H) of h sin and h cos of the drive angle (om s plus its
@@ -2077,7 +2192,9 @@ fn decide_rare() -> bool {
             flags &= ~F_RIGID_CONTACT;
             fric = FREE;
             if (a_n > 0.0 && 2.0 * P.e * abs(td_vn) / ((1.0 - P.e) * a_n) < P.chatter_t) {
-                // The chatter would run out: a plastic impact instead.
+                // The chatter would run out: a plastic impact instead (counted at the touchdown),
+                // and the rebounds it cuts off.
+                count_chatter_tail(td_vn);
                 copy_saved_s0();
                 acc[A_IMP_FRIC] = saved_imp.x;
                 acc[A_IMP_CONT] = saved_imp.y;

@@ -110,11 +110,11 @@ enum Command {
         /// step (an f32 integrator: about 6e-8); shows what agreement such rounding allows.
         #[arg(long, default_value_t = 0.0)]
         step_noise: f64,
-        /// Give the perturbed ensemble members also a relative state noise of EPS after every
-        /// step (default 0: members differ by their inputs only, as issue 3 defines them). At
-        /// about 6e-8 they round all along as an f32 run does, so that chaotic instances whose
-        /// runs part late are found sensitive; not what CI checks.
-        #[arg(long, default_value_t = 0.0)]
+        /// Relative state noise EPS given to the perturbed ensemble members after every step
+        /// (default 6e-8, f32's unit roundoff: the members round all along as an f32 run does,
+        /// so that chaotic instances whose runs part late are found sensitive; 0: members
+        /// differ by their inputs only).
+        #[arg(long, default_value_t = vibrosweep::check::CheckOptions::default().member_step_noise)]
         member_step_noise: f64,
         /// Reference runs per sampled instance: the unperturbed one and ENSEMBLE - 1 perturbed
         /// ones (at least 8). Larger ensembles estimate a sensitive instance's range better.

@@ -12,6 +12,8 @@ pub enum Regime {
     Hop,
     /// Neither periodic nor in contact: quasi-periodic or chaotic.
     Aperiodic,
+    /// The instance stopped early (gap_closed, nonfinite, painleve): see `stop_time`.
+    Stopped,
 }
 
 /// Sense of transport.
@@ -33,6 +35,7 @@ impl Regime {
             Regime::Slide => "slide",
             Regime::Hop => "hop",
             Regime::Aperiodic => "aperiodic",
+            Regime::Stopped => "stopped",
         }
     }
 }
@@ -128,8 +131,8 @@ metrics! {
     max_flight_height: f64, "m", "max(w_1 - y): highest lift of the bottom layer above the tray (negative = always compressed)";
     peak_load_ratio: f64, "1", "peak normal force on the tray / (m_t g cos theta), rigid impulses excluded";
     period: u32, "cycles", "smallest p in 1..period_max with the Poincare point repeating after p cycles; 0 = none found";
-    regime: Option<Regime>, "-", "stick | slide | hop | aperiodic";
-    direction: Option<Direction>, "-", "forward | reverse | in_place";
+    regime: Option<Regime>, "-", "stick | slide | hop | aperiodic | stopped (the instance stopped early: see the flags); NaN without material";
+    direction: Option<Direction>, "-", "forward | reverse | in_place; NaN without material or when stopped";
     drive_power: f64, "W", "mechanical input: <F s'> (one_mass, two_mass: F (s1'-s2')), or <F_t x' + N_1 y'> + impact work (kinematic), + impulse work";
     damping_loss: f64, "W", "machine damping: <n_x x'^2 + n_y y'^2> or <n (s1'-s2')^2 + n1 s1'^2 + n2 s2'^2>";
     friction_loss: f64, "W", "<f_s N_1 |v_r|> plus slip in impacts";
@@ -143,6 +146,7 @@ metrics! {
     nonfinite: bool, "0/1", "the state became infinite or NaN; the instance stopped";
     unresolved_contact: bool, "0/1", "the step was coarser than the contact stiffness needs (run.step_check = flag)";
     painleve: bool, "0/1", "a sliding impact or contact had no consistent solution (Painleve paradox); the instance stopped";
+    stop_time: f64, "s", "time at which a stopped instance stopped (gap_closed, nonfinite, painleve); NaN otherwise";
 }
 
 impl Metrics {
@@ -181,13 +185,40 @@ impl Metrics {
             nonfinite: false,
             unresolved_contact: false,
             painleve: false,
+            stop_time: f64::NAN,
         }
+    }
+
+    /// The row of an instance that stopped at time `t`: NaN metrics, regime `stopped`, the
+    /// flag that `set` raises (the step check's flag is the caller's).
+    pub fn stopped_at(t: f64, set: impl FnOnce(&mut Metrics)) -> Metrics {
+        let mut m = Metrics::nan();
+        set(&mut m);
+        m.regime = Some(Regime::Stopped);
+        m.stop_time = t;
+        m
     }
 
     /// True when the instance stopped early (its metrics are NaN).
     pub fn stopped(&self) -> bool {
         self.gap_closed || self.nonfinite || self.painleve
     }
+}
+
+/// A touchdown counts as an impact when its incoming normal relative speed is at least this
+/// fraction of A_ref omega (MODEL.md section 4): smaller ones are rounding, or the tail of a
+/// chatter that the model takes as plastic. Both backends take it from here.
+pub const IMPACT_SPEED: f64 = 1e-3;
+
+/// Rebounds of speed e^k |v_n| >= `v_min` (k >= 1) that a chatter starting at speed v_n
+/// would have: floor(ln(|v_n| / v_min) / ln(1/e)), 0 without restitution (e <= 0) or where
+/// the chatter never runs out (e >= 1). The shader counts them by the same formula.
+pub fn chatter_rebounds(v_n: f64, e: f64, v_min: f64) -> u64 {
+    let v = v_n.abs();
+    if !(e > 0.0 && e < 1.0 && v_min > 0.0 && v >= v_min) {
+        return 0;
+    }
+    ((v / v_min).ln() / (1.0 / e).ln()).floor() as u64
 }
 
 /// Threshold for regime and direction (MODEL.md section 4).
@@ -273,8 +304,13 @@ pub struct WindowSums {
     pub t_slide: f64,
     /// See `t_flight`.
     pub t_stick: f64,
-    /// Touchdowns of the bottom layer.
+    /// Impacts of the bottom layer (touchdowns counted by the rule of MODEL.md section 4).
     pub impacts: u64,
+    /// Impacts counted up to each of the window's first cycle boundaries (up to
+    /// period_max + 1 of them; index k = the k-th boundary, from 0).
+    pub impact_marks: Vec<u64>,
+    /// Impacts counted up to the window's last cycle boundary.
+    pub impacts_last: u64,
     /// u_end - u_start.
     pub du: f64,
     /// Window integrals of the power terms: drive, damping, friction, contact, drag,
@@ -302,6 +338,9 @@ pub struct WindowSums {
     pub impact_drive: f64,
     /// See `impact_friction`.
     pub impulse_work: f64,
+    /// Relative rounding of the energies below (f64 reference 1e-9; f32 shader 1e-4): the
+    /// residual's floor for a window with no power flow.
+    pub energy_rounding: f64,
     /// Mechanical energy at the window's start and end.
     pub e_start: f64,
     /// See `e_start`.
@@ -331,6 +370,22 @@ fn period_of(s: &WindowSums, scale: [f64; 3]) -> u32 {
         }
     }
     0
+}
+
+/// Impacts per cycle over whole cycles (MODEL.md section 4): for a period-p orbit over the
+/// largest whole number of periods that ends at the window's last cycle boundary, so that
+/// p times it is the whole number of landings per period; else over every whole cycle. A
+/// window shorter than a cycle: every impact over its length in cycles.
+fn impacts_per_cycle(s: &WindowSums, period: u32, window_cycles: f64) -> f64 {
+    let whole = s.n_points.saturating_sub(1);
+    if whole == 0 || s.impact_marks.is_empty() {
+        return s.impacts as f64 / window_cycles;
+    }
+    let skip = if period > 0 { whole % period as u64 } else { 0 };
+    match s.impact_marks.get(skip as usize) {
+        Some(&first) => (s.impacts_last - first) as f64 / (whole - skip) as f64,
+        None => (s.impacts_last - s.impact_marks[0]) as f64 / whole as f64,
+    }
 }
 
 /// Every metric of MODEL.md section 4 from the window's sums (NaN where it does not apply).
@@ -382,7 +437,7 @@ pub fn finish(inst: &crate::model::Instance, s: &WindowSums) -> Metrics {
         m.flight = s.t_flight / tw;
         m.slide = s.t_slide / tw;
         m.stick = s.t_stick / tw;
-        m.impacts_per_cycle = s.impacts as f64 / (tw * inst.frequency);
+        m.impacts_per_cycle = impacts_per_cycle(s, m.period, tw * inst.frequency);
         m.max_flight_height = s.max_lift;
         m.peak_load_ratio = s.peak_n / (mat.m_t * g_n);
         m.friction_loss = (s.q_friction + s.impact_friction) / tw;
@@ -404,7 +459,7 @@ pub fn finish(inst: &crate::model::Instance, s: &WindowSums) -> Metrics {
     } else {
         0.0
     };
-    let floor = 1e-9 * (s.e_start.abs() + s.e_end.abs()) / tw;
+    let floor = s.energy_rounding * (s.e_start.abs() + s.e_end.abs()) / tw;
     let scale = drive.abs().max(abs_terms).max(gross).max(floor);
     let mut residual = if scale > 0.0 {
         (drive - losses - d_e) / scale

@@ -1,12 +1,14 @@
 //! The GPU backend: shaders validated by naga and laid out like the Rust structs (no GPU
 //! needed); GPU (f32) against the CPU reference (f64) on small sweeps of every option;
-//! determinism; chunked == unchunked.
+//! determinism; chunked == unchunked; `check` on a sample of every bundled sweep and machine
+//! kind; `--backend gpu` through the binary.
 //!
-//! Without an adapter a GPU test fails when `CI=true` or `VIBROSWEEP_REQUIRE_GPU=1` and
-//! otherwise prints `skipped: no GPU adapter` and returns.
+//! Without an adapter the GPU tests show as ignored (tests/gpu_main.rs); under CI (`CI`
+//! truthy) or with `VIBROSWEEP_REQUIRE_GPU` truthy they run and fail instead.
 
 use std::path::Path;
-use std::sync::Mutex;
+
+use crate::common::{batch, cpu, require_gpu, sweep};
 
 use vibrosweep::backend::Backend;
 use vibrosweep::gpu::layout::{field_offsets, SKIP_FLIGHT, SKIP_PRESSED, SKIP_STAGES};
@@ -47,8 +49,7 @@ fn parse(v: &Variant) -> (naga::Module, String) {
     (module, src)
 }
 
-#[test]
-fn every_shader_variant_validates_with_the_right_entry_point() {
+pub fn every_shader_variant_validates_with_the_right_entry_point() {
     assert_eq!(
         SHADERS.len(),
         1,
@@ -66,8 +67,7 @@ fn every_shader_variant_validates_with_the_right_entry_point() {
     }
 }
 
-#[test]
-fn host_structs_match_the_wgsl_layout() {
+pub fn host_structs_match_the_wgsl_layout() {
     let v = Variant::coverage()[0];
     let (module, _) = parse(&v);
     let mut layouter = naga::proc::Layouter::default();
@@ -100,8 +100,7 @@ fn host_structs_match_the_wgsl_layout() {
 
 /// The yardstick kernel of benches/naive_kernel.rs validates, and its structs have the sizes
 /// that bench's host side writes and reads (Run: 4 u32 + 4 f32; Lump: 8 f32).
-#[test]
-fn the_naive_benchmark_kernel_validates() {
+pub fn the_naive_benchmark_kernel_validates() {
     let file = "benches/naive_rk4.wgsl";
     let src =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(file)).expect(file);
@@ -129,17 +128,19 @@ fn the_naive_benchmark_kernel_validates() {
 
 // ---------------------------------------------------------------- helpers
 
-/// One backend per test binary (lavapipe is slow to start; tests share it in turn).
-static GPU: Mutex<Option<Option<GpuBackend>>> = Mutex::new(None);
-
-fn require_gpu() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true")
-        || std::env::var("VIBROSWEEP_REQUIRE_GPU").is_ok_and(|v| v == "1")
+thread_local! {
+    /// One backend per test thread (lavapipe is slow to start): the harness runs two tests at
+    /// once on 2 cores, so two shader variants compile at a time.
+    static GPU: std::cell::RefCell<Option<Option<GpuBackend>>> = const { std::cell::RefCell::new(None) };
 }
 
-/// Run `f` with the shared backend, or skip (or fail under CI) without an adapter.
+/// Run `f` with this thread's backend (a failure without an adapter: the harness ignores GPU
+/// tests where none is found and none is required).
 fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
-    let mut g = GPU.lock().unwrap_or_else(|e| e.into_inner());
+    GPU.with_borrow_mut(|g| with_backend(test, g, f))
+}
+
+fn with_backend(test: &str, g: &mut Option<Option<GpuBackend>>, f: impl FnOnce(&mut GpuBackend)) {
     if g.is_none() {
         *g = Some(match GpuBackend::new(None) {
             Ok(b) => Some(b),
@@ -155,33 +156,18 @@ fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
             b.set_skip(ALL_SKIPS);
             b.set_step_budget(None);
             b.set_work_limit(None);
+            b.set_cut_after(None);
             f(b)
         }
-        None => {
-            assert!(
-                !require_gpu(),
-                "{test}: no GPU adapter, and CI=true or VIBROSWEEP_REQUIRE_GPU=1"
-            );
-            println!("{test}: skipped: no GPU adapter");
-        }
+        None => panic!(
+            "{test}: no GPU adapter{}: install a Vulkan driver (lavapipe: mesa-vulkan-drivers)",
+            if require_gpu() {
+                ", and CI or VIBROSWEEP_REQUIRE_GPU requires one"
+            } else {
+                ""
+            }
+        ),
     }
-}
-
-fn sweep(text: &str) -> Sweep {
-    Sweep::from_toml(text, Path::new("gpu-test.toml")).unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn batch(s: &Sweep) -> Vec<(Instance, Timing)> {
-    (0..s.instance_count())
-        .map(|i| s.instance(i).unwrap_or_else(|e| panic!("{e}")))
-        .collect()
-}
-
-fn cpu(b: &[(Instance, Timing)]) -> Vec<Metrics> {
-    vibrosweep::backend::CpuBackend::new(None)
-        .unwrap()
-        .run_batch(b)
-        .unwrap()
 }
 
 /// Compare GPU and CPU rows: speed within max(2 %, 0.5 mm/s), amplitudes within 1 %,
@@ -286,8 +272,7 @@ key = "machine.amplitude"
 values = [0.1e-3, 0.5e-3, 1.5e-3]
 "#;
 
-#[test]
-fn kinematic_compliant_lump_matches_the_reference() {
+pub fn kinematic_compliant_lump_matches_the_reference() {
     with_gpu("kinematic_compliant_lump_matches_the_reference", |gpu| {
         let s = sweep(KIN_LUMP);
         let b = batch(&s);
@@ -336,8 +321,7 @@ key = "drive.frequency"
 values = [20.0, 48.0, 80.0]
 "#;
 
-#[test]
-fn one_mass_force_drive_matches_the_reference() {
+pub fn one_mass_force_drive_matches_the_reference() {
     cross_check(
         "one_mass_force_drive_matches_the_reference",
         ONE_MASS_FORCE,
@@ -345,8 +329,7 @@ fn one_mass_force_drive_matches_the_reference() {
     );
 }
 
-#[test]
-fn one_mass_bilinear_suspension_matches_the_reference() {
+pub fn one_mass_bilinear_suspension_matches_the_reference() {
     let text = ONE_MASS_FORCE
         .replace(
             "[machine.y]\nnatural_frequency = 50.0",
@@ -387,8 +370,7 @@ key = "drive.frequency"
 values = [30.0, 50.0]
 "#;
 
-#[test]
-fn two_mass_matches_the_reference() {
+pub fn two_mass_matches_the_reference() {
     cross_check("two_mass_matches_the_reference", TWO_MASS, true);
 }
 
@@ -421,8 +403,7 @@ key = "drive.voltage"
 values = [10.0, 20.0]
 "#;
 
-#[test]
-fn electromagnet_ac_and_half_wave_match_the_reference() {
+pub fn electromagnet_ac_and_half_wave_match_the_reference() {
     cross_check("electromagnet_ac", ELECTROMAGNET, true);
     let hw = ELECTROMAGNET.replace(
         "supply = \"ac\"\nfrequency = 100.0",
@@ -448,17 +429,30 @@ fn electromagnet_ac_and_half_wave_match_the_reference() {
     });
 }
 
-#[test]
-fn armature_strike_stops_the_instance_and_flags_it() {
+pub fn armature_strike_stops_the_instance_and_flags_it() {
     // A 0.3 mm gap at resonance: the armature hits the core.
     let text = ELECTROMAGNET
         .replace("gap = 2.0e-3", "gap = 0.3e-3")
         .replace("values = [10.0, 20.0]", "values = [40.0]");
-    assert!(
-        cpu(&batch(&sweep(&text)))[0].gap_closed,
-        "the reference must close the gap here"
-    );
+    let b = batch(&sweep(&text));
+    let c = cpu(&b);
+    assert!(c[0].gap_closed, "the reference must close the gap here");
     cross_check("armature_strike", &text, true);
+    // Both say `stopped`, and when, within a few steps (the GPU's clock stays at the start of
+    // the step that found the gap closed).
+    with_gpu("armature_strike_stops_the_instance_and_flags_it", |gpu| {
+        let g = gpu.run_batch(&b).unwrap();
+        for m in [&g[0], &c[0]] {
+            assert_eq!(m.regime, Some(Regime::Stopped));
+        }
+        let dt = b[0].1.dt;
+        assert!(
+            (g[0].stop_time - c[0].stop_time).abs() <= 3.0 * dt,
+            "stop_time {} (GPU) against {} (reference), step {dt}",
+            g[0].stop_time,
+            c[0].stop_time
+        );
+    });
 }
 
 // ---------------------------------------------------------------- rigid and compliant lumps
@@ -488,8 +482,7 @@ values = {throws}
     )
 }
 
-#[test]
-fn lift_off_onset_matches_the_reference() {
+pub fn lift_off_onset_matches_the_reference() {
     for contact in [
         "contact = \"rigid\"\nrestitution = 0.0",
         "contact = \"compliant\"\nstiffness = 1.0e7\ndamping_ratio = 0.5",
@@ -536,13 +529,11 @@ key = "machine.amplitude"
 values = [0.05e-3, 0.2e-3, 0.4e-3, 1.0e-3]
 "#;
 
-#[test]
-fn rigid_lump_stick_slide_hop_matches_the_reference() {
+pub fn rigid_lump_stick_slide_hop_matches_the_reference() {
     cross_check("rigid_lump_stick_slide_hop", RIGID_INCLINED, true);
 }
 
-#[test]
-fn rigid_lump_with_restitution_matches_the_reference() {
+pub fn rigid_lump_with_restitution_matches_the_reference() {
     // Not 0.4 mm: there the reference loses the lump through the tray (a rebound that lands
     // within the step it left in is never detected; see dropped_lump_chatter_settles).
     let text = RIGID_INCLINED
@@ -554,8 +545,7 @@ fn rigid_lump_with_restitution_matches_the_reference() {
     cross_check("rigid_lump_with_restitution", &text, false);
 }
 
-#[test]
-fn dropped_lump_chatter_settles() {
+pub fn dropped_lump_chatter_settles() {
     // A lump dropped from 3 mm with e = 0.5 on a still tray: fall time sqrt(2h/g), then a
     // chatter of total duration 2 e v / ((1 - e) g) with v = sqrt(2 g h), then rest. Checked
     // against that, not against the reference: the reference never detects a rebound that
@@ -603,8 +593,7 @@ drop_height = 0.003
     });
 }
 
-#[test]
-fn one_mass_with_rigid_lump_and_impulse_matches_the_reference() {
+pub fn one_mass_with_rigid_lump_and_impulse_matches_the_reference() {
     let text = r#"
 [run]
 settle_time = 0.5
@@ -642,8 +631,7 @@ values = [1.0, 5.0]
     cross_check("one_mass_rigid_impulse", text, true);
 }
 
-#[test]
-fn two_mass_with_compliant_lump_matches_the_reference() {
+pub fn two_mass_with_compliant_lump_matches_the_reference() {
     let text = TWO_MASS.replace(
         "[drive]",
         "[material]\nmass = 0.5\ncontact = \"compliant\"\nstiffness = 1.0e7\ndamping_ratio = 0.3\n[material.friction]\nstatic = 0.5\nsliding = 0.4\n[drive]",
@@ -651,8 +639,7 @@ fn two_mass_with_compliant_lump_matches_the_reference() {
     cross_check("two_mass_compliant_lump", &text, true);
 }
 
-#[test]
-fn bulk_layers_with_drag_match_the_reference() {
+pub fn bulk_layers_with_drag_match_the_reference() {
     let text = r#"
 [run]
 settle_cycles = 20
@@ -680,8 +667,7 @@ values = [0.05e-3, 0.3e-3]
     cross_check("bulk_layers_with_drag", text, true);
 }
 
-#[test]
-fn bulk_of_many_layers_keeps_its_layers_apart() {
+pub fn bulk_of_many_layers_keeps_its_layers_apart() {
     // Five to eight layers thrown off a vertical tray: layer contacts close within the same
     // steps as other events. One missed that way let a layer fall through the one below it
     // (seen as an energy residual of -1); the balance must hold as it does on the reference.
@@ -729,8 +715,7 @@ values = [4, 5, 6, 7, 8]
     });
 }
 
-#[test]
-fn bulk_on_a_vertical_machine_never_slides() {
+pub fn bulk_on_a_vertical_machine_never_slides() {
     // A vertical one_mass machine under bulk (the paper's Figs 14-15): nothing pushes the
     // material along the tray (F_t* = 0), so it never slides and the tray never moves in x.
     // A bottom layer closing its contact at N_1 = 0, rounded slightly below zero in f32, once
@@ -788,8 +773,7 @@ values = [40.25, 41.0, 41.25]
     });
 }
 
-#[test]
-fn lift_off_and_stick_slip_on_their_boundaries_finish() {
+pub fn lift_off_and_stick_slip_on_their_boundaries_finish() {
     // Two instances of bench.toml that once came back flagged nonfinite: a lump thrown so hard
     // that its contact function sat within rounding of zero at lift-off (the contact phases
     // fired each other without end), and a stick/slip pair on its boundary doing the same.
@@ -832,8 +816,7 @@ zip = [
     );
 }
 
-#[test]
-fn grazing_rigid_touchdown_rests_or_flies_on() {
+pub fn grazing_rigid_touchdown_rests_or_flies_on() {
     // Instances of scripts/ten_million.sh (rigid lump, e = 0.3, 50 steps per cycle) that once
     // never finished: a rebound too small to leave its step landed again at once with no
     // approach speed, over and over, without the clock moving on.
@@ -882,8 +865,7 @@ zip = [
     });
 }
 
-#[test]
-fn runs_are_deterministic_and_chunking_does_not_change_rows() {
+pub fn runs_are_deterministic_and_chunking_does_not_change_rows() {
     with_gpu(
         "runs_are_deterministic_and_chunking_does_not_change_rows",
         |gpu| {
@@ -1031,8 +1013,7 @@ key = "machine.phase_lead"
 values = [0.0, 35.0]
 "#;
 
-#[test]
-fn flights_skip_grid_points_without_changing_rows() {
+pub fn flights_skip_grid_points_without_changing_rows() {
     with_gpu("flights_skip_grid_points_without_changing_rows", |gpu| {
         let rigid = LONG_FLIGHTS
             .replace(
@@ -1131,8 +1112,7 @@ key = "machine.vibration_angle"
 values = [15.0, 25.0]
 "#;
 
-#[test]
-fn landing_transients_skip_in_closed_form_without_changing_rows() {
+pub fn landing_transients_skip_in_closed_form_without_changing_rows() {
     with_gpu(
         "landing_transients_skip_in_closed_form_without_changing_rows",
         |gpu| {
@@ -1250,8 +1230,7 @@ key = "tray.inclination"
 values = [0.0, 6.0]
 "#;
 
-#[test]
-fn a_pressed_lump_skips_grid_points_without_changing_rows() {
+pub fn a_pressed_lump_skips_grid_points_without_changing_rows() {
     with_gpu(
         "a_pressed_lump_skips_grid_points_without_changing_rows",
         |gpu| {
@@ -1360,8 +1339,7 @@ fn a_pressed_lump_skips_grid_points_without_changing_rows() {
 /// of running them, on flights of compliant and rigid lumps, pressed and sliding lumps, a
 /// sample of the benchmark sweep (whose lanes fly, bounce, slide and stick), and machines with
 /// dynamics (lump and bulk on one_mass, a two-mass electromagnet).
-#[test]
-fn closed_form_trials_skip_their_stages_without_changing_rows() {
+pub fn closed_form_trials_skip_their_stages_without_changing_rows() {
     with_gpu(
         "closed_form_trials_skip_their_stages_without_changing_rows",
         |gpu| {
@@ -1426,6 +1404,253 @@ fn closed_form_trials_skip_their_stages_without_changing_rows() {
                         "{name}, instance {k}: final states differ with the stages skipped"
                     );
                 }
+            }
+        },
+    );
+}
+
+// ---------------------------------------------------------------- the binary and `check`
+
+/// `--backend gpu` and `adapters` through the binary.
+pub fn gpu_backend_runs_from_the_command_line() {
+    use crate::common::{bin, run_in, stderr, temp_with, SMALL};
+    let o = bin().arg("adapters").output().unwrap();
+    assert!(o.status.success() && !o.stdout.is_empty());
+    let (dir, _) = temp_with("small.toml", SMALL);
+    let o = run_in(
+        dir.path(),
+        &["run", "small.toml", "--backend", "gpu", "--out", "g.csv"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta = std::fs::read_to_string(dir.path().join("g.csv.meta.toml")).unwrap();
+    assert!(meta.contains("backend = \"gpu\""), "{meta}");
+    let rows = std::fs::read_to_string(dir.path().join("g.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows, 7);
+    let bad = run_in(
+        dir.path(),
+        &[
+            "run",
+            "small.toml",
+            "--backend",
+            "gpu",
+            "--adapter",
+            "no-such-gpu",
+            "--out",
+            "h.csv",
+        ],
+    );
+    assert_eq!(bad.status.code(), Some(1), "{}", stderr(&bad));
+    assert!(stderr(&bad).contains("no-such-gpu"), "{}", stderr(&bad));
+}
+
+/// Instances per bundled sweep and per machine kind of the quick `check` (the acceptance run,
+/// tests/gpu_check.rs, takes 256 and 2,000).
+const QUICK_SWEEP_N: usize = 16;
+/// See [`QUICK_SWEEP_N`].
+const QUICK_RANDOM_N: usize = 24;
+/// The quick check holds its small samples to the rates less the 3-sigma binomial margin (as
+/// the acceptance run does a changing seed): an ideal backend lands outside the range of 24
+/// members with probability 2/25, so 6 sensitive instances of 6 would fail one time in three.
+const QUICK_MARGIN: f64 = 3.0;
+
+/// `check` (the default ensemble, fixed seed) on a sample of every bundled sweep, so that
+/// every option path of both backends runs in `cargo test`.
+pub fn check_passes_on_a_sample_of_every_bundled_sweep() {
+    use crate::common::{check_set, root, FIXED_SEED};
+    use vibrosweep::check::{sample_sweep, CheckOptions};
+    let mut paths: Vec<_> = std::fs::read_dir(root().join("sweeps"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    paths.sort();
+    assert!(paths.len() >= 5, "bundled sweeps: {paths:?}");
+    let opts = CheckOptions {
+        sample: QUICK_SWEEP_N,
+        seed: FIXED_SEED,
+        margin_sigmas: QUICK_MARGIN,
+        ..CheckOptions::default()
+    };
+    let mut failures = Vec::new();
+    with_gpu("check_passes_on_a_sample_of_every_bundled_sweep", |g| {
+        for path in &paths {
+            let s = Sweep::load(path).unwrap_or_else(|e| panic!("{e}"));
+            let cands = sample_sweep(&s, QUICK_SWEEP_N, FIXED_SEED).unwrap();
+            let name = format!(
+                "{} ({} of {})",
+                path.display(),
+                cands.len(),
+                s.instance_count()
+            );
+            failures.extend(check_set(&name, &cands, g, &opts));
+        }
+    });
+    assert!(failures.is_empty(), "{}", failures.join("\n  "));
+}
+
+/// `check` on random instances of every machine kind over tests/data/parameter_ranges.toml.
+pub fn check_passes_on_random_instances_of_every_machine_kind() {
+    use crate::common::{check_set, root, FIXED_SEED};
+    use vibrosweep::check::{random_candidates, CheckOptions, RangeTable};
+    use vibrosweep::model::MachineKind;
+    let table = RangeTable::load(&root().join("tests/data/parameter_ranges.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let opts = CheckOptions {
+        sample: QUICK_RANDOM_N,
+        seed: FIXED_SEED,
+        margin_sigmas: QUICK_MARGIN,
+        ..CheckOptions::default()
+    };
+    let mut failures = Vec::new();
+    with_gpu(
+        "check_passes_on_random_instances_of_every_machine_kind",
+        |g| {
+            for kind in [
+                MachineKind::Kinematic,
+                MachineKind::OneMass,
+                MachineKind::TwoMass,
+            ] {
+                let cands = random_candidates(&table, kind, QUICK_RANDOM_N, FIXED_SEED).unwrap();
+                let name = format!("random {kind:?}, {QUICK_RANDOM_N} instances");
+                failures.extend(check_set(&name, &cands, g, &opts));
+            }
+        },
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n  "));
+}
+
+// ---------------------------------------------------------------- rows you can trust
+
+/// The GPU's energy-residual floor (f32): every resolved row of the bundled sweeps is below it
+/// (measured: 1.3e-4 at most, on bench.toml's windows spent whole in flight).
+pub const GPU_RESIDUAL_FLOOR: f64 = 1e-3;
+
+/// Instances of a bundled sweep for the row tests: all of a small one, a fixed sample else.
+fn rows_sample(name: &str, n: usize) -> Vec<(Instance, Timing)> {
+    let s = crate::common::bundled(name);
+    vibrosweep::check::sample_sweep(&s, n, 17)
+        .unwrap()
+        .into_iter()
+        .map(|c| (c.instance, c.timing))
+        .collect()
+}
+
+/// A period-p row's impacts_per_cycle times p is a whole number on both backends, on every
+/// bundled sweep; and the two backends count the same on the period-1 rows where they agree
+/// on the regime (MODEL.md section 4's rule does not depend on the step or the backend).
+pub fn impacts_per_period_are_whole_on_both_backends() {
+    with_gpu("impacts_per_period_are_whole_on_both_backends", |gpu| {
+        for (name, n) in [
+            ("kinematic", 92),
+            ("default", 300),
+            ("bench", 300),
+            ("one_mass", 48),
+            ("two_mass", 24),
+        ] {
+            let b = rows_sample(name, n);
+            let g = gpu.run_batch(&b).unwrap();
+            let c = cpu(&b);
+            let mut periodic = 0;
+            for (k, (g, c)) in g.iter().zip(&c).enumerate() {
+                for (side, m) in [("gpu", g), ("cpu", c)] {
+                    if m.period > 0 && m.impacts_per_cycle.is_finite() {
+                        periodic += 1;
+                        let per_period = m.impacts_per_cycle * m.period as f64;
+                        assert!(
+                            (per_period - per_period.round()).abs() < 1e-9,
+                            "{name} sample {k} ({side}): period {} and {} impacts per cycle",
+                            m.period,
+                            m.impacts_per_cycle
+                        );
+                    }
+                }
+                if g.period == 1 && c.period == 1 && g.regime == c.regime {
+                    assert_eq!(
+                        g.impacts_per_cycle, c.impacts_per_cycle,
+                        "{name} sample {k}: impacts per cycle on a period-1 orbit"
+                    );
+                }
+            }
+            if name != "two_mass" {
+                assert!(periodic > 0, "{name}: no periodic row sampled");
+            }
+        }
+    });
+}
+
+/// A rigid lump with restitution 0.5 on a kinematic tray that chatters every cycle (beta 30
+/// deg, throw number 1.3, friction that never lets it slip, from rest): the backends cut the
+/// chatter off at different speeds (the reference at 1e-6 cycles of chatter left, the GPU at
+/// one step), and count the same impacts within one per cycle.
+pub fn a_chattering_lump_counts_its_impacts_alike_on_both_backends() {
+    let text = r#"
+[run]
+settle_cycles = 20
+measure_cycles = 20
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+throw_number = 1.3
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.5
+[material.friction]
+static = 1e6
+sliding = 1e6
+"#;
+    with_gpu(
+        "a_chattering_lump_counts_its_impacts_alike_on_both_backends",
+        |gpu| {
+            let b = batch(&sweep(text));
+            let g = gpu.run_batch(&b).unwrap();
+            let c = cpu(&b);
+            eprintln!(
+                "chatter: impacts per cycle {} (reference), {} (GPU); period {} / {}",
+                c[0].impacts_per_cycle, g[0].impacts_per_cycle, c[0].period, g[0].period
+            );
+            assert!(c[0].impacts_per_cycle > 3.0, "no chatter: {:?}", c[0]);
+            assert!(
+                (g[0].impacts_per_cycle - c[0].impacts_per_cycle).abs() <= 1.0,
+                "impacts per cycle: GPU {} against the reference's {}",
+                g[0].impacts_per_cycle,
+                c[0].impacts_per_cycle
+            );
+        },
+    );
+}
+
+/// The GPU's energy residual stays below its floor on every resolved row of the bundled
+/// sweeps (it carries the gross drive power that scales the residual, as the reference does).
+pub fn gpu_energy_residual_is_below_its_floor_on_every_bundled_sweep() {
+    with_gpu(
+        "gpu_energy_residual_is_below_its_floor_on_every_bundled_sweep",
+        |gpu| {
+            for (name, n) in [
+                ("kinematic", 92),
+                ("default", 600),
+                ("bench", 1200),
+                ("one_mass", 48),
+                ("two_mass", 24),
+            ] {
+                let b = rows_sample(name, n);
+                let g = gpu.run_batch(&b).unwrap();
+                let worst = g
+                    .iter()
+                    .filter(|m| !m.stopped() && !m.unresolved_contact)
+                    .map(|m| m.energy_residual.abs())
+                    .fold(0.0, f64::max);
+                eprintln!("{name}: GPU energy residual at most {worst:.2e}");
+                assert!(
+                    worst < GPU_RESIDUAL_FLOOR,
+                    "{name}: GPU energy residual {worst:e}"
+                );
             }
         },
     );

@@ -1,74 +1,35 @@
-//! The GPU integrator against the f64 reference (issue 3, item 6): `check` on a sample of every
-//! bundled sweep, and on random instances of every machine kind over the committed table
-//! `tests/data/parameter_ranges.toml`, with a fixed seed (the thresholds of item 5) and with a
-//! seed that changes every run and is printed (the thresholds less the 3-sigma binomial margin).
+//! The acceptance run of the GPU integrator against the f64 reference: `check` on a sample of
+//! every bundled sweep, and on random instances of every machine kind over the committed table
+//! `tests/data/parameter_ranges.toml`, with a fixed seed (the required rates) and with a seed
+//! that changes every run and is printed (the rates less the 3-sigma binomial margin).
 //!
-//! Without a GPU adapter these tests fail when `CI=true` or `VIBROSWEEP_REQUIRE_GPU=1`, and
-//! otherwise print a visible skip line. Sizes (environment variables, defaults as the issue asks):
-//! `VIBROSWEEP_CHECK_RANDOM_N` instances per machine kind (2000), `VIBROSWEEP_CHECK_SWEEP_N`
-//! instances per bundled sweep (256); `VIBROSWEEP_CHECK_SEED` replays a changing-seed run.
-//! `VIBROSWEEP_CHECK_ENSEMBLE` sets the ensemble (default `CheckOptions`'s, 24).
-//! Cost: the reference runs 24 members per instance (about 2.5e4 steps each over the table), so
-//! 2000 per kind is 1.2e9 reference steps per kind and seed: the whole file takes 20 to 50
-//! minutes on 2 cores (lavapipe, by the VM), most of it in the reference.
+//! Its own command (`cargo test --features acceptance --test gpu_check`, 20-30 minutes on
+//! 2 cores, nearly all of it the reference's ensembles); `cargo test` runs a smaller `check`
+//! (tests/gpu.rs). Without an adapter these tests show as ignored; under CI (`CI` truthy) or
+//! with `VIBROSWEEP_REQUIRE_GPU` truthy they fail instead. Sizes (environment variables,
+//! defaults): `VIBROSWEEP_CHECK_RANDOM_N` instances per machine kind (2000),
+//! `VIBROSWEEP_CHECK_SWEEP_N` instances per bundled sweep (256); `VIBROSWEEP_CHECK_SEED`
+//! replays a changing-seed run; `VIBROSWEEP_CHECK_ENSEMBLE` sets the ensemble (default
+//! `CheckOptions`'s, 24). Cost: the reference runs 24 members per instance (about 2.5e4 steps
+//! each over the table), so 2000 per kind is 1.2e9 reference steps per kind and seed.
 
-use std::io::Write;
+mod common;
+
 use std::path::PathBuf;
 
-use vibrosweep::backend::CpuBackend;
-use vibrosweep::check::{
-    check, random_candidates, sample_sweep, Candidate, CheckOptions, CheckReport, RangeTable,
-};
+use common::{check_set, env_usize, root, say, FIXED_SEED};
+use vibrosweep::check::{random_candidates, sample_sweep, CheckOptions, RangeTable};
 use vibrosweep::gpu::GpuBackend;
 use vibrosweep::model::MachineKind;
 use vibrosweep::sweep::Sweep;
 
-/// The fixed seed of the random sample.
-const FIXED_SEED: u64 = 0x5EED_0003;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A line on the real stderr: the test harness captures `println!`/`eprintln!` of passing
-/// tests, not writes to the stream itself.
-fn say(line: &str) {
-    let _ = writeln!(std::io::stderr(), "{line}");
-}
-
-fn env_usize(key: &str, default: usize) -> usize {
-    match std::env::var(key) {
-        Ok(v) => v
-            .parse()
-            .unwrap_or_else(|_| panic!("{key}={v}: not a whole number")),
-        Err(_) => default,
-    }
-}
-
-/// The GPU backend, or None after a visible skip line; a failure where a GPU is required.
-fn gpu(test: &str) -> Option<GpuBackend> {
-    match GpuBackend::new(None) {
-        Ok(g) => Some(g),
-        Err(e) => {
-            let ci = std::env::var("CI").is_ok_and(|v| v == "true");
-            let required = std::env::var("VIBROSWEEP_REQUIRE_GPU").is_ok_and(|v| v == "1");
-            if ci || required {
-                panic!(
-                    "{test}: no GPU adapter ({e}), and {} requires one: install a Vulkan driver \
-                     (lavapipe: mesa-vulkan-drivers)",
-                    if ci {
-                        "CI=true"
-                    } else {
-                        "VIBROSWEEP_REQUIRE_GPU=1"
-                    }
-                );
-            }
-            say(&format!(
-                "SKIPPED {test}: no GPU adapter ({e}); set VIBROSWEEP_REQUIRE_GPU=1 to fail instead"
-            ));
-            None
-        }
-    }
+/// The GPU backend (the harness ignores these tests where none is found and none required).
+fn gpu(test: &str) -> GpuBackend {
+    GpuBackend::new(None).unwrap_or_else(|e| {
+        panic!(
+            "{test}: no GPU adapter ({e}): install a Vulkan driver (lavapipe: mesa-vulkan-drivers)"
+        )
+    })
 }
 
 /// Reference runs per instance (`VIBROSWEEP_CHECK_ENSEMBLE`, default `CheckOptions`'s).
@@ -79,34 +40,8 @@ fn ensemble() -> usize {
     )
 }
 
-fn reference() -> CpuBackend {
-    CpuBackend::new(None).unwrap()
-}
-
-/// Check one set ("a sweep" for the thresholds), print its report, and return a failure line.
-fn run_set(
-    name: &str,
-    cands: &[Candidate],
-    g: &mut GpuBackend,
-    opts: &CheckOptions,
-) -> Option<String> {
-    let report: CheckReport = check(cands, g, &mut reference(), opts)
-        .unwrap_or_else(|e| panic!("{name}: check could not run: {e}"));
-    say(&format!("===== {name}\n{report}"));
-    if report.passed() {
-        None
-    } else {
-        let failed: Vec<String> = report
-            .failed_verdicts()
-            .iter()
-            .map(|v| v.to_string())
-            .collect();
-        Some(format!("{name}:\n    {}", failed.join("\n    ")))
-    }
-}
-
 fn random_sets(seed: u64, margin_sigmas: f64, test: &str) {
-    let Some(mut g) = gpu(test) else { return };
+    let mut g = gpu(test);
     let table = RangeTable::load(&root().join("tests/data/parameter_ranges.toml"))
         .unwrap_or_else(|e| panic!("{e}"));
     let n = env_usize("VIBROSWEEP_CHECK_RANDOM_N", 2000);
@@ -125,7 +60,7 @@ fn random_sets(seed: u64, margin_sigmas: f64, test: &str) {
     ] {
         let cands = random_candidates(&table, kind, n, seed).unwrap_or_else(|e| panic!("{e}"));
         let name = format!("random {kind:?}, {n} instances, seed {seed}");
-        failures.extend(run_set(&name, &cands, &mut g, &opts));
+        failures.extend(check_set(&name, &cands, &mut g, &opts));
     }
     assert!(
         failures.is_empty(),
@@ -134,11 +69,8 @@ fn random_sets(seed: u64, margin_sigmas: f64, test: &str) {
     );
 }
 
-#[test]
 fn gpu_matches_the_reference_on_every_bundled_sweep() {
-    let Some(mut g) = gpu("gpu_matches_the_reference_on_every_bundled_sweep") else {
-        return;
-    };
+    let mut g = gpu("gpu_matches_the_reference_on_every_bundled_sweep");
     let n = env_usize("VIBROSWEEP_CHECK_SWEEP_N", 256);
     let mut paths: Vec<PathBuf> = std::fs::read_dir(root().join("sweeps"))
         .unwrap()
@@ -163,12 +95,11 @@ fn gpu_matches_the_reference_on_every_bundled_sweep() {
             cands.len(),
             sweep.instance_count()
         );
-        failures.extend(run_set(&name, &cands, &mut g, &opts));
+        failures.extend(check_set(&name, &cands, &mut g, &opts));
     }
     assert!(failures.is_empty(), "{}", failures.join("\n  "));
 }
 
-#[test]
 fn gpu_matches_the_reference_on_random_instances_fixed_seed() {
     random_sets(
         FIXED_SEED,
@@ -177,7 +108,6 @@ fn gpu_matches_the_reference_on_random_instances_fixed_seed() {
     );
 }
 
-#[test]
 fn gpu_matches_the_reference_on_random_instances_changing_seed() {
     let seed = match std::env::var("VIBROSWEEP_CHECK_SEED") {
         Ok(v) => v
@@ -197,4 +127,21 @@ fn gpu_matches_the_reference_on_random_instances_changing_seed() {
         3.0,
         "gpu_matches_the_reference_on_random_instances_changing_seed",
     );
+}
+
+fn main() {
+    let mut t = common::Trials::new();
+    t.gpu(
+        "gpu_matches_the_reference_on_every_bundled_sweep",
+        gpu_matches_the_reference_on_every_bundled_sweep,
+    );
+    t.gpu(
+        "gpu_matches_the_reference_on_random_instances_fixed_seed",
+        gpu_matches_the_reference_on_random_instances_fixed_seed,
+    );
+    t.gpu(
+        "gpu_matches_the_reference_on_random_instances_changing_seed",
+        gpu_matches_the_reference_on_random_instances_changing_seed,
+    );
+    t.run()
 }

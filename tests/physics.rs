@@ -757,7 +757,15 @@ values = [1.0, 200.0]
         "{weak:?}"
     );
     assert!(strong.gap_closed && strong.stopped(), "{strong:?}");
-    assert!(strong.transport_speed.is_nan() && strong.amp_y.is_nan() && strong.regime.is_none());
+    assert!(strong.transport_speed.is_nan() && strong.amp_y.is_nan());
+    // A stopped row says so, and when: regime `stopped`, stop_time inside the run.
+    assert_eq!(strong.regime, Some(vibrosweep::metrics::Regime::Stopped));
+    assert!(
+        strong.stop_time > 0.0 && strong.stop_time < 0.5,
+        "stop_time {}",
+        strong.stop_time
+    );
+    assert!(weak.stop_time.is_nan());
     // Half-wave: the diode never lets the flux reverse, and it blocks part of each cycle.
     let (_, rows) = trace(&s, 0);
     let phi_max = rows.iter().map(|r| r.phi).fold(0.0, f64::max);
@@ -770,4 +778,55 @@ values = [1.0, 200.0]
         blocked > 100,
         "the diode never blocked ({blocked} samples at zero flux)"
     );
+}
+
+/// On every bundled sweep, a period-p row's impacts_per_cycle times p is a whole number (the
+/// count runs over whole periods, and rounding touchdowns after a lift-off do not count), and
+/// the reference's energy residual stays below 1e-6 with rigid contacts, and below 1e-5 and
+/// 1e-4 with compliant ones, whose RK4 truncation error at the contact's kinks it shows
+/// (bench.toml: 4.5e-6; one_mass.toml: 5.4e-5 at 400 steps per cycle, 5.4e-6 at 1,600).
+#[test]
+fn reference_rows_count_whole_impacts_per_period_and_balance_their_energy() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for (name, stride, floor) in [
+        ("kinematic", 1, 1e-6),
+        ("default", 7, 1e-6),
+        ("bench", 23, 1e-5),
+        ("one_mass", 3, 1e-4),
+        ("two_mass", 1, 1e-4),
+    ] {
+        let s = Sweep::load(&root.join(format!("sweeps/{name}.toml"))).unwrap();
+        for i in (0..s.instance_count()).step_by(stride) {
+            let m = metrics(&s, i);
+            if m.period > 0 {
+                let per_period = m.impacts_per_cycle * m.period as f64;
+                assert!(
+                    (per_period - per_period.round()).abs() < 1e-9,
+                    "{name} #{i}: period {} and {} impacts per cycle",
+                    m.period,
+                    m.impacts_per_cycle
+                );
+            }
+            if !m.stopped() && !m.unresolved_contact {
+                assert!(
+                    m.energy_residual.abs() < floor,
+                    "{name} #{i}: energy residual {:e}",
+                    m.energy_residual
+                );
+            }
+        }
+    }
+}
+
+/// sweeps/kinematic.toml's period-1 orbits with one landing per cycle count exactly one impact
+/// per cycle: no rounding touchdown right after a lift-off is counted.
+#[test]
+fn one_landing_per_cycle_counts_one_impact() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let s = Sweep::load(&root.join("sweeps/kinematic.toml")).unwrap();
+    for i in [8, 12, 52] {
+        let m = metrics(&s, i);
+        assert_eq!(m.period, 1, "#{i}");
+        assert_eq!(m.impacts_per_cycle, 1.0, "#{i}");
+    }
 }

@@ -1,8 +1,7 @@
-//! The one integration-test binary: physics against analytic values, sweep-file input, the
-//! command line, the GPU integrator against the reference, and the check machinery.
+//! The test binary that needs no GPU: physics against analytic values, sweep-file input, the
+//! command line, and the check machinery (the GPU's tests: tests/gpu_main.rs).
 
 mod check;
 mod cli;
-mod gpu;
 mod physics;
 mod sweep_input;

@@ -100,6 +100,9 @@ impl Tolerances {
     }
 }
 
+/// The ensemble members' default step noise: f32's unit roundoff 2^-24 = 6e-8, rounded.
+pub const MEMBER_STEP_NOISE: f64 = 6e-8;
+
 /// How `check` samples and judges.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CheckOptions {
@@ -119,11 +122,11 @@ pub struct CheckOptions {
     pub margin_sigmas: f64,
     /// Relative size of the perturbations (2^-24).
     pub perturbation: f64,
-    /// Relative state noise after every step of each perturbed member (0, the default: the
-    /// issue's ensemble, whose members differ from the reference value by their inputs only).
-    /// At the f32 scale it makes the members round as an f32 run does all along, not once at
-    /// the start: on chaotic instances whose runs part only late, a single kick leaves the
-    /// ensemble agreeing where any f32 run departs (see docs/performance.md).
+    /// Relative state noise after every step of each perturbed member ([`MEMBER_STEP_NOISE`],
+    /// f32's unit roundoff, by default; 0: members differ from the reference value by their
+    /// inputs only). At the f32 scale it makes the members round as an f32 run does all
+    /// along, not once at the start: on chaotic instances whose runs part only late, a single
+    /// kick leaves the ensemble agreeing where any f32 run departs (see docs/performance.md).
     pub member_step_noise: f64,
     /// Tolerances and required rates.
     pub tolerances: Tolerances,
@@ -137,7 +140,7 @@ impl Default for CheckOptions {
             ensemble: 24,
             margin_sigmas: 0.0,
             perturbation: F32_EPS,
-            member_step_noise: 0.0,
+            member_step_noise: MEMBER_STEP_NOISE,
             tolerances: Tolerances::default(),
         }
     }

@@ -5,7 +5,7 @@ use nalgebra::Vector2;
 use super::dynamics::{
     quad, vw, w, Aux, Body, Ctx, Friction, Mode, Phase, State, MACH, PHI, U, VU,
 };
-use crate::metrics::{Metrics, WindowSums};
+use crate::metrics::{Metrics, WindowSums, IMPACT_SPEED};
 use crate::model::{Drive, Machine, MAX_LAYERS};
 use crate::sweep::Timing;
 
@@ -68,6 +68,60 @@ impl Range {
     }
 }
 
+/// Relative rounding of the f64 energies, the residual's floor for a window without power
+/// flow (a flight that lasts the window, where dE is rounding alone): measured up to 7.5e-14
+/// of the energies on bench.toml's flights, so that residual stays below 1e-6.
+const ENERGY_ROUNDING: f64 = 1e-7;
+
+/// The scale A_ref of the impact rule while the run goes on: max(half range of x, of y) over
+/// the last whole cycle (the window's A_ref once the motion is periodic), or over the running
+/// cycle before the first whole one. A kinematic tray's prescribed amplitudes are the window's
+/// up to the sampling of the grid, so both backends take those.
+#[derive(Clone, Copy, Debug)]
+struct ImpactScale {
+    prescribed: Option<f64>,
+    x: Range,
+    y: Range,
+    last: f64,
+}
+
+impl ImpactScale {
+    fn new(ctx: &Ctx) -> ImpactScale {
+        let prescribed = match ctx.inst.machine {
+            Machine::Kinematic { ax, ay, .. } => Some(ax.abs().max(ay.abs())),
+            _ => None,
+        };
+        ImpactScale {
+            prescribed,
+            x: Range::EMPTY,
+            y: Range::EMPTY,
+            last: f64::NAN,
+        }
+    }
+    #[inline(always)]
+    fn sample(&mut self, aux: &Aux) {
+        if self.prescribed.is_none() {
+            self.x.add(aux.x);
+            self.y.add(aux.y);
+        }
+    }
+    fn cycle_boundary(&mut self, aux: &Aux) {
+        if self.prescribed.is_none() {
+            self.last = self.x.half().max(self.y.half());
+            self.x = Range::EMPTY;
+            self.y = Range::EMPTY;
+            self.sample(aux);
+        }
+    }
+    fn a_ref(&self) -> f64 {
+        match self.prescribed {
+            Some(a) => a,
+            None if self.last.is_nan() => self.x.half().max(self.y.half()),
+            None => self.last,
+        }
+    }
+}
+
 /// Everything measured over the window.
 #[derive(Clone, Debug)]
 pub struct Window {
@@ -98,6 +152,11 @@ pub struct Window {
     t_slide: f64,
     t_stick: f64,
     impacts: u64,
+    // Impacts counted at the window's first cycle boundaries (up to period_max + 1) and at its
+    // last: the count over whole periods of whole cycles.
+    impact_marks: Vec<u64>,
+    impacts_last: u64,
+    impact_scale: ImpactScale,
     impact_friction: f64,
     impact_contact: f64,
     impact_drive: f64,
@@ -154,6 +213,9 @@ impl Window {
             t_slide: 0.0,
             t_stick: 0.0,
             impacts: 0,
+            impact_marks: Vec::with_capacity(period_max + 1),
+            impacts_last: 0,
+            impact_scale: ImpactScale::new(ctx),
             impact_friction: 0.0,
             impact_contact: 0.0,
             impact_drive: 0.0,
@@ -251,6 +313,7 @@ impl Window {
     /// The smooth motion from t_a to t_b in `mode`, ending at state s.
     #[inline]
     pub fn segment(&mut self, ctx: &Ctx, t_a: f64, t_b: f64, s: &State, aux: &Aux, mode: &Mode) {
+        self.impact_scale.sample(aux);
         if !self.started {
             return;
         }
@@ -270,10 +333,26 @@ impl Window {
         self.sample(ctx, s, aux);
     }
 
-    /// A touchdown of the bottom layer.
-    pub fn impact(&mut self) {
-        if self.started {
+    /// A touchdown of the bottom layer with normal relative speed `v_n` (w_1' - y' before it):
+    /// an impact if |v_n| >= IMPACT_SPEED A_ref omega.
+    pub fn touchdown(&mut self, ctx: &Ctx, v_n: f64) {
+        if self.started && v_n.abs() >= self.impact_speed(ctx) {
             self.impacts += 1;
+        }
+    }
+
+    /// The least normal speed of a touchdown that counts as an impact.
+    fn impact_speed(&self, ctx: &Ctx) -> f64 {
+        IMPACT_SPEED * self.impact_scale.a_ref() * ctx.inst.omega
+    }
+
+    /// A chatter taken as plastic at a touchdown of speed `v_n` (restitution e): the impacts
+    /// its rebounds would have counted, e^k |v_n| at or above the impact speed for k >= 1 (the
+    /// geometric sequence that the chatter-time rule assumes), so that the count does not
+    /// depend on where a backend cuts the chatter off.
+    pub fn chatter_tail(&mut self, ctx: &Ctx, v_n: f64, e: f64) {
+        if self.started {
+            self.impacts += crate::metrics::chatter_rebounds(v_n, e, self.impact_speed(ctx));
         }
     }
 
@@ -303,6 +382,7 @@ impl Window {
 
     /// A cycle boundary t = n/f (inside or before the window).
     pub fn cycle_boundary(&mut self, ctx: &Ctx, s: &State, aux: &Aux) {
+        self.impact_scale.cycle_boundary(aux);
         if !self.started {
             return;
         }
@@ -321,6 +401,10 @@ impl Window {
         self.cyc_x.add(aux.x);
         self.cyc_y.add(aux.y);
         self.cyc_dir.add(Self::along_drive(ctx, s, aux));
+        if self.impact_marks.len() <= self.period_max {
+            self.impact_marks.push(self.impacts);
+        }
+        self.impacts_last = self.impacts;
         self.poincare(ctx, s, aux);
     }
 
@@ -381,6 +465,8 @@ impl Window {
             t_slide: self.t_slide,
             t_stick: self.t_stick,
             impacts: self.impacts,
+            impact_marks: self.impact_marks.clone(),
+            impacts_last: self.impacts_last,
             du: if ctx.k > 0 {
                 s[U] - self.u_start
             } else {
@@ -398,6 +484,7 @@ impl Window {
             impact_contact: self.impact_contact,
             impact_drive: self.impact_drive,
             impulse_work: self.impulse_work,
+            energy_rounding: ENERGY_ROUNDING,
             e_start: self.e_start,
             e_end: Self::energy(ctx, s, aux),
             wm_start: self.wm_start,

@@ -965,12 +965,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
             show!();
         }
         if let Some(stop) = self.stop {
-            let mut m = Metrics::nan();
-            match stop {
+            let mut m = Metrics::stopped_at(self.t, |m| match stop {
                 Stop::GapClosed => m.gap_closed = true,
                 Stop::NonFinite => m.nonfinite = true,
                 Stop::Painleve => m.painleve = true,
-            }
+            });
             m.unresolved_contact = self.timing.unresolved;
             return m;
         }
@@ -1175,7 +1174,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     Phase::Clamped
                 };
                 if j == 0 {
-                    self.window.impact();
+                    // The penetration rate p' = y' - w_1' is the incoming normal speed.
+                    self.window.touchdown(&self.ctx, pd);
                     if self.mode.phase[0] == Phase::Pressing {
                         self.resolve_friction(false);
                     }
@@ -1260,7 +1260,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
         if v_n >= 0.0 {
             return;
         }
-        self.window.impact();
+        self.window.touchdown(&self.ctx, v_n);
         let saved = self.s;
         let win_saved = self.window.clone();
         if !self.impact(e) {
@@ -1284,7 +1284,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
             {
                 self.s = saved;
                 self.window = win_saved;
-                self.window.impact();
+                self.window.touchdown(&self.ctx, v_n);
+                self.window.chatter_tail(&self.ctx, v_n, e);
                 if !self.impact(0.0) {
                     self.stop = Some(Stop::Painleve);
                     return;

@@ -7,16 +7,32 @@ use crate::metrics::{finish, Metrics, WindowSums};
 use crate::model::{Drive, Instance, Machine};
 use crate::sweep::Timing;
 
-/// The metrics of one instance.
-pub fn metrics(inst: &Instance, timing: &Timing, s: &GpuState, max_diff: &[f32]) -> Metrics {
+/// Relative rounding of the f32 energies, the residual's floor for a window without power
+/// flow (a flight that lasts the window, where dE is rounding alone): measured up to 1.3e-7
+/// of the energies on bench.toml's flights (f32's unit roundoff is 6e-8), so that residual
+/// stays below 1e-3 (the reference's: 1e-7 and 1e-6).
+const ENERGY_ROUNDING: f64 = 1e-3;
+
+/// The metrics of one instance: its state, its lag differences and its impact marks (the
+/// impacts counted at the window's first cycle boundaries) from the ring buffer.
+pub fn metrics(
+    inst: &Instance,
+    timing: &Timing,
+    s: &GpuState,
+    max_diff: &[f32],
+    marks: &[f32],
+) -> Metrics {
     let st = |name: &str| s.status & bit(STATUS, name) != 0;
-    let mut m = Metrics::nan();
-    m.unresolved_contact = timing.unresolved;
     if st("GAP_CLOSED") || st("NONFINITE") || st("PAINLEVE") || !st("DONE") {
-        m.gap_closed = st("GAP_CLOSED");
-        m.painleve = st("PAINLEVE");
-        // An instance that did not finish is reported as nonfinite (it cannot be trusted).
-        m.nonfinite = st("NONFINITE") || !st("DONE");
+        // The clock stays where the lane halted: at the start of the trial that stopped it.
+        let t = s.cyc as f64 / inst.frequency + s.tau as f64;
+        let mut m = Metrics::stopped_at(t, |m| {
+            m.gap_closed = st("GAP_CLOSED");
+            m.painleve = st("PAINLEVE");
+            // An instance that did not finish is reported as nonfinite (it cannot be trusted).
+            m.nonfinite = st("NONFINITE") || !st("DONE");
+        });
+        m.unresolved_contact = timing.unresolved;
         return m;
     }
     let a = |name: &str| s.acc[acc(name)] as f64;
@@ -47,6 +63,14 @@ pub fn metrics(inst: &Instance, timing: &Timing, s: &GpuState, max_diff: &[f32])
         t_slide: a("SL_W"),
         t_stick: a("ST_W"),
         impacts: s.impacts as u64,
+        impact_marks: marks[..marks
+            .len()
+            .min(s.n_points as usize)
+            .min(timing.period_max.clamp(1, 64) as usize + 1)]
+            .iter()
+            .map(|&c| c as u64)
+            .collect(),
+        impacts_last: a("IMP_LAST") as u64,
         // u is kept relative to the cycle start and summed in two floats.
         du: if has_material {
             (a("UE_HI") - a("U0_HI")) + (a("UE_LO") - a("U0_LO"))
@@ -60,12 +84,12 @@ pub fn metrics(inst: &Instance, timing: &Timing, s: &GpuState, max_diff: &[f32])
         q_drag: qw(quad::DRAG),
         q_electrical: qw(quad::ELECTRICAL),
         q_copper: qw(quad::COPPER),
-        // The shader does not keep the gross drive power.
-        q_drive_abs: f64::NAN,
+        q_drive_abs: qw(quad::DRIVE_ABS),
         impact_friction: a("IMP_FRIC"),
         impact_contact: a("IMP_CONT"),
         impact_drive: a("IMP_DRIVE"),
         impulse_work: a("IMPULSE_WORK"),
+        energy_rounding: ENERGY_ROUNDING,
         e_start: a("E_START"),
         e_end: a("E_END"),
         wm_start: a("WM_START"),

@@ -10,7 +10,7 @@ pub const MAX_LAYERS: usize = crate::model::MAX_LAYERS;
 /// Slots of the fixed state vector [`GpuState::y`].
 pub const STATE_SLOTS: usize = 48;
 /// Slots of [`GpuState::acc`].
-pub const ACC_SLOTS: usize = 48;
+pub const ACC_SLOTS: usize = 56;
 /// Slots of [`GpuState::g0`] (event functions: two per layer and five more).
 pub const EV_SLOTS: usize = 40;
 /// The value that stands for an empty range's `lo` (and minus it for `hi`) in f32.
@@ -50,8 +50,10 @@ pub mod quad {
     pub const ELECTRICAL: usize = 5;
     /// Copper loss.
     pub const COPPER: usize = 6;
+    /// The gross drive power |P_in|: the scale of the energy residual.
+    pub const DRIVE_ABS: usize = 7;
     /// Number of quadratures.
-    pub const N: usize = 7;
+    pub const N: usize = 8;
 }
 
 /// Names and indices of the accumulators in [`GpuState::acc`] (emitted as `A_<NAME>` into
@@ -96,7 +98,16 @@ pub const ACC: &[(&str, usize)] = &[
     ("WM_END", 36),
     ("UE_HI", 37),
     ("UE_LO", 38),
-    ("QW", 39), // 7 slots: window totals of the quadratures, in `quad` order
+    ("QW", 39), // 8 slots: window totals of the quadratures, in `quad` order
+    // The scale of the impact rule on a machine with dynamics: the tray's range over the
+    // running cycle and the amplitude of the last whole one (-1: none yet), over the whole run.
+    ("TD_X_LO", 47),
+    ("TD_X_HI", 48),
+    ("TD_Y_LO", 49),
+    ("TD_Y_HI", 50),
+    ("TD_AMP", 51),
+    // Impacts counted at the window's last cycle boundary.
+    ("IMP_LAST", 52),
 ];
 
 /// Index of accumulator `name` in [`GpuState::acc`].

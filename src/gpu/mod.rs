@@ -183,7 +183,10 @@ impl GpuBackend {
             .map(|(_, t)| t.period_max.clamp(1, 64))
             .max()
             .unwrap_or(1) as usize;
-        let ring_stride = 3 * lags + (lags + 1) * variant.poincare_dim() as usize;
+        // Per lane: the largest lag differences, the Poincare ring, and the impacts counted at
+        // the window's first lags + 1 cycle boundaries.
+        let marks_at = 3 * lags + (lags + 1) * variant.poincare_dim() as usize;
+        let ring_stride = marks_at + lags + 1;
         let chunk = self.chunk_limit(ring_stride).min(items.len());
         let fits = self
             .buffers
@@ -264,12 +267,9 @@ impl GpuBackend {
                 r.extend_from_slice(&st);
             }
             for (k, (inst, timing)) in part.iter().enumerate() {
-                let md = if ring.is_empty() {
-                    &[][..]
-                } else {
-                    &ring[k * ring_stride..k * ring_stride + 3 * lags]
-                };
-                out.push(finish::metrics(inst, timing, &st[k], md));
+                let lane = &ring[k * ring_stride..(k + 1) * ring_stride];
+                let (md, marks) = (&lane[..3 * lags], &lane[marks_at..]);
+                out.push(finish::metrics(inst, timing, &st[k], md, marks));
             }
         }
         Ok(out)

@@ -415,7 +415,7 @@ impl GpuState {
     /// Zero state with every range empty and every running maximum at its floor.
     pub fn zeroed_state() -> GpuState {
         let mut s: GpuState = bytemuck::Zeroable::zeroed();
-        for name in ["X", "Y", "S", "CX", "CY", "CD", "DA"] {
+        for name in ["X", "Y", "S", "CX", "CY", "CD", "DA", "TD_X", "TD_Y"] {
             s.acc[layout::ACC
                 .iter()
                 .find(|(n, _)| *n == format!("{name}_LO"))
@@ -429,6 +429,7 @@ impl GpuState {
         }
         s.acc[acc("MAX_NEG_AY")] = -EMPTY;
         s.acc[acc("MAX_LIFT")] = -EMPTY;
+        s.acc[acc("TD_AMP")] = -1.0;
         s
     }
 }

@@ -176,6 +176,7 @@ impl Variant {
             self.drag && kmax > 0,
             nphi > 0,
             nphi > 0,
+            true,
         ];
         let names = [
             "DRIVE",
@@ -185,6 +186,7 @@ impl Variant {
             "DRAG",
             "ELECTRICAL",
             "COPPER",
+            "DRIVE_ABS",
         ];
         for (q, name) in names.iter().enumerate() {
             c(&mut h, &format!("Q_{name}"), if on[q] { i } else { 0 });
@@ -232,6 +234,10 @@ impl Variant {
             c(&mut h, &format!("S_{name}"), *bit);
         }
         h.push_str(&format!("const EMPTY: f32 = {:e};\n", layout::EMPTY));
+        h.push_str(&format!(
+            "const IMPACT_SPEED: f32 = {:e};\n",
+            crate::metrics::IMPACT_SPEED
+        ));
         // The state-vector loops written out with constant indices: llvmpipe keeps a private
         // array in registers only when every index is a constant.
         let ns = i.max(1);

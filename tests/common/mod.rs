@@ -1,0 +1,207 @@
+//! Fixtures shared by the test binaries: the binary and its output, temporary sweep files,
+//! sweeps from TOML text, batches on the reference, and whether a GPU adapter is required.
+#![allow(dead_code)] // each test binary uses its own part
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use vibrosweep::backend::{Backend, CpuBackend};
+use vibrosweep::metrics::Metrics;
+use vibrosweep::model::Instance;
+use vibrosweep::sweep::{Sweep, Timing};
+
+/// The crate's root folder.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The `vibrosweep` binary.
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_vibrosweep"))
+}
+
+/// Run the binary in `dir` and wait for it.
+pub fn run_in(dir: &Path, args: &[&str]) -> Output {
+    bin()
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+/// A process's stderr as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A temporary folder holding one file `name` with `text`.
+pub fn temp_with(name: &str, text: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join(name);
+    std::fs::write(&path, text).unwrap();
+    (dir, path)
+}
+
+/// A small kinematic sweep of six instances (a rigid lump, two axes).
+pub const SMALL: &str = r#"
+output = "out/small.csv"
+[run]
+settle_cycles = 5
+measure_cycles = 5
+steps_per_cycle = 100
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.2
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.amplitude"
+linspace = [0.1e-3, 2e-3, 3]
+[[axis]]
+key = "drive.frequency"
+values = [25.0, 50.0]
+"#;
+
+/// A sweep from TOML text (panics with the error's message).
+pub fn sweep(text: &str) -> Sweep {
+    Sweep::from_toml(text, Path::new("test.toml")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A bundled sweep, `sweeps/<name>.toml`.
+pub fn bundled(name: &str) -> Sweep {
+    Sweep::load(&root().join(format!("sweeps/{name}.toml"))).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Every instance of a sweep.
+pub fn batch(s: &Sweep) -> Vec<(Instance, Timing)> {
+    (0..s.instance_count())
+        .map(|i| s.instance(i).unwrap_or_else(|e| panic!("{e}")))
+        .collect()
+}
+
+/// A batch on the f64 reference.
+pub fn cpu(b: &[(Instance, Timing)]) -> Vec<Metrics> {
+    CpuBackend::new(None).unwrap().run_batch(b).unwrap()
+}
+
+/// An environment variable set to a true value: anything but empty, `0`, `false`, `no`, `off`.
+pub fn truthy(key: &str) -> bool {
+    std::env::var(key).is_ok_and(|v| {
+        !matches!(
+            v.trim().to_ascii_lowercase().as_str(),
+            "" | "0" | "false" | "no" | "off"
+        )
+    })
+}
+
+/// GPU tests must run (and fail without an adapter) rather than show as ignored: under CI
+/// (`CI` truthy) or with `VIBROSWEEP_REQUIRE_GPU` truthy.
+pub fn require_gpu() -> bool {
+    truthy("CI") || truthy("VIBROSWEEP_REQUIRE_GPU")
+}
+
+/// Whether wgpu finds any adapter.
+pub fn adapter_present() -> bool {
+    !vibrosweep::gpu::list_adapters().is_empty()
+}
+
+/// Whether GPU tests are to be ignored in this run: no adapter, and none required.
+pub fn ignore_gpu_tests() -> bool {
+    !require_gpu() && !adapter_present()
+}
+
+/// A line on the real stderr: the harness captures `println!`/`eprintln!` of passing tests,
+/// not writes to the stream itself.
+pub fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
+
+/// A whole-number environment variable, or `default` when unset.
+pub fn env_usize(key: &str, default: usize) -> usize {
+    match std::env::var(key) {
+        Ok(v) => v
+            .parse()
+            .unwrap_or_else(|_| panic!("{key}={v}: not a whole number")),
+        Err(_) => default,
+    }
+}
+
+/// The fixed seed of the check samples.
+pub const FIXED_SEED: u64 = 0x5EED_0003;
+
+/// `check` one set of candidates against the reference, print its report, and return a
+/// failure line naming the verdicts that failed.
+pub fn check_set(
+    name: &str,
+    cands: &[vibrosweep::check::Candidate],
+    backend: &mut dyn Backend,
+    opts: &vibrosweep::check::CheckOptions,
+) -> Option<String> {
+    let report =
+        vibrosweep::check::check(cands, backend, &mut CpuBackend::new(None).unwrap(), opts)
+            .unwrap_or_else(|e| panic!("{name}: check could not run: {e}"));
+    say(&format!("===== {name}\n{report}"));
+    if report.passed() {
+        None
+    } else {
+        let failed: Vec<String> = report
+            .failed_verdicts()
+            .iter()
+            .map(|v| v.to_string())
+            .collect();
+        Some(format!("{name}:\n    {}", failed.join("\n    ")))
+    }
+}
+
+/// Run a test and say how long it took (the harness does not).
+fn timed(name: &str, f: fn()) -> Result<(), libtest_mimic::Failed> {
+    let t0 = std::time::Instant::now();
+    f();
+    say(&format!("{name}: {:.1} s", t0.elapsed().as_secs_f64()));
+    Ok(())
+}
+
+/// A test binary's trials, run by libtest-mimic: `gpu` ones are ignored (shown as such in
+/// the summary) where no adapter is found and none is required.
+pub struct Trials {
+    trials: Vec<libtest_mimic::Trial>,
+    ignore_gpu: bool,
+}
+
+impl Trials {
+    /// An empty list; probes for an adapter once.
+    pub fn new() -> Trials {
+        Trials {
+            trials: Vec::new(),
+            ignore_gpu: ignore_gpu_tests(),
+        }
+    }
+    /// A test that needs no GPU.
+    pub fn plain(&mut self, name: &'static str, f: fn()) {
+        self.trials
+            .push(libtest_mimic::Trial::test(name, move || timed(name, f)));
+    }
+    /// A test that needs a GPU adapter.
+    pub fn gpu(&mut self, name: &'static str, f: fn()) {
+        let ignore = self.ignore_gpu;
+        self.trials.push(
+            libtest_mimic::Trial::test(name, move || timed(name, f)).with_ignored_flag(ignore),
+        );
+    }
+    /// Run them with the command line's arguments, and exit.
+    pub fn run(self) -> ! {
+        let args = libtest_mimic::Arguments::from_args();
+        if self.ignore_gpu {
+            say("no GPU adapter: the GPU tests are ignored (set CI or VIBROSWEEP_REQUIRE_GPU to fail instead)");
+        }
+        libtest_mimic::run(&args, self.trials).exit()
+    }
+}

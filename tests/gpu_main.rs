@@ -1,0 +1,52 @@
+//! The GPU test binary (libtest-mimic, so that without an adapter the GPU tests show as
+//! ignored in the summary, and fail under CI): see tests/gpu.rs.
+
+mod common;
+mod gpu;
+
+/// Register each listed function of `gpu` as a trial of the given kind.
+macro_rules! trials {
+    ($t:ident, $kind:ident: $($f:ident),* $(,)?) => {
+        $( $t.$kind(stringify!($f), gpu::$f); )*
+    };
+}
+
+fn main() {
+    let mut t = common::Trials::new();
+    trials!(t, plain:
+        every_shader_variant_validates_with_the_right_entry_point,
+        host_structs_match_the_wgsl_layout,
+        the_naive_benchmark_kernel_validates,
+    );
+    trials!(t, gpu:
+        kinematic_compliant_lump_matches_the_reference,
+        one_mass_force_drive_matches_the_reference,
+        one_mass_bilinear_suspension_matches_the_reference,
+        two_mass_matches_the_reference,
+        electromagnet_ac_and_half_wave_match_the_reference,
+        armature_strike_stops_the_instance_and_flags_it,
+        lift_off_onset_matches_the_reference,
+        rigid_lump_stick_slide_hop_matches_the_reference,
+        rigid_lump_with_restitution_matches_the_reference,
+        dropped_lump_chatter_settles,
+        one_mass_with_rigid_lump_and_impulse_matches_the_reference,
+        two_mass_with_compliant_lump_matches_the_reference,
+        bulk_layers_with_drag_match_the_reference,
+        bulk_of_many_layers_keeps_its_layers_apart,
+        bulk_on_a_vertical_machine_never_slides,
+        lift_off_and_stick_slip_on_their_boundaries_finish,
+        grazing_rigid_touchdown_rests_or_flies_on,
+        runs_are_deterministic_and_chunking_does_not_change_rows,
+        flights_skip_grid_points_without_changing_rows,
+        landing_transients_skip_in_closed_form_without_changing_rows,
+        a_pressed_lump_skips_grid_points_without_changing_rows,
+        closed_form_trials_skip_their_stages_without_changing_rows,
+        gpu_backend_runs_from_the_command_line,
+        check_passes_on_a_sample_of_every_bundled_sweep,
+        check_passes_on_random_instances_of_every_machine_kind,
+        impacts_per_period_are_whole_on_both_backends,
+        a_chattering_lump_counts_its_impacts_alike_on_both_backends,
+        gpu_energy_residual_is_below_its_floor_on_every_bundled_sweep,
+    );
+    t.run()
+}
