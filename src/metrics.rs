@@ -28,6 +28,14 @@ pub enum Direction {
 }
 
 impl Regime {
+    /// Every regime.
+    pub const ALL: [Regime; 5] = [
+        Regime::Stick,
+        Regime::Slide,
+        Regime::Hop,
+        Regime::Aperiodic,
+        Regime::Stopped,
+    ];
     /// CSV spelling.
     pub fn as_str(&self) -> &'static str {
         match self {
@@ -41,6 +49,8 @@ impl Regime {
 }
 
 impl Direction {
+    /// Every direction.
+    pub const ALL: [Direction; 3] = [Direction::Forward, Direction::Reverse, Direction::InPlace];
     /// CSV spelling.
     pub fn as_str(&self) -> &'static str {
         match self {
@@ -80,36 +90,82 @@ macro_rules! metrics {
             pub fn cells(&self) -> Vec<Cell> {
                 vec![ $( ToCell::cell(&self.$name), )* ]
             }
+
+            /// Set column `k` (in [`METRIC_COLUMNS`] order) from a cell of its own kind (a
+            /// category by its CSV spelling); false when the kind or the spelling does not fit.
+            pub fn set_cell(&mut self, k: usize, c: Cell) -> bool {
+                let mut i = 0;
+                $(
+                    if i == k {
+                        return ToCell::set(&mut self.$name, c);
+                    }
+                    i += 1;
+                )*
+                let _ = i;
+                false
+            }
         }
     };
 }
 
-trait ToCell {
+trait ToCell: Sized {
     fn cell(&self) -> Cell;
+    fn set(&mut self, c: Cell) -> bool;
 }
 impl ToCell for f64 {
     fn cell(&self) -> Cell {
         Cell::Real(*self)
+    }
+    fn set(&mut self, c: Cell) -> bool {
+        matches!(c, Cell::Real(v) if { *self = v; true })
     }
 }
 impl ToCell for u32 {
     fn cell(&self) -> Cell {
         Cell::Int(*self)
     }
+    fn set(&mut self, c: Cell) -> bool {
+        matches!(c, Cell::Int(v) if { *self = v; true })
+    }
 }
 impl ToCell for bool {
     fn cell(&self) -> Cell {
         Cell::Flag(*self)
+    }
+    fn set(&mut self, c: Cell) -> bool {
+        matches!(c, Cell::Flag(v) if { *self = v; true })
     }
 }
 impl ToCell for Option<Regime> {
     fn cell(&self) -> Cell {
         Cell::Text(self.map(|r| r.as_str()))
     }
+    fn set(&mut self, c: Cell) -> bool {
+        match c {
+            Cell::Text(None) => *self = None,
+            Cell::Text(Some(t)) => match Regime::ALL.iter().find(|r| r.as_str() == t) {
+                Some(r) => *self = Some(*r),
+                None => return false,
+            },
+            _ => return false,
+        }
+        true
+    }
 }
 impl ToCell for Option<Direction> {
     fn cell(&self) -> Cell {
         Cell::Text(self.map(|r| r.as_str()))
+    }
+    fn set(&mut self, c: Cell) -> bool {
+        match c {
+            Cell::Text(None) => *self = None,
+            Cell::Text(Some(t)) => match Direction::ALL.iter().find(|d| d.as_str() == t) {
+                Some(d) => *self = Some(*d),
+                None => return false,
+            },
+            _ => return false,
+        }
+        true
     }
 }
 

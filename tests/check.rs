@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use vibrosweep::backend::{Backend, CpuBackend};
 use vibrosweep::check::{
     check, judge, point_mismatches, random_candidates, range_mismatches, rate_threshold,
-    required_passes, sample_sweep, Candidate, CheckOptions, Perturbed, RangeTable, Tolerances,
+    required_passes, sample_sweep, Candidate, CheckOptions, Perturbed, RangeTable, RowScales,
+    Tolerances,
     Verdict, F32_EPS,
 };
 use vibrosweep::metrics::{Metrics, Regime};
@@ -505,9 +506,22 @@ fn statrs_free_erfc(x: f64) -> f64 {
     1.0 - 2.0 / std::f64::consts::PI.sqrt() * sum
 }
 
+/// Scales of a 50 Hz instance with a 1 kg lump on a level tray, 20 cycles measured.
+fn scales() -> RowScales {
+    RowScales {
+        dt: 5e-5,
+        window_cycles: 20.0,
+        omega: 2.0 * std::f64::consts::PI * 50.0,
+        g_n: 9.81,
+        mass: 1.0,
+        lift_force: 0.0,
+    }
+}
+
 #[test]
 fn nan_and_stopped_instances_compare_as_documented() {
     let tol = Tolerances::default();
+    let sc = scales();
     let mut a = Metrics::nan();
     a.transport_speed = 0.05;
     a.amp_x = 1e-3;
@@ -516,24 +530,24 @@ fn nan_and_stopped_instances_compare_as_documented() {
     a.period = 1;
     let b = a.clone();
     // amp_s NaN on both: equal.
-    assert!(point_mismatches(&a, &b, &tol).is_empty());
+    assert!(point_mismatches(&a, &b, &tol, &sc).is_empty());
     let mut c = a.clone();
     c.amp_s = 1e-3;
-    let mm = point_mismatches(&c, &b, &tol);
+    let mm = point_mismatches(&c, &b, &tol, &sc);
     assert_eq!(mm.len(), 1);
     assert_eq!(mm[0].metric, "amp_s");
     // Within max(2 %, 0.5 mm/s).
     let mut c = a.clone();
     c.transport_speed = 0.05 + 0.99e-3;
-    assert!(point_mismatches(&c, &b, &tol).is_empty());
+    assert!(point_mismatches(&c, &b, &tol, &sc).is_empty());
     c.transport_speed = 0.05 + 1.01e-3;
-    assert_eq!(point_mismatches(&c, &b, &tol)[0].metric, "transport_speed");
+    assert_eq!(point_mismatches(&c, &b, &tol, &sc)[0].metric, "transport_speed");
     let mut slow = a.clone();
     slow.transport_speed = 1e-4;
     let mut c = slow.clone();
     c.transport_speed = 5.9e-4;
     assert!(
-        point_mismatches(&c, &slow, &tol).is_empty(),
+        point_mismatches(&c, &slow, &tol, &sc).is_empty(),
         "the 0.5 mm/s floor"
     );
     // An amplitude that is practically zero: 1 % of 1e-3 A_ref.
@@ -541,21 +555,21 @@ fn nan_and_stopped_instances_compare_as_documented() {
     z.amp_x = 0.0;
     let mut c = z.clone();
     c.amp_x = 0.9e-8;
-    assert!(point_mismatches(&c, &z, &tol).is_empty());
+    assert!(point_mismatches(&c, &z, &tol, &sc).is_empty());
     c.amp_x = 1.1e-8;
-    assert_eq!(point_mismatches(&c, &z, &tol)[0].metric, "amp_x");
+    assert_eq!(point_mismatches(&c, &z, &tol, &sc)[0].metric, "amp_x");
     // Stopped: flags only.
     let mut s1 = Metrics::nan();
     s1.gap_closed = true;
     let s2 = s1.clone();
-    assert!(point_mismatches(&s1, &s2, &tol).is_empty());
-    let mm = point_mismatches(&s1, &a, &tol);
+    assert!(point_mismatches(&s1, &s2, &tol, &sc).is_empty());
+    let mm = point_mismatches(&s1, &a, &tol, &sc);
     assert_eq!(mm.len(), 1);
     assert_eq!(mm[0].metric, "flags");
     // Range: a stopped GPU run is in range when an ensemble member stopped the same way.
-    assert!(range_mismatches(&s1, &[a.clone(), s2.clone()], &tol).is_empty());
-    assert!(!range_mismatches(&s1, &[a.clone(), a.clone()], &tol).is_empty());
-    assert!(range_mismatches(&a, &[a.clone(), s2], &tol).is_empty());
+    assert!(range_mismatches(&s1, &[a.clone(), s2.clone()], &tol, &sc).is_empty());
+    assert!(!range_mismatches(&s1, &[a.clone(), a.clone()], &tol, &sc).is_empty());
+    assert!(range_mismatches(&a, &[a.clone(), s2], &tol, &sc).is_empty());
 }
 
 /// P(X < k) for X ~ Binomial(n, p), by summing the pmf in logs.
@@ -757,4 +771,89 @@ fn every_drawn_random_candidate_validates_and_the_table_covers_every_option() {
         assert!(*v > 0, "the table never draws {k}");
     }
     assert!(max_steps <= t.run.max_steps);
+}
+
+/// `check` compares every column: on robust instances (ensembles that agree), a backend whose
+/// rows are the reference's with one column biased fails, column by column, and the column is
+/// named in every mismatch; the unbiased rows pass.
+#[test]
+fn a_bias_in_any_column_fails_check() {
+    use vibrosweep::metrics::{Cell, Direction, METRIC_COLUMNS};
+    let mut cands = small_set();
+    let plain: Vec<_> = cands.iter().map(|c| (c.instance, c.timing)).collect();
+    let mut rows = cpu().run_batch(&plain).unwrap();
+    // A stopped instance too, so that stop_time is compared.
+    let mut stopped = cands[0].clone();
+    stopped.label = "a stopped instance".into();
+    cands.push(stopped);
+    rows.push(Metrics::stopped_at(0.1, |m| m.gap_closed = true));
+    let opts = CheckOptions {
+        ensemble: 2,
+        ..CheckOptions::default()
+    };
+    // Every member equal to the reference value: every instance is robust.
+    let ens: Vec<Metrics> = rows.iter().flat_map(|r| [r.clone(), r.clone()]).collect();
+    let clean = judge(&cands, &rows, &ens, &opts);
+    assert!(clean.passed(), "{clean}");
+    assert_eq!(clean.robust_count(), cands.len());
+    for (k, &(name, _, _)) in METRIC_COLUMNS.iter().enumerate() {
+        let biased: Vec<Metrics> = rows
+            .iter()
+            .map(|r| {
+                let mut m = r.clone();
+                let c = match r.cells()[k] {
+                    Cell::Real(v) if v.is_nan() => Cell::Real(1.0),
+                    Cell::Real(v) => Cell::Real(v + 0.5 * v.abs().max(1.0)),
+                    Cell::Int(p) => Cell::Int(p + 1),
+                    Cell::Flag(f) => Cell::Flag(!f),
+                    Cell::Text(t) => Cell::Text(Some(match name {
+                        "regime" => {
+                            if t == Some("hop") {
+                                "aperiodic"
+                            } else {
+                                "hop"
+                            }
+                        }
+                        _ => {
+                            if t == Some(Direction::Forward.as_str()) {
+                                "reverse"
+                            } else {
+                                "forward"
+                            }
+                        }
+                    })),
+                };
+                assert!(m.set_cell(k, c), "{name}: set_cell");
+                m
+            })
+            .collect();
+        let report = judge(&cands, &biased, &ens, &opts);
+        assert!(!report.passed(), "{name} biased: check passed");
+        let failed: Vec<_> = report.instances.iter().filter(|r| !r.passed).collect();
+        assert!(!failed.is_empty(), "{name}");
+        let shown = if matches!(
+            name,
+            "gap_closed" | "nonfinite" | "painleve" | "unresolved_contact"
+        ) {
+            "flags"
+        } else {
+            name
+        };
+        for r in failed {
+            assert!(
+                r.mismatches.iter().any(|m| m.metric == shown),
+                "{name} biased, {}: {:?}",
+                r.label,
+                r.mismatches
+            );
+        }
+    }
+}
+
+/// Every metric column has a comparison rule in `check`'s table.
+#[test]
+fn every_metric_column_has_a_check_rule() {
+    for (name, _, _) in vibrosweep::metrics::METRIC_COLUMNS {
+        assert!(vibrosweep::check::rule(name).is_some(), "{name}: no rule");
+    }
 }

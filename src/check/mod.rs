@@ -1,5 +1,4 @@
-//! `check`: the GPU integrator against the f64 reference, on a sample of instances (issue 3,
-//! items 5 and 6).
+//! `check`: the GPU integrator against the f64 reference, on a sample of instances.
 //!
 //! The reference runs each sampled instance as a small ensemble: the unperturbed run (the
 //! reference value) and `ensemble - 1` runs whose parameters and initial state are perturbed by
@@ -10,17 +9,12 @@
 //! lie inside the ensemble's range widened by the tolerance, and the mean transport speed of each
 //! regime must agree.
 //!
-//! Compared quantities, each with its tolerance ([`Tolerances`]):
-//! - `transport_speed`: within `max(2 % of the reference, 0.5 mm/s)`;
-//! - `amp_x`, `amp_y`, `amp_s`: within 1 % of the reference value, with a floor for a component
-//!   that is practically zero: the 1 % is taken of at least `1e-3 A_ref`,
-//!   `A_ref = max(amp_x, amp_y)` of the reference;
-//! - `regime`, `period` and the flags (`gap_closed`, `nonfinite`, `painleve`,
-//!   `unresolved_contact`): equal.
-//!
-//! NaN: both NaN is equal, one NaN is a mismatch (`amp_s` is NaN except on two_mass, every
-//! metric of an empty tray's material is NaN). A stopped instance (gap closed, nonfinite,
-//! Painleve) has NaN metrics: where either side stopped, only the flags are compared.
+//! Every metric column is compared, each by its rule and tolerance ([`compare`]'s table:
+//! speeds within `max(2 %, 0.5 mm/s)`, amplitudes within 1 %, phase fractions, impacts,
+//! heights, peak load, powers and the residual by tolerances set from the physics and f32;
+//! period, regime, direction and flags equal). NaN: both NaN is equal, one NaN is a mismatch.
+//! Where either side stopped (gap closed, nonfinite, Painleve), only the flags and, both
+//! stopped, `stop_time` are compared.
 //!
 //! Verdicts, per sweep (a call of [`check`]): the point-by-point rate on robust instances at
 //! least 97 %, the in-range rate on sensitive instances at least 90 %, and per reference regime of the
@@ -34,6 +28,7 @@
 //! the mean. A sample drawn with a seed that changes every run is held to the rates less the
 //! `margin_sigmas` binomial margin of its size ([`required_passes`]).
 
+mod compare;
 mod perturb;
 pub mod ranges;
 mod report;
@@ -50,6 +45,7 @@ use crate::metrics::{Metrics, Regime};
 use crate::model::Instance;
 use crate::sweep::{Sweep, Timing};
 
+pub use compare::{point_mismatches, range_mismatches, rule, RowScales, Rule};
 pub use perturb::{perturb, F32_EPS};
 pub use ranges::{random_candidates, RangeTable};
 
@@ -528,6 +524,9 @@ pub fn check(
     reference: &mut CpuBackend,
     opts: &CheckOptions,
 ) -> Result<CheckReport> {
+    if cands.is_empty() {
+        return Err(Error::Usage("check: no instance to check".into()));
+    }
     if opts.ensemble < 2 {
         return Err(Error::Usage(format!(
             "check: an ensemble of {} cannot tell robust from sensitive instances; use >= 2 (24 by default)",
@@ -589,202 +588,13 @@ pub fn check_sweep(
     reference: &mut CpuBackend,
     opts: &CheckOptions,
 ) -> Result<CheckReport> {
+    if opts.sample == 0 {
+        return Err(Error::Usage(
+            "check: --sample 0 checks nothing and would pass; give --sample N with N >= 1".into(),
+        ));
+    }
     let cands = sample_sweep(sweep, opts.sample, opts.seed)?;
     check(&cands, gpu, reference, opts)
-}
-
-/// The four flags, in a fixed order.
-fn flags(m: &Metrics) -> [bool; 4] {
-    [m.gap_closed, m.nonfinite, m.painleve, m.unresolved_contact]
-}
-
-fn flags_str(m: &Metrics) -> String {
-    let names = ["gap_closed", "nonfinite", "painleve", "unresolved_contact"];
-    let set: Vec<&str> = names
-        .iter()
-        .zip(flags(m))
-        .filter(|(_, f)| *f)
-        .map(|(n, _)| *n)
-        .collect();
-    if set.is_empty() {
-        "none".to_string()
-    } else {
-        set.join("+")
-    }
-}
-
-fn regime_str(r: Option<Regime>) -> &'static str {
-    r.map_or("NaN", |r| r.as_str())
-}
-
-fn a_ref(m: &Metrics) -> f64 {
-    let a = m.amp_x.max(m.amp_y);
-    if a.is_finite() {
-        a
-    } else {
-        0.0
-    }
-}
-
-/// The continuous quantities: name, value, tolerance around a reference value.
-type Real = (&'static str, fn(&Metrics) -> f64, Kind);
-
-#[derive(Clone, Copy)]
-enum Kind {
-    Speed,
-    Amp,
-}
-
-const REALS: [Real; 4] = [
-    ("transport_speed", |m| m.transport_speed, Kind::Speed),
-    ("amp_x", |m| m.amp_x, Kind::Amp),
-    ("amp_y", |m| m.amp_y, Kind::Amp),
-    ("amp_s", |m| m.amp_s, Kind::Amp),
-];
-
-fn tol_of(kind: Kind, tol: &Tolerances, value: f64, reference: &Metrics) -> f64 {
-    match kind {
-        Kind::Speed => tol.speed(value),
-        Kind::Amp => tol.amp(value, a_ref(reference)),
-    }
-}
-
-fn g(x: f64) -> String {
-    format!("{x:.6e}")
-}
-
-/// Point-by-point mismatches of `a` against the reference `r`.
-pub fn point_mismatches(a: &Metrics, r: &Metrics, tol: &Tolerances) -> Vec<Mismatch> {
-    let mut out = Vec::new();
-    if flags(a) != flags(r) {
-        out.push(Mismatch {
-            metric: "flags",
-            gpu: flags_str(a),
-            reference: flags_str(r),
-            allowed: "equal".into(),
-        });
-    }
-    if a.stopped() || r.stopped() {
-        return out;
-    }
-    for (name, get, kind) in REALS {
-        let (x, y) = (get(a), get(r));
-        let t = tol_of(kind, tol, y, r);
-        let ok = match (x.is_nan(), y.is_nan()) {
-            (true, true) => true,
-            (false, false) => (x - y).abs() <= t,
-            _ => false,
-        };
-        if !ok {
-            out.push(Mismatch {
-                metric: name,
-                gpu: g(x),
-                reference: g(y),
-                allowed: format!("+-{}", g(t)),
-            });
-        }
-    }
-    if a.regime != r.regime {
-        out.push(Mismatch {
-            metric: "regime",
-            gpu: regime_str(a.regime).into(),
-            reference: regime_str(r.regime).into(),
-            allowed: "equal".into(),
-        });
-    }
-    if a.period != r.period {
-        out.push(Mismatch {
-            metric: "period",
-            gpu: a.period.to_string(),
-            reference: r.period.to_string(),
-            allowed: "equal".into(),
-        });
-    }
-    out
-}
-
-/// Mismatches of `a` against the range of an ensemble (the ensemble's values, each widened
-/// by its tolerance; discrete quantities must equal one member's).
-pub fn range_mismatches(a: &Metrics, members: &[Metrics], tol: &Tolerances) -> Vec<Mismatch> {
-    let mut out = Vec::new();
-    let joined = |v: Vec<String>| {
-        let mut v = v;
-        v.sort();
-        v.dedup();
-        v.join(" | ")
-    };
-    if !members.iter().any(|m| flags(m) == flags(a)) {
-        out.push(Mismatch {
-            metric: "flags",
-            gpu: flags_str(a),
-            reference: joined(members.iter().map(flags_str).collect()),
-            allowed: "one of the ensemble's".into(),
-        });
-    }
-    let running: Vec<&Metrics> = members.iter().filter(|m| !m.stopped()).collect();
-    if a.stopped() || running.is_empty() {
-        return out;
-    }
-    let r0 = running[0];
-    for (name, get, kind) in REALS {
-        let x = get(a);
-        let vals: Vec<f64> = running.iter().map(|m| get(m)).collect();
-        let finite: Vec<f64> = vals.iter().copied().filter(|v| !v.is_nan()).collect();
-        let any_nan = finite.len() < vals.len();
-        let (lo, hi) = finite
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
-                (lo.min(v), hi.max(v))
-            });
-        let (lo_w, hi_w) = if finite.is_empty() {
-            (f64::NAN, f64::NAN)
-        } else {
-            (
-                lo - tol_of(kind, tol, lo, r0),
-                hi + tol_of(kind, tol, hi, r0),
-            )
-        };
-        let ok = if x.is_nan() {
-            any_nan
-        } else {
-            !finite.is_empty() && lo_w <= x && x <= hi_w
-        };
-        if !ok {
-            out.push(Mismatch {
-                metric: name,
-                gpu: g(x),
-                reference: format!(
-                    "[{}, {}]{}",
-                    g(lo),
-                    g(hi),
-                    if any_nan { " and NaN" } else { "" }
-                ),
-                allowed: format!("[{}, {}]", g(lo_w), g(hi_w)),
-            });
-        }
-    }
-    if !running.iter().any(|m| m.regime == a.regime) {
-        out.push(Mismatch {
-            metric: "regime",
-            gpu: regime_str(a.regime).into(),
-            reference: joined(
-                running
-                    .iter()
-                    .map(|m| regime_str(m.regime).to_string())
-                    .collect(),
-            ),
-            allowed: "one of the ensemble's".into(),
-        });
-    }
-    if !running.iter().any(|m| m.period == a.period) {
-        out.push(Mismatch {
-            metric: "period",
-            gpu: a.period.to_string(),
-            reference: joined(running.iter().map(|m| m.period.to_string()).collect()),
-            allowed: "one of the ensemble's".into(),
-        });
-    }
-    out
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -883,13 +693,14 @@ pub fn judge(
         .map(|(c, cand)| {
             let members = &ens[c * e..(c + 1) * e];
             let r0 = &members[0];
+            let sc = RowScales::of(&cand.instance, &cand.timing);
             let robust = members[1..]
                 .iter()
-                .all(|m| point_mismatches(m, r0, tol).is_empty());
+                .all(|m| point_mismatches(m, r0, tol, &sc).is_empty());
             let mismatches = if robust {
-                point_mismatches(&gpu[c], r0, tol)
+                point_mismatches(&gpu[c], r0, tol, &sc)
             } else {
-                range_mismatches(&gpu[c], members, tol)
+                range_mismatches(&gpu[c], members, tol, &sc)
             };
             let speeds: Vec<f64> = members
                 .iter()

@@ -1,0 +1,361 @@
+//! What `check` compares, column by column: the rule and tolerance of every metric column
+//! (one table, [`rule`]), point by point for robust instances and against an ensemble's range
+//! for sensitive ones. The tolerances, and why each is what it is:
+//!
+//! - `transport_speed`: `max(2 % of the reference, 0.5 mm/s)`.
+//! - `speed_ratio`: the speed's tolerance over `amp_x omega`, plus 1 % (the amplitude's).
+//! - amplitudes (`amp_x`, `amp_y`, `amp_s`, `amp_x_cycle`, `amp_y_cycle`) and
+//!   `max_flight_height`: 1 % of the value, taken of at least `1e-3 A_ref` (a component that
+//!   is practically zero, or a lump pressed a few micrometres into its contact).
+//! - `throw_number`, `accel_number`: 1 % and 2 %, of at least `1e-3 A_ref omega^2 / (g cos
+//!   theta)`: the throw number is amp_y scaled; the peak acceleration of a machine with
+//!   dynamics also carries the contact force's peak, sampled at the steps.
+//! - `amp_spread`: 0.01 absolute plus 5 %: a period-1 state's spread is rounding (1e-6); a
+//!   non-zero spread is a difference of per-cycle amplitudes that each agree within 1 %.
+//! - phase fractions (`flight`, `slide`, `stick`): 0.005 absolute, half a percent of the
+//!   window: each is a sum of intervals between located events, whose times f32 puts within
+//!   ~1e-5 of a cycle; a robust instance's fractions agree far inside it.
+//! - `impacts_per_cycle`: one impact over the window's whole cycles, or 2 %, whichever is
+//!   larger: both backends count by one rule (MODEL.md section 4), but a touchdown whose speed
+//!   lies within rounding of the threshold may count on one side only.
+//! - `peak_load_ratio`: 2 % of the value, at least 0.02 (2 % of the weight): a peak of the
+//!   normal force, sampled at the steps.
+//! - powers (`drive_power` and the losses, electrical too): 2 % of the value, plus `1e-4 P_ref`
+//!   with `P_ref = M (A_ref omega)^2 omega` (M the moving mass: material and machine): a net
+//!   power is a small difference of a gross flow of order P_ref, which f32 sums to about
+//!   1e-6 of it, so a net power near zero (a stuck lump) is compared on that scale.
+//! - `lift_power` (= m_t g sin(theta) transport_speed): the speed's tolerance times m_t g sin.
+//! - `energy_residual`: 1e-3 absolute, the f32 backend's floor (the reference's is far below).
+//! - `stop_time` (instances that stopped): three steps.
+//! - `period`, `regime`, `direction` and the flags: equal.
+//!
+//! NaN: both NaN is equal, one NaN is a mismatch. Where either side stopped only the flags
+//! (and, both stopped, `stop_time`) are compared.
+
+use crate::metrics::{Cell, Metrics, METRIC_COLUMNS};
+use crate::model::{Instance, Machine};
+use crate::sweep::Timing;
+
+use super::{Mismatch, Tolerances};
+
+/// How one column is compared.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rule {
+    /// `transport_speed`.
+    Speed,
+    /// `speed_ratio`.
+    SpeedRatio,
+    /// An amplitude or height.
+    Amp,
+    /// A dimensionless multiple of the normal amplitude, with its relative tolerance in %.
+    Throw(u8),
+    /// `amp_spread`.
+    Spread,
+    /// A time fraction of the window.
+    Fraction,
+    /// `impacts_per_cycle`.
+    Impacts,
+    /// `peak_load_ratio`.
+    Load,
+    /// A power (W).
+    Power,
+    /// `lift_power`.
+    Lift,
+    /// `energy_residual`.
+    Residual,
+    /// `stop_time`.
+    StopTime,
+    /// A count, category or flag: equal.
+    Equal,
+}
+
+/// The rule of a metric column (None for a name that is not a column).
+pub fn rule(name: &str) -> Option<Rule> {
+    use Rule::*;
+    Some(match name {
+        "transport_speed" => Speed,
+        "speed_ratio" => SpeedRatio,
+        "amp_x" | "amp_y" | "amp_s" | "amp_x_cycle" | "amp_y_cycle" | "max_flight_height" => Amp,
+        "throw_number" => Throw(1),
+        "accel_number" => Throw(2),
+        "amp_spread" => Spread,
+        "flight" | "slide" | "stick" => Fraction,
+        "impacts_per_cycle" => Impacts,
+        "peak_load_ratio" => Load,
+        "drive_power" | "damping_loss" | "friction_loss" | "contact_loss" | "drag_loss"
+        | "electrical_power" | "copper_loss" => Power,
+        "lift_power" => Lift,
+        "energy_residual" => Residual,
+        "stop_time" => StopTime,
+        "period" | "regime" | "direction" | "gap_closed" | "nonfinite" | "unresolved_contact"
+        | "painleve" => Equal,
+        _ => return None,
+    })
+}
+
+/// What the tolerances of one instance scale with (from its parameters, not its results).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RowScales {
+    /// The step, s.
+    pub dt: f64,
+    /// Whole cycles in the measurement window.
+    pub window_cycles: f64,
+    /// 2 pi f.
+    pub omega: f64,
+    /// g cos(theta).
+    pub g_n: f64,
+    /// The moving mass: material and machine (kinematic: the material), kg.
+    pub mass: f64,
+    /// m_t g sin(theta), N: lift_power per transport speed.
+    pub lift_force: f64,
+}
+
+impl RowScales {
+    /// The scales of an instance.
+    pub fn of(inst: &Instance, timing: &Timing) -> RowScales {
+        let m_t = inst.material.map_or(0.0, |m| m.m_t);
+        let machine = match inst.machine {
+            Machine::Kinematic { .. } => 0.0,
+            Machine::OneMass { m, .. } => m,
+            Machine::TwoMass { m1, m2, .. } => m1 + m2,
+        };
+        RowScales {
+            dt: timing.dt,
+            window_cycles: ((timing.t_end - timing.t_settle) * inst.frequency).floor().max(1.0),
+            omega: inst.omega,
+            g_n: -inst.g_w,
+            mass: m_t + machine,
+            lift_force: -m_t * inst.g_u,
+        }
+    }
+}
+
+fn a_ref(m: &Metrics) -> f64 {
+    let a = m.amp_x.max(m.amp_y);
+    if a.is_finite() {
+        a
+    } else {
+        0.0
+    }
+}
+
+/// The allowed |difference| of a real column around the value `v`, the reference row `r`
+/// giving the scales.
+fn tolerance(rule: Rule, v: f64, r: &Metrics, tol: &Tolerances, sc: &RowScales) -> f64 {
+    let a = a_ref(r);
+    let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
+    match rule {
+        Rule::Speed => tol.speed(v),
+        Rule::SpeedRatio => {
+            let scale = finite(r.amp_x) * sc.omega;
+            if scale > 0.0 {
+                tol.speed(finite(r.transport_speed)) / scale + tol.amp_rel * v.abs()
+            } else {
+                f64::INFINITY
+            }
+        }
+        Rule::Amp => tol.amp(v, a),
+        Rule::Throw(pct) => {
+            0.01 * pct as f64 * v.abs().max(tol.amp_floor * a * sc.omega * sc.omega / sc.g_n)
+        }
+        Rule::Spread => 0.01 + 0.05 * v.abs(),
+        Rule::Fraction => 0.005,
+        Rule::Impacts => (1.0 / sc.window_cycles).max(0.02 * v.abs()),
+        Rule::Load => (0.02 * v.abs()).max(0.02),
+        Rule::Power => {
+            let p_ref = sc.mass * (a * sc.omega).powi(2) * sc.omega;
+            0.02 * v.abs() + 1e-4 * p_ref
+        }
+        Rule::Lift => sc.lift_force.abs() * tol.speed(finite(r.transport_speed)),
+        Rule::Residual => 1e-3,
+        Rule::StopTime => 3.0 * sc.dt,
+        Rule::Equal => 0.0,
+    }
+}
+
+fn g(x: f64) -> String {
+    format!("{x:.6e}")
+}
+
+fn cell_text(c: &Cell) -> String {
+    match c {
+        Cell::Real(v) => g(*v),
+        Cell::Int(v) => v.to_string(),
+        Cell::Flag(f) => u8::from(*f).to_string(),
+        Cell::Text(t) => t.unwrap_or("NaN").to_string(),
+    }
+}
+
+/// The four flags, in a fixed order.
+fn flags(m: &Metrics) -> [bool; 4] {
+    [m.gap_closed, m.nonfinite, m.painleve, m.unresolved_contact]
+}
+
+fn flags_str(m: &Metrics) -> String {
+    let names = ["gap_closed", "nonfinite", "painleve", "unresolved_contact"];
+    let set: Vec<&str> = names
+        .iter()
+        .zip(flags(m))
+        .filter(|(_, f)| *f)
+        .map(|(n, _)| *n)
+        .collect();
+    if set.is_empty() {
+        "none".to_string()
+    } else {
+        set.join("+")
+    }
+}
+
+/// Whether a column takes part when either row stopped: the flags, and `stop_time` when both
+/// stopped.
+fn compared_when_stopped(name: &str, both: bool) -> bool {
+    name == "stop_time" && both
+}
+
+fn is_flag(name: &str) -> bool {
+    matches!(
+        name,
+        "gap_closed" | "nonfinite" | "painleve" | "unresolved_contact"
+    )
+}
+
+/// Point-by-point mismatches of `a` against the reference `r` (see the module doc).
+pub fn point_mismatches(
+    a: &Metrics,
+    r: &Metrics,
+    tol: &Tolerances,
+    sc: &RowScales,
+) -> Vec<Mismatch> {
+    let mut out = Vec::new();
+    if flags(a) != flags(r) {
+        out.push(Mismatch {
+            metric: "flags",
+            gpu: flags_str(a),
+            reference: flags_str(r),
+            allowed: "equal".into(),
+        });
+    }
+    let stopped = a.stopped() || r.stopped();
+    let both = a.stopped() && r.stopped();
+    let (ca, cr) = (a.cells(), r.cells());
+    for (k, &(name, _, _)) in METRIC_COLUMNS.iter().enumerate() {
+        if is_flag(name) || (stopped && !compared_when_stopped(name, both)) {
+            continue;
+        }
+        let rule = rule(name).unwrap_or(Rule::Equal);
+        let ok = match (ca[k], cr[k]) {
+            (Cell::Real(x), Cell::Real(y)) => match (x.is_nan(), y.is_nan()) {
+                (true, true) => true,
+                (false, false) => (x - y).abs() <= tolerance(rule, y, r, tol, sc),
+                _ => false,
+            },
+            (x, y) => x == y,
+        };
+        if !ok {
+            let allowed = match cr[k] {
+                Cell::Real(y) => format!("+-{}", g(tolerance(rule, y, r, tol, sc))),
+                _ => "equal".into(),
+            };
+            out.push(Mismatch {
+                metric: name,
+                gpu: cell_text(&ca[k]),
+                reference: cell_text(&cr[k]),
+                allowed,
+            });
+        }
+    }
+    out
+}
+
+/// Mismatches of `a` against the range of an ensemble (the ensemble's values, each widened by
+/// its tolerance; counts, categories and flags must equal one member's).
+pub fn range_mismatches(
+    a: &Metrics,
+    members: &[Metrics],
+    tol: &Tolerances,
+    sc: &RowScales,
+) -> Vec<Mismatch> {
+    let mut out = Vec::new();
+    let joined = |v: Vec<String>| {
+        let mut v = v;
+        v.sort();
+        v.dedup();
+        v.join(" | ")
+    };
+    if !members.iter().any(|m| flags(m) == flags(a)) {
+        out.push(Mismatch {
+            metric: "flags",
+            gpu: flags_str(a),
+            reference: joined(members.iter().map(flags_str).collect()),
+            allowed: "one of the ensemble's".into(),
+        });
+    }
+    let running: Vec<&Metrics> = members.iter().filter(|m| !m.stopped()).collect();
+    if a.stopped() || running.is_empty() {
+        return out;
+    }
+    let r0 = running[0];
+    let ca = a.cells();
+    let cm: Vec<Vec<Cell>> = running.iter().map(|m| m.cells()).collect();
+    for (k, &(name, _, _)) in METRIC_COLUMNS.iter().enumerate() {
+        if is_flag(name) || name == "stop_time" {
+            continue;
+        }
+        let rule = rule(name).unwrap_or(Rule::Equal);
+        match ca[k] {
+            Cell::Real(x) => {
+                let vals: Vec<f64> = cm
+                    .iter()
+                    .map(|c| match c[k] {
+                        Cell::Real(v) => v,
+                        _ => f64::NAN,
+                    })
+                    .collect();
+                let finite: Vec<f64> = vals.iter().copied().filter(|v| !v.is_nan()).collect();
+                let any_nan = finite.len() < vals.len();
+                let (lo, hi) = finite
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                        (lo.min(v), hi.max(v))
+                    });
+                let (lo_w, hi_w) = if finite.is_empty() {
+                    (f64::NAN, f64::NAN)
+                } else {
+                    (
+                        lo - tolerance(rule, lo, r0, tol, sc),
+                        hi + tolerance(rule, hi, r0, tol, sc),
+                    )
+                };
+                let ok = if x.is_nan() {
+                    any_nan
+                } else {
+                    !finite.is_empty() && lo_w <= x && x <= hi_w
+                };
+                if !ok {
+                    out.push(Mismatch {
+                        metric: name,
+                        gpu: g(x),
+                        reference: format!(
+                            "[{}, {}]{}",
+                            g(lo),
+                            g(hi),
+                            if any_nan { " and NaN" } else { "" }
+                        ),
+                        allowed: format!("[{}, {}]", g(lo_w), g(hi_w)),
+                    });
+                }
+            }
+            c => {
+                if !cm.iter().any(|m| m[k] == c) {
+                    out.push(Mismatch {
+                        metric: name,
+                        gpu: cell_text(&c),
+                        reference: joined(cm.iter().map(|m| cell_text(&m[k])).collect()),
+                        allowed: "one of the ensemble's".into(),
+                    });
+                }
+            }
+        }
+    }
+    out
+}
