@@ -6,6 +6,18 @@ use crate::metrics::Metrics;
 use crate::model::Instance;
 use crate::sweep::Timing;
 
+/// The precision of a backend's metrics, handed to the sink with its rows so that it writes
+/// each number to the digits it carries (the sink never learns which backend produced a row).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// f64 quantities: the shortest text that reads back to the same f64.
+    #[default]
+    F64,
+    /// f32 quantities (the GPU integrator): the shortest text that reads back, as f32, to the
+    /// value rounded to f32, not the 17 digits of that f32 widened to f64.
+    F32,
+}
+
 /// Something that integrates instances: the f64 CPU reference or the f32 GPU integrator.
 pub trait Backend {
     /// Short name for metadata and messages, e.g. `cpu` or `gpu`.
@@ -17,6 +29,10 @@ pub trait Backend {
     fn run_batch(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<Metrics>>;
     /// A good batch size for streaming (memory-bounded).
     fn preferred_batch(&self) -> usize;
+    /// The precision its metrics carry (default f64); the sink writes that many digits.
+    fn precision(&self) -> Precision {
+        Precision::F64
+    }
 }
 
 /// The f64 reference on a rayon pool; results do not depend on the thread count.
@@ -99,5 +115,8 @@ impl Backend for CpuBackend {
     }
     fn preferred_batch(&self) -> usize {
         256 * self.threads
+    }
+    fn precision(&self) -> Precision {
+        Precision::F64
     }
 }

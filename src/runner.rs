@@ -39,6 +39,7 @@ pub fn run_sweep(
 ) -> Result<RunReport> {
     let total = sweep.instance_count();
     let batch_len = backend.preferred_batch().max(1) as u64;
+    let precision = backend.precision();
     let start = Instant::now();
     let mut report = RunReport {
         instances: 0,
@@ -57,7 +58,7 @@ pub fn run_sweep(
         let rows = backend.run_batch(&batch)?;
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
-            sink.write(i, &sweep.column_values(i), m)?;
+            sink.write(i, &sweep.column_values(i), m, precision)?;
             report.stopped += m.stopped() as u64;
             let (_, timing) = &batch[k];
             report.instance_steps += timing.t_end / timing.dt;

@@ -20,7 +20,7 @@ use rayon::prelude::*;
 
 pub use context::{list_adapters, open, AdapterSummary};
 
-use crate::backend::Backend;
+use crate::backend::{Backend, Precision};
 use crate::error::{Error, Result};
 use crate::metrics::Metrics;
 use crate::model::Instance;
@@ -318,6 +318,11 @@ impl Backend for GpuBackend {
         rows.into_iter()
             .map(|m| m.ok_or_else(|| Error::Run("GPU backend lost a row".into())))
             .collect()
+    }
+
+    fn precision(&self) -> Precision {
+        // The shader's accumulators are f32: its metrics carry f32 precision.
+        Precision::F32
     }
 
     fn preferred_batch(&self) -> usize {

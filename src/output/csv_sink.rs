@@ -5,6 +5,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use crate::backend::Precision;
 use crate::error::{Error, Result};
 use crate::metrics::{Cell, Metrics, METRIC_COLUMNS};
 
@@ -35,10 +36,16 @@ pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
-/// Format one metric cell the way every sink writes it (shortest round-trip floats, NaN).
+/// Format one metric cell of an f64 row (shortest round-trip floats, NaN).
 pub fn cell_text(c: &Cell) -> String {
+    cell_text_in(c, Precision::F64)
+}
+
+/// Format one metric cell the way every sink writes it: reals to the row's precision
+/// ([`format_in`]), counts as integers, flags as 0/1, categories as words (NaN when absent).
+pub fn cell_text_in(c: &Cell, precision: Precision) -> String {
     match c {
-        Cell::Real(v) => format_real(*v),
+        Cell::Real(v) => format_in(*v, precision),
         Cell::Int(v) => v.to_string(),
         Cell::Flag(b) => (if *b { "1" } else { "0" }).to_string(),
         Cell::Text(Some(s)) => (*s).to_string(),
@@ -46,14 +53,46 @@ pub fn cell_text(c: &Cell) -> String {
     }
 }
 
-/// Shortest text that reads back to the same f64; NaN and infinities spelled out.
+/// A real number to the precision of its row: [`format_real`] for f64, [`format_f32`] of the
+/// value rounded to f32 for f32.
+pub fn format_in(v: f64, precision: Precision) -> String {
+    match precision {
+        Precision::F64 => format_real(v),
+        Precision::F32 => format_f32(v as f32),
+    }
+}
+
+/// The shortest text that reads back to the same f64: the shortest round-trip digits, as a
+/// plain decimal or in exponent form (`1e-20`, `1.2345e-7`, `4e6`), whichever is shorter
+/// (plain on a tie); NaN and infinities spelled `NaN`, `inf`, `-inf`. Both forms parse in
+/// Rust, Python/pandas, R and spreadsheets.
 pub fn format_real(v: f64) -> String {
     if v.is_nan() {
         "NaN".to_string()
     } else if v.is_infinite() {
         (if v > 0.0 { "inf" } else { "-inf" }).to_string()
     } else {
-        format!("{v}")
+        shorter(format!("{v}"), format!("{v:e}"))
+    }
+}
+
+/// [`format_real`] for an f32: the shortest text that reads back, as an f32, to `v`.
+pub fn format_f32(v: f32) -> String {
+    if v.is_nan() {
+        "NaN".to_string()
+    } else if v.is_infinite() {
+        (if v > 0.0 { "inf" } else { "-inf" }).to_string()
+    } else {
+        shorter(format!("{v}"), format!("{v:e}"))
+    }
+}
+
+/// The exponent form where it is strictly shorter, else the plain decimal.
+fn shorter(plain: String, exp: String) -> String {
+    if exp.len() < plain.len() {
+        exp
+    } else {
+        plain
     }
 }
 
@@ -80,12 +119,20 @@ impl CsvSink {
         })
     }
 
-    /// Append one instance's row.
-    pub fn write(&mut self, instance: u64, swept: &[f64], m: &Metrics) -> Result<()> {
+    /// Append one instance's row. `precision` is what the row's metrics carry (the backend's
+    /// [`crate::backend::Backend::precision`]); the swept values are inputs and always f64.
+    pub fn write(
+        &mut self,
+        instance: u64,
+        swept: &[f64],
+        m: &Metrics,
+        precision: Precision,
+    ) -> Result<()> {
         self.record.clear();
         self.record.push(instance.to_string());
         self.record.extend(swept.iter().map(|v| format_real(*v)));
-        self.record.extend(m.cells().iter().map(cell_text));
+        self.record
+            .extend(m.cells().iter().map(|c| cell_text_in(c, precision)));
         self.writer
             .write_record(&self.record)
             .map_err(|cause| Error::Csv {
@@ -112,5 +159,129 @@ impl CsvSink {
     /// The file.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Both forms of the shortest digits; the chosen text must be the shorter one.
+    fn check_shortest(text: &str, plain: String, exp: String) {
+        assert!(
+            text.len() <= plain.len() && text.len() <= exp.len(),
+            "{text}"
+        );
+        assert!(
+            text == plain || text == exp,
+            "{text} is neither {plain} nor {exp}"
+        );
+        assert!(
+            text.len() < plain.len() || text == plain,
+            "tie goes to plain: {text}"
+        );
+    }
+
+    #[test]
+    fn every_f64_reads_back_bit_identically_in_its_shortest_form() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let special = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.1,
+            1e-20,
+            1.2345e-7,
+            62.0,
+            100.0,
+            1000.0,
+            1e300,
+            5e-324,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            0.0014999999999999974,
+            123456789.0,
+        ];
+        let random = (0..200_000).map(|k| {
+            if k % 2 == 0 {
+                f64::from_bits(rng.gen::<u64>())
+            } else {
+                // Values of the scales a row holds, 1e-12..1e6, with few and many digits.
+                let v = 10f64.powf(rng.gen_range(-12.0..6.0)) * rng.gen_range(-1.0..1.0);
+                if k % 4 == 1 {
+                    format!("{v:.3e}").parse().unwrap()
+                } else {
+                    v
+                }
+            }
+        });
+        for v in special.into_iter().chain(random) {
+            let t = format_real(v);
+            if v.is_nan() {
+                assert_eq!(t, "NaN");
+                continue;
+            }
+            let back: f64 = t.parse().unwrap_or_else(|_| panic!("{t} does not parse"));
+            assert_eq!(back.to_bits(), v.to_bits(), "{v:e} -> {t}");
+            if v.is_finite() {
+                check_shortest(&t, format!("{v}"), format!("{v:e}"));
+            }
+        }
+    }
+
+    #[test]
+    fn every_f32_reads_back_as_the_same_f32() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        for k in 0..200_000u32 {
+            let v = if k % 2 == 0 {
+                f32::from_bits(rng.gen::<u32>())
+            } else {
+                (10f64.powf(rng.gen_range(-12.0..6.0)) * rng.gen_range(-1.0..1.0)) as f32
+            };
+            let t = format_in(v as f64, Precision::F32);
+            if v.is_nan() {
+                assert_eq!(t, "NaN");
+                continue;
+            }
+            let back: f32 = t.parse().unwrap_or_else(|_| panic!("{t} does not parse"));
+            assert_eq!(back.to_bits(), v.to_bits(), "{v:e} -> {t}");
+            if v.is_finite() {
+                check_shortest(&t, format!("{v}"), format!("{v:e}"));
+                assert!(
+                    t.len() <= 15,
+                    "{t}: at most 9 digits, sign, point, exponent"
+                );
+            }
+        }
+        // An f64 written at f32 precision is its f32 rounding, not 17 digits of it.
+        assert_eq!(format_in(0.1, Precision::F32), "0.1");
+        assert_eq!(format_in(0.0015f32 as f64, Precision::F32), "0.0015");
+        assert_eq!(format_in(0.0015, Precision::F32), "0.0015");
+        assert_eq!(format_in(f64::NAN, Precision::F32), "NaN");
+        assert_eq!(format_in(1e300, Precision::F32), "inf");
+    }
+
+    #[test]
+    fn exponent_form_where_it_is_shorter() {
+        for (v, t) in [
+            (1e-20, "1e-20"),
+            (1.2345e-7, "1.2345e-7"),
+            (0.00098, "9.8e-4"),
+            (0.0015, "0.0015"),
+            (0.5, "0.5"),
+            (62.0, "62"),
+            (100.0, "100"),
+            (1000.0, "1e3"),
+            (39478417.60435743, "39478417.60435743"),
+            (2.5e6, "2.5e6"),
+            (-0.0, "-0"),
+            (f64::INFINITY, "inf"),
+            (f64::NEG_INFINITY, "-inf"),
+            (f64::NAN, "NaN"),
+        ] {
+            assert_eq!(format_real(v), t, "{v:e}");
+        }
     }
 }
