@@ -456,3 +456,24 @@ fn run_section_rules() {
         &["run.frequency", "unknown key"],
     );
 }
+
+/// linspace axes of decimals give the decimals: default.toml's 46 frequencies and 60
+/// amplitudes are each the f64 that its shortest text parses to (62, not 61.99999999999999).
+#[test]
+fn default_sweep_axes_are_exact_decimals() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/default.toml");
+    let sw = Sweep::load(&path).unwrap();
+    assert_eq!(sw.columns(), ["drive.frequency", "machine.amplitude"]);
+    let n = sw.instance_count();
+    assert_eq!(n, 46 * 60);
+    for i in 0..n {
+        let v = sw.column_values(i);
+        let (fi, ai) = (i / 60, i % 60);
+        assert_eq!(v[0], (10 + 2 * fi) as f64, "instance {i}: frequency {}", v[0]);
+        let want: f64 = format!("{}e-5", 5 * (ai + 1)).parse().unwrap();
+        assert_eq!(v[1], want, "instance {i}: amplitude {:e}", v[1]);
+        // Its CSV text is that decimal's shortest text.
+        let text = vibrosweep::output::csv_sink::format_real(v[1]);
+        assert!(text.len() <= 6, "{text}");
+    }
+}

@@ -44,18 +44,29 @@ impl fmt::Debug for Axis {
 }
 
 /// `count` evenly spaced values from `start` to `end`, both included (`count = 1`: `[start]`).
+///
+/// Value i is `(start (n-1-i) + end i) / (n-1)`, computed exactly where it can be: the ends are
+/// read as the decimals they were written as (their shortest round-trip text), the numerator is
+/// summed in integers and divided once, so the value is the f64 nearest the exact one and a
+/// decimal grid comes out as its decimals (10..100 in 46 gives 62, not 61.99999999999999).
+/// Ends with too many digits for that fall back to the same formula in f64.
 pub fn linspace(start: f64, end: f64, count: usize) -> Vec<f64> {
     match count {
         0 => Vec::new(),
         1 => vec![start],
         _ => {
-            let last = (count - 1) as f64;
+            let last = count - 1;
+            let exact = ExactLin::new(start, end, last);
             (0..count)
                 .map(|i| {
-                    if i == count - 1 {
+                    if i == 0 {
+                        start
+                    } else if i == last {
                         end
+                    } else if let Some(v) = exact.as_ref().and_then(|e| e.value(i)) {
+                        v
                     } else {
-                        start + (end - start) * (i as f64 / last)
+                        (start * (last - i) as f64 + end * i as f64) / last as f64
                     }
                 })
                 .collect()
@@ -63,17 +74,94 @@ pub fn linspace(start: f64, end: f64, count: usize) -> Vec<f64> {
     }
 }
 
-/// `count` geometrically spaced values from `start` to `end` (both > 0), both included.
+/// Largest integer below which every integer is exact in f64.
+const EXACT_INT: i128 = 1 << 53;
+
+/// The ends of a linspace as integers over a common power of ten: start = a 10^q, end = b 10^q.
+struct ExactLin {
+    a: i128,
+    b: i128,
+    q: i32,
+    last: i128,
+}
+
+impl ExactLin {
+    fn new(start: f64, end: f64, last: usize) -> Option<ExactLin> {
+        let (ma, qa) = decimal(start)?;
+        let (mb, qb) = decimal(end)?;
+        let q = qa.min(qb);
+        let scale = |m: i128, e: i32| m.checked_mul(10i128.checked_pow((e - q) as u32)?);
+        Some(ExactLin {
+            a: scale(ma, qa)?,
+            b: scale(mb, qb)?,
+            q,
+            last: last as i128,
+        })
+    }
+
+    /// `(a (n-1-i) + b i) 10^q / (n-1)`, correctly rounded, when numerator and denominator are
+    /// exact in f64 (one IEEE division of exact operands is correctly rounded).
+    fn value(&self, i: usize) -> Option<f64> {
+        let i = i as i128;
+        let sum = self
+            .a
+            .checked_mul(self.last - i)?
+            .checked_add(self.b.checked_mul(i)?)?;
+        let pow = 10i128.checked_pow(self.q.unsigned_abs())?;
+        let (num, den) = if self.q >= 0 {
+            (sum.checked_mul(pow)?, self.last)
+        } else {
+            (sum, self.last.checked_mul(pow)?)
+        };
+        (num.abs() <= EXACT_INT && den <= EXACT_INT).then(|| num as f64 / den as f64)
+    }
+}
+
+/// A finite f64 as the decimal of its shortest round-trip text: `(m, q)` with x = m 10^q.
+fn decimal(x: f64) -> Option<(i128, i32)> {
+    if !x.is_finite() {
+        return None;
+    }
+    let text = format!("{x:e}");
+    let (mantissa, exp) = text.split_once('e')?;
+    let exp: i32 = exp.parse().ok()?;
+    let frac_digits = mantissa.split_once('.').map_or(0, |(_, f)| f.len()) as i32;
+    let m: i128 = mantissa.replace('.', "").parse().ok()?;
+    Some((m, exp - frac_digits))
+}
+
+/// `count` geometrically spaced values from `start` to `end` (both > 0), both included:
+/// `10^((e_a (n-1-i) + e_b i) / (n-1))` with `e_a = log10 start`, `e_b = log10 end`. A value
+/// within 4 ulps of a decimal of at most 12 significant digits is that decimal (the rounding
+/// of log10 and pow is no more), so 1e-4..1e-2 gives 1e-3 and 2..8 gives 4 exactly.
 pub fn logspace(start: f64, end: f64, count: usize) -> Vec<f64> {
-    let (a, b) = (start.ln(), end.ln());
-    let mut v: Vec<f64> = linspace(a, b, count).into_iter().map(f64::exp).collect();
-    if let Some(first) = v.first_mut() {
-        *first = start;
+    let (ea, eb) = (start.log10(), end.log10());
+    let last = count.saturating_sub(1);
+    (0..count)
+        .map(|i| {
+            if i == 0 {
+                start
+            } else if i == last {
+                end
+            } else {
+                let e = (ea * (last - i) as f64 + eb * i as f64) / last as f64;
+                snap_decimal(10f64.powf(e))
+            }
+        })
+        .collect()
+}
+
+/// `v`, or the decimal of at most 12 significant digits within 4 ulps of it.
+fn snap_decimal(v: f64) -> f64 {
+    let Ok(d) = format!("{v:.11e}").parse::<f64>() else {
+        return v;
+    };
+    let ulp = (v.abs() * f64::EPSILON).max(f64::MIN_POSITIVE);
+    if (d - v).abs() <= 4.0 * ulp {
+        d
+    } else {
+        v
     }
-    if count > 1 {
-        v[count - 1] = end;
-    }
-    v
 }
 
 /// A column as written, checked but not yet expanded.
@@ -412,6 +500,64 @@ mod tests {
             assert!((w[1] / w[0] - 10f64.sqrt()).abs() < 1e-12);
         }
         assert_eq!(logspace(2.0, 8.0, 1), vec![2.0]);
+    }
+
+    /// The decimal a grid point should be, parsed from its text (the f64 nearest that decimal).
+    fn dec(text: String) -> f64 {
+        text.parse().unwrap()
+    }
+
+    #[test]
+    fn linspace_of_decimals_gives_the_decimals() {
+        // default.toml's axes: frequency 10..100 in 46 (step 2), amplitude 0.05e-3..3e-3 in 60.
+        let f = linspace(10.0, 100.0, 46);
+        for (i, v) in f.iter().enumerate() {
+            assert_eq!(*v, (10 + 2 * i) as f64, "frequency {i}");
+        }
+        assert_eq!(f[26], 62.0);
+        let a = linspace(0.05e-3, 3.0e-3, 60);
+        for (i, v) in a.iter().enumerate() {
+            assert_eq!(*v, dec(format!("{}e-5", 5 * (i + 1))), "amplitude {i}: {v}");
+        }
+        // bench.toml's zipped friction and its amplitude axis.
+        for (i, v) in linspace(0.2, 0.8, 4).iter().enumerate() {
+            assert_eq!(*v, dec(format!("0.{}", 2 + 2 * i)), "sliding {i}");
+        }
+        for (i, v) in linspace(0.24, 0.96, 4).iter().enumerate() {
+            assert_eq!(*v, dec(format!("{}e-2", 24 + 24 * i)), "static {i}");
+        }
+        for (i, v) in linspace(0.1e-3, 3.1e-3, 16).iter().enumerate() {
+            assert_eq!(*v, dec(format!("{}e-5", 10 + 20 * i)), "amplitude {i}");
+        }
+        // Not decimals (bench.toml's amplitude, step 2.9e-3/15): the f64 nearest the exact
+        // rational (10 (15-i) + 300 i) 1e-5 / 15.
+        for (i, v) in linspace(0.1e-3, 3.0e-3, 16).iter().enumerate() {
+            let exact = (10 * (15 - i) + 300 * i) as f64 / 1.5e6;
+            assert_eq!(*v, exact, "amplitude {i}");
+        }
+        for (i, v) in linspace(-1.5, 1.5, 31).iter().enumerate() {
+            assert_eq!(*v, dec(format!("{}e-1", -15 + i as i64)), "signed {i}");
+        }
+        // A third is not a decimal: the nearest f64 of the exact value.
+        assert_eq!(linspace(0.0, 1.0, 4)[1], 1.0 / 3.0);
+        // Ends with many digits fall back to the formula in f64; ends stay exact.
+        let v = linspace(39478417.60435743, 1e-300, 5);
+        assert_eq!((v[0], v[4]), (39478417.60435743, 1e-300));
+        assert!((v[2] / (39478417.60435743 / 2.0) - 1.0).abs() < 1e-15);
+        let big = linspace(1e300, 2e300, 3);
+        assert_eq!(big[1], 1.5e300);
+    }
+
+    #[test]
+    fn logspace_of_decades_gives_the_decimals() {
+        let v = logspace(1e-4, 1e-2, 5);
+        assert_eq!(v[2], 1e-3);
+        let d = logspace(1e-3, 1e3, 7);
+        for (i, x) in d.iter().enumerate() {
+            assert_eq!(*x, dec(format!("1e{}", i as i32 - 3)), "decade {i}");
+        }
+        assert_eq!(logspace(2.0, 8.0, 3), vec![2.0, 4.0, 8.0]);
+        assert_eq!(logspace(1.0, 100.0, 5)[1], 10f64.sqrt());
     }
 
     #[test]
