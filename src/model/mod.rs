@@ -786,21 +786,27 @@ impl Instance {
         let mtp = &p.material;
         let m_t = nonneg("material.mass", mtp.mass.unwrap_or(0.0))?;
         let material = if m_t == 0.0 {
-            for (key, v) in [
-                ("material.layers", mtp.layers),
-                ("material.restitution", mtp.restitution),
-                ("material.damping_ratio", mtp.damping_ratio),
-                ("material.stiffness", mtp.stiffness),
-                ("material.layer_stiffness", mtp.layer_stiffness),
-                ("material.drag", mtp.drag),
-                ("material.friction.static", mtp.friction.static_),
-                ("material.friction.sliding", mtp.friction.sliding),
-            ] {
-                forbid(
-                    key,
-                    v,
-                    "no material on the tray (material.mass is 0 or absent)",
-                )?;
+            // `mass = 0` (given, e.g. a material.mass axis through 0) is an empty tray: the
+            // other material keys do not apply to it. Absent mass with material keys set is
+            // most likely a forgotten mass: refused, naming the first such key.
+            if mtp.mass.is_none() {
+                for (key, v) in [
+                    ("material.layers", mtp.layers),
+                    ("material.restitution", mtp.restitution),
+                    ("material.damping_ratio", mtp.damping_ratio),
+                    ("material.stiffness", mtp.stiffness),
+                    ("material.layer_stiffness", mtp.layer_stiffness),
+                    ("material.drag", mtp.drag),
+                    ("material.friction.static", mtp.friction.static_),
+                    ("material.friction.sliding", mtp.friction.sliding),
+                ] {
+                    forbid(
+                        key,
+                        v,
+                        "material.mass is absent (no material on the tray); give material.mass \
+                         in kg (0 = an empty tray)",
+                    )?;
+                }
             }
             None
         } else {
