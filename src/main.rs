@@ -9,10 +9,12 @@ use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use vibrosweep::backend::{Backend, CpuBackend};
+use vibrosweep::backend::{AutoChoice, Backend, CpuBackend};
 use vibrosweep::gpu::GpuBackend;
+use vibrosweep::output::human;
 use vibrosweep::output::{csv_sink, CsvSink, RunMeta};
-use vibrosweep::sweep::Sweep;
+use vibrosweep::runner::Event;
+use vibrosweep::sweep::{Summary, Sweep};
 use vibrosweep::Error;
 
 /// Sweeps of vibratory conveyors and feeders: transport speed, resonance and stability maps.
@@ -25,7 +27,8 @@ struct Cli {
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
 enum BackendChoice {
-    /// A hardware GPU, else a software adapter, else the CPU reference.
+    /// A hardware GPU; else the software adapter where it beats the CPU reference (a
+    /// kinematic tray with a lump); else the CPU reference. Says which it took and why.
     Auto,
     /// The wgpu f32 integrator (fails when no adapter is found).
     Gpu,
@@ -55,12 +58,24 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
-    /// Check a sweep file and print its size, work and output estimates.
+    /// Check a sweep file and print its size, work and output estimates for a backend, with
+    /// warnings where the window is too short for the period search or settling too short.
     Validate {
         /// The sweep file (TOML).
         sweep: PathBuf,
+        /// The backend to estimate for (gpu: a short probe on the adapter, its shader compile
+        /// given apart).
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendChoice,
+        /// GPU adapter: a case-insensitive part of its name (see `vibrosweep adapters`).
+        #[arg(long)]
+        adapter: Option<String>,
+        /// Worker threads for the CPU backend (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Write the time series of one instance as CSV (the paper's oscillograms).
+    #[command(after_help = vibrosweep::output::trace::columns_help())]
     Trace {
         /// The sweep file (TOML).
         sweep: PathBuf,
@@ -141,10 +156,21 @@ fn main() -> ExitCode {
     }
 }
 
-fn load(path: &Path) -> Result<Sweep, Error> {
+fn load(path: &Path) -> Result<(Sweep, Summary), Error> {
     let sweep = Sweep::load(path)?;
-    sweep.validate_all()?;
-    Ok(sweep)
+    let summary = sweep.validate_all()?;
+    Ok((sweep, summary))
+}
+
+/// `--threads N` (None: one per core); 0 is refused, naming the flag, the value and what is
+/// allowed.
+fn check_threads(cmd: &str, threads: Option<usize>) -> Result<(), Error> {
+    if threads == Some(0) {
+        return Err(Error::Usage(format!(
+            "{cmd}: --threads 0: must be a whole number >= 1 (worker threads; leave it out for one per core)"
+        )));
+    }
+    Ok(())
 }
 
 fn default_output(sweep: &Sweep) -> PathBuf {
@@ -164,6 +190,7 @@ fn make_backend(
     choice: BackendChoice,
     threads: Option<usize>,
     adapter: Option<&str>,
+    summary: &Summary,
 ) -> anyhow::Result<Box<dyn Backend>> {
     let cpu = || -> anyhow::Result<Box<dyn Backend>> { Ok(Box::new(CpuBackend::new(threads)?)) };
     let gpu = |name: Option<&str>| -> vibrosweep::error::Result<Box<dyn Backend>> {
@@ -177,27 +204,15 @@ fn make_backend(
         BackendChoice::Cpu => cpu(),
         BackendChoice::Gpu => Ok(gpu(adapter)?),
         BackendChoice::Auto => {
-            // A hardware GPU, else a software adapter, else the CPU reference; say which and why.
             if let Some(name) = adapter {
+                eprintln!("vibrosweep: --backend auto: the adapter asked for ({name})");
                 return Ok(gpu(Some(name))?);
             }
             let found = vibrosweep::gpu::list_adapters();
-            let pick = found
-                .iter()
-                .find(|a| !a.is_software)
-                .or_else(|| found.first());
-            match pick {
-                Some(a) => {
-                    let why = if a.is_software {
-                        "no hardware GPU; using the software adapter"
-                    } else {
-                        "hardware GPU"
-                    };
-                    eprintln!(
-                        "vibrosweep: --backend auto: {why} {} ({}, {})",
-                        a.name, a.device_type, a.backend
-                    );
-                    match gpu(Some(&a.name)) {
+            match vibrosweep::backend::auto_choice(&found, summary) {
+                AutoChoice::Gpu { adapter, why } => {
+                    eprintln!("vibrosweep: --backend auto: gpu: {why}");
+                    match gpu(Some(&adapter)) {
                         Ok(g) => Ok(g),
                         Err(e) => {
                             eprintln!("vibrosweep: --backend auto: {e}; using the CPU reference");
@@ -205,15 +220,41 @@ fn make_backend(
                         }
                     }
                 }
-                None => {
-                    eprintln!(
-                        "vibrosweep: --backend auto: no GPU adapter found; using the CPU reference"
-                    );
+                AutoChoice::Cpu { why } => {
+                    eprintln!("vibrosweep: --backend auto: cpu: {why}");
                     cpu()
                 }
             }
         }
     }
+}
+
+/// A setup event as the user sees it: "compiling ..." before a first build, "compiled ... in
+/// N s" after one that was first or took over a second; nothing for a quick cached one.
+fn setup_line(e: &vibrosweep::backend::SetupEvent) -> Option<String> {
+    match e.seconds {
+        None if e.first => Some(format!(
+            "vibrosweep: compiling {} (its first run on this adapter: 10-40 s on lavapipe; \
+             the driver caches it for later runs)",
+            e.what
+        )),
+        None => None,
+        Some(t) if e.first || t > 1.0 => Some(format!(
+            "vibrosweep: compiled {} in {}",
+            e.what,
+            human::duration(t)
+        )),
+        Some(_) => None,
+    }
+}
+
+/// `name count, ...` of a tally.
+fn tally_text<S: AsRef<str>>(items: &[(S, u64)]) -> String {
+    items
+        .iter()
+        .map(|(k, n)| format!("{} {}", k.as_ref(), human::grouped(*n)))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -226,10 +267,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             threads,
             force,
         } => {
-            let sw = load(&sweep)?;
+            check_threads("run", threads)?;
+            let (sw, summary) = load(&sweep)?;
             let out = out.unwrap_or_else(|| default_output(&sw));
             csv_sink::prepare_output(&out, force)?;
-            let mut be = make_backend(backend, threads, adapter.as_deref())?;
+            let mut be = make_backend(backend, threads, adapter.as_deref(), &summary)?;
             let mut meta = RunMeta {
                 tool: "vibrosweep".into(),
                 version: env!("CARGO_PKG_VERSION").into(),
@@ -247,6 +289,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 status: "running".into(),
                 wall_s: 0.0,
                 instance_steps_per_s: 0.0,
+                setup_s: 0.0,
             };
             meta.write(&out)?;
             eprintln!(
@@ -259,15 +302,23 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let mut sink = CsvSink::create(&out, &sw.columns())?;
             let bar = progress_bar(sw.instance_count());
             let started = Instant::now();
-            let result = vibrosweep::runner::run_sweep(&sw, be.as_mut(), &mut sink, |done, _| {
-                if started.elapsed() > Duration::from_secs(1)
-                    && bar.is_hidden()
-                    && std::io::stderr().is_terminal()
-                {
-                    bar.set_draw_target(ProgressDrawTarget::stderr());
-                }
-                bar.set_position(done);
-            });
+            let result =
+                vibrosweep::runner::run_sweep(&sw, be.as_mut(), &mut sink, |event| match event {
+                    Event::Progress(done, _) => {
+                        if started.elapsed() > Duration::from_secs(1)
+                            && bar.is_hidden()
+                            && std::io::stderr().is_terminal()
+                        {
+                            bar.set_draw_target(ProgressDrawTarget::stderr());
+                        }
+                        bar.set_position(done);
+                    }
+                    Event::Setup(e) => {
+                        if let Some(line) = setup_line(&e) {
+                            bar.suspend(|| eprintln!("{line}"));
+                        }
+                    }
+                });
             bar.finish_and_clear();
             meta.completed = sink.rows();
             meta.wall_s = started.elapsed().as_secs_f64();
@@ -275,19 +326,40 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Ok(report) => {
                     meta.status = "complete".into();
                     meta.instance_steps_per_s = report.rate();
+                    meta.setup_s = report.setup.as_secs_f64();
                     meta.write(&out)?;
                     let stopped = if report.stopped > 0 {
                         format!(" ({} stopped early: see the flag columns)", report.stopped)
                     } else {
                         String::new()
                     };
+                    let setup = report.setup.as_secs_f64();
+                    let setup = if setup >= 0.05 {
+                        format!(
+                            " (of which setup {}: not in the rate)",
+                            human::duration(setup)
+                        )
+                    } else {
+                        String::new()
+                    };
                     eprintln!(
-                        "vibrosweep: {} instances in {:.2} s, {:.3e} instance-steps/s -> {}{}",
+                        "vibrosweep: {} instances in {}{setup}, {:.3e} instance-steps/s -> {}{}",
                         report.instances,
-                        report.wall.as_secs_f64(),
+                        human::duration(report.wall.as_secs_f64()),
                         report.rate(),
                         out.display(),
                         stopped
+                    );
+                    let mut regimes = report.regimes.clone();
+                    regimes.sort_by(|a, b| (a.0 == "NaN").cmp(&(b.0 == "NaN")).then(a.0.cmp(&b.0)));
+                    eprintln!(
+                        "vibrosweep: rows per regime: {}; rows per flag: {}",
+                        if regimes.is_empty() {
+                            "none".to_string()
+                        } else {
+                            tally_text(&regimes)
+                        },
+                        tally_text(&report.flags)
                     );
                     Ok(ExitCode::SUCCESS)
                 }
@@ -302,19 +374,34 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        Command::Validate { sweep } => {
-            let sw = Sweep::load(&sweep)?;
-            let summary = sw.validate_all()?;
-            let probe = vibrosweep::runner::probe(&sw)?;
+        Command::Validate {
+            sweep,
+            backend,
+            adapter,
+            threads,
+        } => {
+            check_threads("validate", threads)?;
+            let (sw, summary) = load(&sweep)?;
             let n = summary.instances;
             println!("{}: valid", sweep.display());
-            println!("  instances:      {n}");
+            let shape = if summary.kinematic_lump == n {
+                " (every one a kinematic tray with a lump)".to_string()
+            } else if summary.kinematic_lump > 0 {
+                format!(
+                    " ({} a kinematic tray with a lump)",
+                    human::grouped(summary.kinematic_lump)
+                )
+            } else {
+                String::new()
+            };
+            println!("  instances:      {}{shape}", human::grouped(n));
             if !sw.columns().is_empty() {
                 println!("  columns swept:  {}", sw.columns().join(", "));
             }
             println!(
-                "  steps:          {:.4e} per instance (max), {:.4e} in all",
-                summary.max_steps, summary.total_steps
+                "  steps:          {} per instance (max), {} in all",
+                human::count(summary.max_steps),
+                human::count(summary.total_steps)
             );
             if summary.refined > 0 {
                 println!(
@@ -325,20 +412,47 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             if summary.unresolved > 0 {
                 println!("  unresolved:     {} instances run with a step too coarse for their contact (flagged)", summary.unresolved);
             }
-            let threads = rayon::current_num_threads();
+            let mut be = make_backend(backend, threads, adapter.as_deref(), &summary)?;
+            // A GPU needs its lanes full to show its pace: a whole batch, and longer runs.
+            let (lanes, probe_steps) = match be.name() {
+                "gpu" => (be.preferred_batch() as u64, 6000.0),
+                _ => (8 * rayon::current_num_threads().max(1) as u64, 2000.0),
+            };
+            let probe = vibrosweep::runner::probe(&sw, be.as_mut(), lanes, probe_steps)?;
+            for e in &probe.setup {
+                let t = e.seconds.unwrap_or(0.0);
+                println!(
+                    "  setup:          {} took {}{}",
+                    e.what,
+                    human::duration(t),
+                    if t <= 1.0 {
+                        " (the driver had it cached)"
+                    } else if e.first {
+                        " (its first build on this adapter: a run pays it once, later ones take it from the driver's cache)"
+                    } else {
+                        " (built here before, but no longer in the driver's cache)"
+                    }
+                );
+            }
             println!(
-                "  work:           about {:.0} s on the cpu backend here ({threads} threads, {:.2e} steps/s per thread measured on {} probe instances)",
-                summary.total_steps / (probe.steps_per_s * threads as f64),
+                "  work:           about {} on {} ({}), setup apart: {:.2e} instance-steps/s measured on {} probe instances of up to {} steps",
+                human::duration(summary.total_steps / probe.steps_per_s),
+                be.name(),
+                be.device(),
                 probe.steps_per_s,
-                probe.instances
+                probe.instances,
+                probe_steps
             );
             println!(
-                "  output:         about {} ({} columns, ~{} bytes per row)",
-                human_bytes(probe.row_bytes * n as f64),
+                "  output:         about {}: {} columns, ~{} bytes per row",
+                human::bytes(probe.row_bytes * n as f64),
                 probe.columns,
                 probe.row_bytes.round()
             );
             println!("  to:             {}", default_output(&sw).display());
+            for w in validate_warnings(&sw, &summary)? {
+                println!("  warning:        {w}");
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Trace {
@@ -348,6 +462,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             every,
             force,
         } => {
+            if every == 0 {
+                return Err(Error::Usage(
+                    "trace: --every 0: must be a whole number >= 1 (keep every n-th step; 1 keeps all)"
+                        .to_string(),
+                )
+                .into());
+            }
             let sw = Sweep::load(&sweep)?;
             let n = sw.instance_count();
             if instance >= n {
@@ -377,13 +498,19 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
                 None => {
                     let stdout = std::io::stdout().lock();
-                    vibrosweep::output::trace::write_trace(
+                    match vibrosweep::output::trace::write_trace(
                         &inst,
                         &timing,
                         std::io::BufWriter::new(stdout),
                         every,
                         &label,
-                    )?
+                    ) {
+                        // The reader closed the pipe (`| head`): the trace ends there, quietly.
+                        Err(e) if vibrosweep::output::trace::is_broken_pipe(&e) => {
+                            return Ok(ExitCode::SUCCESS)
+                        }
+                        other => other?,
+                    }
                 }
             };
             eprintln!(
@@ -436,7 +563,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 ))
                 .into());
             }
-            let sw = load(&sweep)?;
+            check_threads("check", threads)?;
+            let (sw, summary) = load(&sweep)?;
             let mut checked: Box<dyn Backend> = if calibrate {
                 Box::new(vibrosweep::check::Perturbed::new(
                     CpuBackend::new(threads)?.with_step_noise(step_noise),
@@ -444,7 +572,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     perturbation,
                 ))
             } else {
-                make_backend(backend, threads, adapter.as_deref())?
+                make_backend(backend, threads, adapter.as_deref(), &summary)?
             };
             let mut reference = CpuBackend::new(threads)?;
             let opts = vibrosweep::check::CheckOptions {
@@ -501,6 +629,72 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// What `validate` warns about (never a refusal): a window too short for the period search,
+/// settling short against the slowest decay the model can estimate.
+fn validate_warnings(sw: &Sweep, s: &Summary) -> anyhow::Result<Vec<String>> {
+    let mut out = Vec::new();
+    let pmax = sw.run.period_max as u64;
+    let (measure_key, settle_key) = (
+        match sw.run.measure {
+            vibrosweep::sweep::Span::Cycles(_) => "run.measure_cycles",
+            vibrosweep::sweep::Span::Seconds(_) => "run.measure_time",
+        },
+        match sw.run.settle {
+            vibrosweep::sweep::Span::Cycles(_) => "run.settle_cycles",
+            vibrosweep::sweep::Span::Seconds(_) => "run.settle_time",
+        },
+    );
+    if let Some((i, cycles)) = s.fewest_cycles {
+        let found = vibrosweep::sweep::largest_findable_period(cycles);
+        if found < pmax {
+            let can = if found == 0 {
+                "no period can be found (period reads 0 everywhere)".to_string()
+            } else {
+                format!("the largest period it can find is {found}")
+            };
+            out.push(format!(
+                "{measure_key}: the measurement window holds {cycles} whole cycles (instance {i}: {}), \
+                 and a period p needs 2p + 1: {can}, not run.period_max = {pmax} (that needs {} cycles)",
+                sw.point(i),
+                2 * pmax + 1
+            ));
+        }
+    }
+    if let Some((i, t_settle, tau)) = s.shortest_settle {
+        // The rule: the start-up transient decays as exp(-t / tau); the period test compares
+        // Poincare points to 1e-4 of their scale, so settling needs ln(1e4) = 9.2 tau.
+        let need = 1e4f64.ln() * tau;
+        if t_settle < need {
+            let (inst, _) = sw.instance(i)?;
+            let advice = if tau.is_finite() {
+                format!(
+                    "give {settle_key} >= {} ({} cycles)",
+                    sig3(need * 1.0005),
+                    (need * inst.frequency).ceil()
+                )
+            } else {
+                "the machine is undamped: its start-up never dies out".to_string()
+            };
+            out.push(format!(
+                "{settle_key}: settling is short against the slowest decay (instance {i}: {}): \
+                 it settles {} s, its slowest free mode has time constant 1/(zeta omega_n) = {} s \
+                 with the material on the tray, and the start-up falls below the period test's \
+                 1e-4 only after ln(1e4) = 9.2 time constants; {advice}",
+                sw.point(i),
+                sig3(t_settle),
+                sig3(tau)
+            ));
+        }
+    }
+    Ok(out)
+}
+
+/// Three significant digits, shortest text: `1.23`, `0.0456`, `1.2e-5`.
+fn sig3(x: f64) -> String {
+    let rounded: f64 = format!("{x:.2e}").parse().unwrap_or(x);
+    csv_sink::format_real(rounded)
+}
+
 fn progress_bar(total: u64) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden());
     bar.set_style(
@@ -510,15 +704,4 @@ fn progress_bar(total: u64) -> ProgressBar {
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar
-}
-
-fn human_bytes(b: f64) -> String {
-    let units = ["B", "KiB", "MiB", "GiB", "TiB"];
-    let mut v = b;
-    let mut u = 0;
-    while v >= 1024.0 && u + 1 < units.len() {
-        v /= 1024.0;
-        u += 1;
-    }
-    format!("{v:.1} {}", units[u])
 }

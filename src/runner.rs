@@ -3,8 +3,10 @@
 
 use std::time::{Duration, Instant};
 
-use crate::backend::Backend;
+use crate::backend::{Backend, Precision, SetupEvent};
 use crate::error::Result;
+use crate::metrics::{Cell, Metrics, METRIC_COLUMNS};
+use crate::output::csv_sink::{cell_text_in, format_real};
 use crate::output::CsvSink;
 use crate::sweep::Sweep;
 
@@ -15,27 +17,67 @@ pub struct RunReport {
     pub instances: u64,
     /// Instances that stopped early (gap closed, non-finite, Painleve).
     pub stopped: u64,
-    /// Wall time.
+    /// Wall time, setup included.
     pub wall: Duration,
+    /// Of the wall time: one-off setup (shader compiles), which the rate excludes.
+    pub setup: Duration,
     /// Nominal instance-steps (simulated time over the nominal step, summed).
     pub instance_steps: f64,
+    /// Rows per value of the `regime` column (as written: `hop`, `NaN`, ...), in the order
+    /// values first appear; any new regime shows up without code changes.
+    pub regimes: Vec<(String, u64)>,
+    /// Rows with each flag column set, in column order (every 0/1 column of the metrics).
+    pub flags: Vec<(&'static str, u64)>,
 }
 
 impl RunReport {
-    /// Nominal instance-steps per second of wall time.
+    /// Nominal instance-steps per second of wall time, setup excluded.
     pub fn rate(&self) -> f64 {
-        self.instance_steps / self.wall.as_secs_f64().max(1e-9)
+        self.instance_steps
+            / (self.wall.saturating_sub(self.setup))
+                .as_secs_f64()
+                .max(1e-9)
+    }
+
+    /// Count one row's regime and flags.
+    fn tally(&mut self, m: &Metrics) {
+        for ((name, _, _), cell) in METRIC_COLUMNS.iter().zip(m.cells()) {
+            match cell {
+                Cell::Text(t) if *name == "regime" => {
+                    let t = t.unwrap_or("NaN");
+                    match self.regimes.iter_mut().find(|(r, _)| r == t) {
+                        Some((_, n)) => *n += 1,
+                        None => self.regimes.push((t.to_string(), 1)),
+                    }
+                }
+                Cell::Flag(on) => match self.flags.iter_mut().find(|(f, _)| f == name) {
+                    Some((_, n)) => *n += u64::from(on),
+                    None => self.flags.push((name, u64::from(on))),
+                },
+                _ => {}
+            }
+        }
     }
 }
 
+/// What [`run_sweep`] tells its caller as it goes.
+#[derive(Clone, Debug)]
+pub enum Event {
+    /// Rows written so far, of the total.
+    Progress(u64, u64),
+    /// One-off setup of the backend (a shader variant's compile), started or done.
+    Setup(SetupEvent),
+}
+
 /// Run every instance of `sweep` on `backend`, writing rows to `sink` in instance order.
-/// `progress(done, total)` is called after each batch. The sweep must have passed
-/// [`Sweep::validate_all`]; rows already written stay in the file if a batch fails.
+/// `on_event` hears each batch's progress and each piece of setup (timed apart from the rate).
+/// The sweep must have passed [`Sweep::validate_all`]; rows already written stay in the file
+/// if a batch fails.
 pub fn run_sweep(
     sweep: &Sweep,
     backend: &mut dyn Backend,
     sink: &mut CsvSink,
-    mut progress: impl FnMut(u64, u64),
+    mut on_event: impl FnMut(Event),
 ) -> Result<RunReport> {
     let total = sweep.instance_count();
     let batch_len = backend.preferred_batch().max(1) as u64;
@@ -45,7 +87,10 @@ pub fn run_sweep(
         instances: 0,
         stopped: 0,
         wall: Duration::ZERO,
+        setup: Duration::ZERO,
         instance_steps: 0.0,
+        regimes: Vec::new(),
+        flags: Vec::new(),
     };
     let mut first = 0u64;
     let mut batch = Vec::with_capacity(batch_len as usize);
@@ -55,69 +100,107 @@ pub fn run_sweep(
         for i in first..last {
             batch.push(sweep.instance(i)?);
         }
+        let t_setup = Instant::now();
+        backend.prepare(&batch, &mut |e| on_event(Event::Setup(e)))?;
+        report.setup += t_setup.elapsed();
         let rows = backend.run_batch(&batch)?;
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
             sink.write(i, &sweep.column_values(i), m, precision)?;
             report.stopped += m.stopped() as u64;
+            report.tally(m);
             let (_, timing) = &batch[k];
             report.instance_steps += timing.t_end / timing.dt;
         }
         sink.flush()?;
         report.instances = last;
         first = last;
-        progress(first, total);
+        on_event(Event::Progress(first, total));
     }
     report.wall = start.elapsed();
     Ok(report)
 }
 
-/// What a short probe of a sweep measured, for `validate`'s estimates.
-#[derive(Clone, Copy, Debug)]
+/// What a short probe of a sweep on a backend measured, for `validate`'s estimates.
+#[derive(Clone, Debug)]
 pub struct Probe {
     /// Instances probed.
     pub instances: usize,
-    /// Nominal steps per second of one thread on the CPU reference.
+    /// Nominal instance-steps the probe ran.
+    pub steps: f64,
+    /// Nominal instance-steps per second of the backend, setup excluded.
     pub steps_per_s: f64,
-    /// Mean CSV row size in bytes.
+    /// One-off setup the probe needed (shader compiles), s; a run of the same variants on
+    /// this machine pays it once, and not at all if the driver has them cached.
+    pub setup_s: f64,
+    /// What that setup was (one entry each, with whether it was a first build here).
+    pub setup: Vec<SetupEvent>,
+    /// Mean CSV row size in bytes, at the backend's precision.
     pub row_bytes: f64,
     /// Columns in a row.
     pub columns: usize,
 }
 
-/// Run up to 4 instances spread over the grid, each cut to at most 2,000 steps, on one thread.
-pub fn probe(sweep: &Sweep) -> Result<Probe> {
+/// Run `instances` instances spread evenly over the grid on `backend`, each cut to at most
+/// `max_steps` steps (settling cut to half of that), timing setup apart from the run.
+pub fn probe(
+    sweep: &Sweep,
+    backend: &mut dyn Backend,
+    instances: u64,
+    max_steps: f64,
+) -> Result<Probe> {
     let n = sweep.instance_count();
-    let k = n.min(4);
-    let (mut steps, mut secs, mut bytes) = (0.0, 0.0, 0.0);
-    let columns = 1 + sweep.columns().len() + crate::metrics::METRIC_COLUMNS.len();
+    let k = n.min(instances.max(1));
+    let columns = 1 + sweep.columns().len() + METRIC_COLUMNS.len();
+    let mut batch = Vec::with_capacity(k as usize);
+    let mut index = Vec::with_capacity(k as usize);
+    let mut steps = 0.0;
     for j in 0..k {
         let i = if k > 1 { j * (n - 1) / (k - 1) } else { 0 };
         let (inst, mut timing) = sweep.instance(i)?;
-        timing.t_end = timing.t_end.min(2000.0 * timing.dt);
+        timing.t_end = timing.t_end.min(max_steps * timing.dt);
         timing.t_settle = timing.t_settle.min(0.5 * timing.t_end);
-        let t0 = Instant::now();
-        let m = crate::cpu::simulate(&inst, &timing);
-        secs += t0.elapsed().as_secs_f64();
         steps += timing.t_end / timing.dt;
-        let row: usize = m
+        batch.push((inst, timing));
+        index.push(i);
+    }
+    let mut setup = Vec::new();
+    let t0 = Instant::now();
+    backend.prepare(&batch, &mut |e| {
+        if e.seconds.is_some() {
+            setup.push(e)
+        }
+    })?;
+    let setup_s = t0.elapsed().as_secs_f64();
+    // A first pass warms the backend up (buffers, thread pool, the GPU's submission pacing),
+    // as the first batches of a run do; the second is timed.
+    backend.run_batch(&batch)?;
+    let t1 = Instant::now();
+    let rows = backend.run_batch(&batch)?;
+    let secs = t1.elapsed().as_secs_f64();
+    let precision: Precision = backend.precision();
+    let mut bytes = 0usize;
+    for (m, &i) in rows.iter().zip(&index) {
+        bytes += m
             .cells()
             .iter()
-            .map(|c| crate::output::csv_sink::cell_text(c).len() + 1)
+            .map(|c| cell_text_in(c, precision).len() + 1)
             .sum::<usize>()
             + sweep
                 .column_values(i)
                 .iter()
-                .map(|v| crate::output::csv_sink::format_real(*v).len() + 1)
+                .map(|v| format_real(*v).len() + 1)
                 .sum::<usize>()
             + i.to_string().len()
             + 1;
-        bytes += row as f64;
     }
     Ok(Probe {
         instances: k as usize,
+        steps,
         steps_per_s: steps / secs.max(1e-9),
-        row_bytes: bytes / k.max(1) as f64,
+        setup_s,
+        setup,
+        row_bytes: bytes as f64 / k.max(1) as f64,
         columns,
     })
 }

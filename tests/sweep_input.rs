@@ -469,7 +469,12 @@ fn default_sweep_axes_are_exact_decimals() {
     for i in 0..n {
         let v = sw.column_values(i);
         let (fi, ai) = (i / 60, i % 60);
-        assert_eq!(v[0], (10 + 2 * fi) as f64, "instance {i}: frequency {}", v[0]);
+        assert_eq!(
+            v[0],
+            (10 + 2 * fi) as f64,
+            "instance {i}: frequency {}",
+            v[0]
+        );
         let want: f64 = format!("{}e-5", 5 * (ai + 1)).parse().unwrap();
         assert_eq!(v[1], want, "instance {i}: amplitude {:e}", v[1]);
         // Its CSV text is that decimal's shortest text.

@@ -20,7 +20,7 @@ use rayon::prelude::*;
 
 pub use context::{list_adapters, open, AdapterSummary};
 
-use crate::backend::{Backend, Precision};
+use crate::backend::{Backend, Precision, SetupEvent};
 use crate::error::{Error, Result};
 use crate::metrics::Metrics;
 use crate::model::Instance;
@@ -161,23 +161,7 @@ impl GpuBackend {
 
     /// Run instances that share one (machine, drive, contact) key.
     fn run_group(&mut self, items: &[&(Instance, Timing)]) -> Result<Vec<Metrics>> {
-        let (machine, drive, contact) = prepare::kinds(&items[0].0);
-        let kmax = items
-            .iter()
-            .map(|(i, _)| i.material.map_or(0, |m| m.layers as u32))
-            .max()
-            .unwrap_or(0);
-        let variant = Variant {
-            machine,
-            drive,
-            contact,
-            kmax,
-            drag: items
-                .iter()
-                .any(|(i, _)| i.material.is_some_and(|m| m.kappa > 0.0)),
-            impulse: items.iter().any(|(i, _)| i.impulse.is_some()),
-            bilinear: items.iter().any(|(i, _)| prepare::bilinear(i)),
-        };
+        let variant = variant_of(items);
         let lags = items
             .iter()
             .map(|(_, t)| t.period_max.clamp(1, 64))
@@ -276,6 +260,99 @@ impl GpuBackend {
     }
 }
 
+/// The pipeline variant a group of instances of one option key runs on.
+fn variant_of(items: &[&(Instance, Timing)]) -> Variant {
+    let (machine, drive, contact) = prepare::kinds(&items[0].0);
+    let kmax = items
+        .iter()
+        .map(|(i, _)| i.material.map_or(0, |m| m.layers as u32))
+        .max()
+        .unwrap_or(0);
+    Variant {
+        machine,
+        drive,
+        contact,
+        kmax,
+        drag: items
+            .iter()
+            .any(|(i, _)| i.material.is_some_and(|m| m.kappa > 0.0)),
+        impulse: items.iter().any(|(i, _)| i.impulse.is_some()),
+        bilinear: items.iter().any(|(i, _)| prepare::bilinear(i)),
+    }
+}
+
+/// A batch's instances grouped by option key (machine, drive, contact), in index order.
+fn groups_of(batch: &[(Instance, Timing)]) -> BTreeMap<(u8, u8, u8), Vec<usize>> {
+    let mut groups: BTreeMap<(u8, u8, u8), Vec<usize>> = BTreeMap::new();
+    for (i, (inst, _)) in batch.iter().enumerate() {
+        let (m, d, c) = prepare::kinds(inst);
+        groups
+            .entry((m as u8, d as u8, c as u8))
+            .or_default()
+            .push(i);
+    }
+    groups
+}
+
+/// A variant in words: its label's code and the options it stands for.
+fn describe(v: &Variant) -> String {
+    let machine = match v.machine {
+        shaders::MachineCode::Kinematic => "kinematic",
+        shaders::MachineCode::OneMass => "one_mass",
+        shaders::MachineCode::TwoMass => "two_mass",
+    };
+    let drive = match v.drive {
+        shaders::DriveCode::Kinematic => None,
+        shaders::DriveCode::Force => Some("force"),
+        shaders::DriveCode::EmAc => Some("electromagnet ac"),
+        shaders::DriveCode::EmHalfWave => Some("electromagnet half_wave"),
+    };
+    let material = match v.contact {
+        shaders::ContactCode::None => "empty tray".to_string(),
+        shaders::ContactCode::Rigid => "rigid lump".to_string(),
+        shaders::ContactCode::Compliant => format!(
+            "compliant, {} layer{}",
+            v.kmax,
+            if v.kmax == 1 { "" } else { "s" }
+        ),
+    };
+    let mut words = vec![machine.to_string()];
+    words.extend(drive.map(str::to_string));
+    words.push(material);
+    for (on, what) in [
+        (v.drag, "drag"),
+        (v.impulse, "impulse"),
+        (v.bilinear, "bilinear"),
+    ] {
+        if on {
+            words.push(what.to_string());
+        }
+    }
+    let label = v.label();
+    let code = label.trim_start_matches("sweep.integrate.");
+    format!("{code} ({})", words.join(", "))
+}
+
+/// The marker file that says a variant was built on this adapter and driver before (its
+/// compiled form is then in the driver's cache, e.g. Mesa's): under `$XDG_CACHE_HOME` (else
+/// `~/.cache`) as `vibrosweep/shader-variants/<hash of the WGSL source, adapter and driver>`.
+fn variant_marker(v: &Variant, adapter: &AdapterSummary) -> Option<std::path::PathBuf> {
+    use sha2::{Digest, Sha256};
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .filter(|d| !d.is_empty())
+        .map(std::path::PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| std::path::PathBuf::from(h).join(".cache")))?;
+    let mut h = Sha256::new();
+    h.update(v.source().as_bytes());
+    h.update(adapter.name.as_bytes());
+    h.update(adapter.driver.as_bytes());
+    let hex: String = h.finalize()[..12]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    Some(base.join("vibrosweep").join("shader-variants").join(hex))
+}
+
 impl Backend for GpuBackend {
     fn name(&self) -> &'static str {
         "gpu"
@@ -290,14 +367,7 @@ impl Backend for GpuBackend {
 
     fn run_batch(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<Metrics>> {
         // Group by option key (one group for a sweep), run each, put rows back in order.
-        let mut groups: BTreeMap<(u8, u8, u8), Vec<usize>> = BTreeMap::new();
-        for (i, (inst, _)) in batch.iter().enumerate() {
-            let (m, d, c) = prepare::kinds(inst);
-            groups
-                .entry((m as u8, d as u8, c as u8))
-                .or_default()
-                .push(i);
-        }
+        let mut groups = groups_of(batch);
         let mut rows: Vec<Option<Metrics>> = vec![None; batch.len()];
         for idx in groups.values_mut() {
             // Lanes in load-balanced order (rows go back in instance order).
@@ -318,6 +388,47 @@ impl Backend for GpuBackend {
         rows.into_iter()
             .map(|m| m.ok_or_else(|| Error::Run("GPU backend lost a row".into())))
             .collect()
+    }
+
+    fn prepare(
+        &mut self,
+        batch: &[(Instance, Timing)],
+        report: &mut dyn FnMut(SetupEvent),
+    ) -> Result<()> {
+        // Build every pipeline the batch lacks, so that its compile is timed apart from the
+        // run. First-ness: a marker file per variant, adapter and driver (the driver caches the
+        // compiled shader: a variant built before is quick, though a cleared driver cache makes
+        // it slow again, which the reported time shows).
+        for idx in groups_of(batch).values() {
+            let items: Vec<&(Instance, Timing)> = idx.iter().map(|&i| &batch[i]).collect();
+            let variant = variant_of(&items);
+            if self.pipelines.has(&variant) {
+                continue;
+            }
+            let marker = variant_marker(&variant, &self.summary);
+            let first = marker.as_ref().is_none_or(|m| !m.exists());
+            let what = format!("shader variant {}", describe(&variant));
+            report(SetupEvent {
+                what: what.clone(),
+                first,
+                seconds: None,
+            });
+            let t0 = std::time::Instant::now();
+            self.pipelines.get(&self.device, &variant)?;
+            report(SetupEvent {
+                what,
+                first,
+                seconds: Some(t0.elapsed().as_secs_f64()),
+            });
+            if let Some(m) = marker.filter(|_| first) {
+                // Best effort: without a writable cache the next run just says it again.
+                if let Some(dir) = m.parent() {
+                    let _ = std::fs::create_dir_all(dir);
+                }
+                let _ = std::fs::write(&m, format!("{}\n", variant.label()));
+            }
+        }
+        Ok(())
     }
 
     fn precision(&self) -> Precision {

@@ -51,6 +51,11 @@ impl Pipelines {
         }
     }
 
+    /// Whether the pipeline of a variant is built already.
+    pub fn has(&self, v: &Variant) -> bool {
+        self.cache.contains_key(v)
+    }
+
     /// The pipeline of a variant, built on first use.
     pub fn get(&mut self, device: &wgpu::Device, v: &Variant) -> Result<&wgpu::ComputePipeline> {
         if !self.cache.contains_key(v) {

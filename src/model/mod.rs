@@ -3,6 +3,7 @@
 //! Both backends consume [`Instance`]; nothing downstream reads the raw parameters again.
 
 pub mod contact;
+mod decay;
 pub mod params;
 
 pub use params::{ContactKind, DriveKind, MachineKind, Params, ScalarKey, Supply, SCALAR_KEYS};

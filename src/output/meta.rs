@@ -34,8 +34,10 @@ pub struct RunMeta {
     pub status: String,
     /// Wall time so far, s.
     pub wall_s: f64,
-    /// Nominal instance-steps per second.
+    /// Nominal instance-steps per second, setup excluded.
     pub instance_steps_per_s: f64,
+    /// Of the wall time: one-off setup (shader variants compiled), s.
+    pub setup_s: f64,
 }
 
 impl RunMeta {

@@ -11,6 +11,127 @@ use crate::model::{Drive, Instance};
 use crate::output::csv_sink::format_real;
 use crate::sweep::Timing;
 
+/// Which instances have a column.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Group {
+    /// Every trace.
+    Always,
+    /// two_mass machines.
+    TwoMass,
+    /// Electromagnetic drives.
+    Magnet,
+    /// With material on the tray.
+    Material,
+    /// With material, once per layer j = 1..K (`{j}` in the name is the layer number).
+    PerLayer,
+}
+
+/// Every trace column in order: name, unit, meaning, which instances have it. The one list the
+/// header and `trace --help` are made from (a new column is one more line here and one more
+/// value in [`TraceWriter::sample`]).
+pub const TRACE_COLUMNS: &[(&str, &str, &str, Group)] = &[
+    ("t", "s", "time", Group::Always),
+    ("x", "m", "tray displacement along the tray", Group::Always),
+    (
+        "y",
+        "m",
+        "tray displacement normal to the tray",
+        Group::Always,
+    ),
+    ("vx", "m/s", "tray velocity along the tray", Group::Always),
+    (
+        "vy",
+        "m/s",
+        "tray velocity normal to the tray",
+        Group::Always,
+    ),
+    (
+        "ax",
+        "m/s^2",
+        "tray acceleration along the tray",
+        Group::Always,
+    ),
+    (
+        "ay",
+        "m/s^2",
+        "tray acceleration normal to the tray",
+        Group::Always,
+    ),
+    (
+        "force",
+        "N",
+        "drive force F along the vibration direction (0 for a kinematic tray)",
+        Group::Always,
+    ),
+    (
+        "s1",
+        "m",
+        "active mass displacement along the vibration direction",
+        Group::TwoMass,
+    ),
+    ("v1", "m/s", "active mass velocity", Group::TwoMass),
+    ("s2", "m", "reactive mass displacement", Group::TwoMass),
+    ("v2", "m/s", "reactive mass velocity", Group::TwoMass),
+    ("phi", "Wb", "magnetic flux Phi", Group::Magnet),
+    ("gap", "m", "air gap delta - s", Group::Magnet),
+    (
+        "u",
+        "m",
+        "material position along the tray",
+        Group::Material,
+    ),
+    (
+        "vu",
+        "m/s",
+        "material velocity along the tray",
+        Group::Material,
+    ),
+    ("v_r", "m/s", "slip velocity u' - x'", Group::Material),
+    (
+        "f_t",
+        "N",
+        "tangential force of the tray on the material",
+        Group::Material,
+    ),
+    ("w{j}", "m", "normal position of layer j", Group::PerLayer),
+    (
+        "vw{j}",
+        "m/s",
+        "normal velocity of layer j",
+        Group::PerLayer,
+    ),
+    ("n{j}", "N", "normal force under layer j", Group::PerLayer),
+    (
+        "contact",
+        "-",
+        "state of the bottom layer: flight | stick | slide",
+        Group::Material,
+    ),
+    (
+        "window",
+        "-",
+        "0 while settling, 1 in the measurement window (t >= the settling time)",
+        Group::Always,
+    ),
+];
+
+/// The column table as text for `trace --help`.
+pub fn columns_help() -> String {
+    let mut s = String::from(
+        "Columns (one row per kept step and per contact change; j = 1..K is the layer):\n",
+    );
+    for (name, unit, doc, group) in TRACE_COLUMNS {
+        let when = match group {
+            Group::Always => "",
+            Group::TwoMass => " [two_mass]",
+            Group::Magnet => " [electromagnetic drive]",
+            Group::Material | Group::PerLayer => " [with material]",
+        };
+        s.push_str(&format!("  {name:<8} {unit:<6} {doc}{when}\n"));
+    }
+    s
+}
+
 /// Which optional column groups a trace has.
 struct Columns {
     two_mass: bool,
@@ -19,25 +140,39 @@ struct Columns {
 }
 
 impl Columns {
+    fn has(&self, g: Group) -> bool {
+        match g {
+            Group::Always => true,
+            Group::TwoMass => self.two_mass,
+            Group::Magnet => self.magnet,
+            Group::Material | Group::PerLayer => self.layers > 0,
+        }
+    }
+
     fn header(&self) -> Vec<String> {
-        let mut h: Vec<String> = ["t", "x", "y", "vx", "vy", "ax", "ay", "force"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        if self.two_mass {
-            h.extend(["s1", "v1", "s2", "v2"].iter().map(|s| s.to_string()));
-        }
-        if self.magnet {
-            h.extend(["phi", "gap"].iter().map(|s| s.to_string()));
-        }
-        if self.layers > 0 {
-            h.extend(["u", "vu", "v_r", "f_t"].iter().map(|s| s.to_string()));
-            for j in 1..=self.layers {
-                h.push(format!("w{j}"));
-                h.push(format!("vw{j}"));
-                h.push(format!("n{j}"));
+        let mut h = Vec::new();
+        let mut i = 0;
+        while i < TRACE_COLUMNS.len() {
+            let (name, _, _, g) = TRACE_COLUMNS[i];
+            if g == Group::PerLayer {
+                // A run of per-layer columns repeats as a block per layer: w1, vw1, n1, w2, ...
+                let block: Vec<&str> = TRACE_COLUMNS[i..]
+                    .iter()
+                    .take_while(|c| c.3 == Group::PerLayer)
+                    .map(|c| c.0)
+                    .collect();
+                if self.has(g) {
+                    for j in 1..=self.layers {
+                        h.extend(block.iter().map(|n| n.replace("{j}", &j.to_string())));
+                    }
+                }
+                i += block.len();
+                continue;
             }
-            h.push("contact".to_string());
+            if self.has(g) {
+                h.push(name.to_string());
+            }
+            i += 1;
         }
         h
     }
@@ -51,6 +186,7 @@ struct TraceWriter<W: Write> {
     last_mode: Option<crate::cpu::dynamics::Mode>,
     error: Option<csv::Error>,
     row: Vec<String>,
+    t_settle: f64,
 }
 
 impl<W: Write> Observer for TraceWriter<W> {
@@ -101,10 +237,26 @@ impl<W: Write> Observer for TraceWriter<W> {
             };
             self.row.push(state.to_string());
         }
+        self.row
+            .push((if p.t >= self.t_settle { "1" } else { "0" }).to_string());
         if let Err(e) = self.out.write_record(&self.row) {
             self.error = Some(e);
         }
     }
+}
+
+/// True when writing failed because the reader went away (`trace ... | head`): not an error
+/// for the user, the trace just ends.
+pub fn is_broken_pipe(e: &Error) -> bool {
+    let io = match e {
+        Error::Io { cause, .. } => Some(cause.kind()),
+        Error::Csv { cause, .. } => match cause.kind() {
+            csv::ErrorKind::Io(io) => Some(io.kind()),
+            _ => None,
+        },
+        _ => None,
+    };
+    io == Some(std::io::ErrorKind::BrokenPipe)
 }
 
 /// Integrate one instance with the f64 reference and write its trace as CSV to `out`.
@@ -136,6 +288,7 @@ pub fn write_trace<W: Write>(
         last_mode: None,
         error: None,
         row: Vec::new(),
+        t_settle: timing.t_settle,
     };
     let m = simulate_observed(inst, timing, &mut tw);
     if let Some(e) = tw.error.take() {
@@ -146,4 +299,28 @@ pub fn write_trace<W: Write>(
         cause,
     })?;
     Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_follows_the_table() {
+        let c = Columns {
+            two_mass: false,
+            magnet: true,
+            layers: 2,
+        };
+        assert_eq!(
+            c.header().join(","),
+            "t,x,y,vx,vy,ax,ay,force,phi,gap,u,vu,v_r,f_t,w1,vw1,n1,w2,vw2,n2,contact,window"
+        );
+        let help = columns_help();
+        for (name, unit, _, _) in TRACE_COLUMNS {
+            assert!(help
+                .lines()
+                .any(|l| l.trim_start().starts_with(name) && l.contains(unit)));
+        }
+    }
 }

@@ -68,6 +68,77 @@ pub struct Summary {
     pub unresolved: u64,
     /// Instances whose step was refined (`step_check = "refine"`).
     pub refined: u64,
+    /// The instance with the fewest whole cycles in its measurement window: (index, cycles).
+    pub fewest_cycles: Option<(u64, u64)>,
+    /// The instance whose settling is shortest against its slowest free decay
+    /// ([`Instance::slowest_time_constant`]): (index, t_settle s, time constant s).
+    pub shortest_settle: Option<(u64, f64, f64)>,
+    /// Instances that are a kinematic tray carrying a lump (material.layers = 1, mass > 0).
+    pub kinematic_lump: u64,
+}
+
+/// Whole cycles of the excitation inside a measurement window (cycle boundaries at n/f).
+pub fn window_cycles(t: &Timing, frequency: f64) -> u64 {
+    let first = (t.t_settle * frequency - 1e-9).ceil();
+    let last = (t.t_end * frequency + 1e-9).floor();
+    (last - first).max(0.0) as u64
+}
+
+/// The largest period the period search can find in `cycles` whole cycles (a period p needs
+/// 2p + 1 of them): `(cycles - 1) / 2`.
+pub fn largest_findable_period(cycles: u64) -> u64 {
+    cycles.saturating_sub(1) / 2
+}
+
+impl Summary {
+    /// Fold one valid instance in.
+    fn add(&mut self, index: u64, inst: &Instance, t: &Timing, refined: bool) {
+        let steps = t.t_end / t.dt;
+        self.instances += 1;
+        self.total_steps += steps;
+        self.max_steps = self.max_steps.max(steps);
+        self.unresolved += u64::from(t.unresolved);
+        self.refined += u64::from(refined);
+        let cycles = window_cycles(t, inst.frequency);
+        if self.fewest_cycles.is_none_or(|(_, c)| cycles < c) {
+            self.fewest_cycles = Some((index, cycles));
+        }
+        if let Some(tau) = inst.slowest_time_constant() {
+            let worse = self
+                .shortest_settle
+                .is_none_or(|(_, ts, tt)| t.t_settle / tau < ts / tt);
+            if worse {
+                self.shortest_settle = Some((index, t.t_settle, tau));
+            }
+        }
+        let lump = inst.material.is_some_and(|m| m.layers == 1);
+        if lump && matches!(inst.machine, crate::model::Machine::Kinematic { .. }) {
+            self.kinematic_lump += 1;
+        }
+    }
+
+    /// Fold a later part in (ties keep the earlier instance).
+    fn merge(&mut self, s: Summary) {
+        self.instances += s.instances;
+        self.total_steps += s.total_steps;
+        self.max_steps = self.max_steps.max(s.max_steps);
+        self.unresolved += s.unresolved;
+        self.refined += s.refined;
+        self.kinematic_lump += s.kinematic_lump;
+        if let Some((i, c)) = s.fewest_cycles {
+            if self.fewest_cycles.is_none_or(|(_, mine)| c < mine) {
+                self.fewest_cycles = Some((i, c));
+            }
+        }
+        if let Some((i, ts, tau)) = s.shortest_settle {
+            if self
+                .shortest_settle
+                .is_none_or(|(_, mts, mtau)| ts / tau < mts / mtau)
+            {
+                self.shortest_settle = Some((i, ts, tau));
+            }
+        }
+    }
 }
 
 /// Instances per parallel chunk of [`Sweep::validate_all`] (fixed, so that sums are reproducible).
@@ -272,14 +343,7 @@ impl Sweep {
                         break;
                     }
                     match self.instance_detail(i) {
-                        Ok((_, t, refined)) => {
-                            let steps = t.t_end / t.dt;
-                            s.instances += 1;
-                            s.total_steps += steps;
-                            s.max_steps = s.max_steps.max(steps);
-                            s.unresolved += u64::from(t.unresolved);
-                            s.refined += u64::from(refined);
-                        }
+                        Ok((inst, t, refined)) => s.add(i, &inst, &t, refined),
                         Err(e) => {
                             first_fail.fetch_min(i, Ordering::Relaxed);
                             return Err((i, e));
@@ -293,13 +357,7 @@ impl Sweep {
         let mut failure: Option<(u64, Error)> = None;
         for part in parts {
             match part {
-                Ok(s) => {
-                    total.instances += s.instances;
-                    total.total_steps += s.total_steps;
-                    total.max_steps = total.max_steps.max(s.max_steps);
-                    total.unresolved += s.unresolved;
-                    total.refined += s.refined;
-                }
+                Ok(s) => total.merge(s),
                 Err((i, e)) => {
                     if failure.as_ref().is_none_or(|(j, _)| i < *j) {
                         failure = Some((i, e));
