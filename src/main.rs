@@ -234,8 +234,8 @@ fn make_backend(
 fn setup_line(e: &vibrosweep::backend::SetupEvent) -> Option<String> {
     match e.seconds {
         None if e.first => Some(format!(
-            "vibrosweep: compiling {} (its first run on this adapter: 10-40 s on lavapipe; \
-             the driver caches it for later runs)",
+            "vibrosweep: compiling {}: new on this adapter (10-40 s on lavapipe, unless the \
+             driver has it cached; later runs take it from the driver's cache)",
             e.what
         )),
         None => None,

@@ -302,6 +302,215 @@ linspace = [10.0, 100.0, 60]
     assert_eq!(ids, (0..6000).collect::<Vec<u64>>());
 }
 
+/// Every number in a CPU results CSV is the shortest text of its f64 (exponent form where
+/// shorter), and the run's summary counts rows per regime and per flag.
+#[test]
+fn run_writes_shortest_numbers_and_counts_regimes_and_flags() {
+    let (dir, _) = temp_with("small.toml", SMALL);
+    let o = run_in(dir.path(), &["run", "small.toml", "--out", "s.csv"]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let csv = std::fs::read_to_string(dir.path().join("s.csv")).unwrap();
+    let mut regimes = std::collections::BTreeMap::<String, u64>::new();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let regime_col = header.iter().position(|h| *h == "regime").unwrap();
+    for line in csv.lines().skip(1) {
+        for (k, cell) in line.split(',').enumerate() {
+            if k == regime_col {
+                *regimes.entry(cell.to_string()).or_default() += 1;
+            }
+            if let Ok(v) = cell.parse::<f64>() {
+                if !v.is_nan() {
+                    let shortest = vibrosweep::output::csv_sink::format_real(v);
+                    assert_eq!(cell, shortest, "{} not in its shortest form", header[k]);
+                }
+            }
+        }
+    }
+    let summary = err
+        .lines()
+        .find(|l| l.contains("rows per regime"))
+        .unwrap_or_else(|| panic!("no regime line in {err}"));
+    for (r, n) in &regimes {
+        assert!(
+            summary.contains(&format!("{r} {n}")),
+            "{r} {n} in {summary}"
+        );
+    }
+    for flag in [
+        "gap_closed 0",
+        "nonfinite 0",
+        "unresolved_contact 0",
+        "painleve 0",
+    ] {
+        assert!(summary.contains(flag), "{flag} in {summary}");
+    }
+}
+
+/// validate warns (never refuses) when the window is too short for the period search and when
+/// settling is short against the machine's slowest decay; large numbers come in human units.
+#[test]
+fn validate_warns_about_short_windows_and_settling_and_speaks_human_units() {
+    let (dir, _) = temp_with("small.toml", SMALL);
+    let o = run_in(dir.path(), &["validate", "small.toml", "--backend", "cpu"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // 5 measured cycles: period p needs 2p + 1, so 2 is the largest.
+    assert!(
+        out.lines()
+            .any(|l| l.contains("warning") && l.contains("largest period it can find is 2")),
+        "{out}"
+    );
+    let one_mass = r#"
+[run]
+settle_time = 0.1
+measure_cycles = 40
+steps_per_cycle = 100
+[machine]
+kind = "one_mass"
+mass = 1.0
+vibration_angle = 30.0
+[machine.x]
+natural_frequency = 50.0
+damping_ratio = 0.02
+[machine.y]
+natural_frequency = 50.0
+damping_ratio = 0.02
+[drive]
+kind = "force"
+frequency = 45.0
+force = 5.0
+"#;
+    let (dir, _) = temp_with("om.toml", one_mass);
+    let o = run_in(dir.path(), &["validate", "om.toml"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // tau = 1/(zeta omega_n) = 1/(0.02 * 2 pi 50) = 0.159 s; 9.2 tau = 1.47 s > 0.1 s.
+    let w = out
+        .lines()
+        .find(|l| l.contains("warning") && l.contains("run.settle_time"))
+        .unwrap_or_else(|| panic!("no settling warning in {out}"));
+    assert!(w.contains("0.159") && w.contains("1.47"), "{w}");
+    assert!(
+        !out.contains("largest period"),
+        "40 cycles are enough: {out}"
+    );
+    // 1e5 steps per cycle for 1e6 cycles: 1e11 steps, hours of work.
+    let long = SMALL
+        .replace("measure_cycles = 5", "measure_cycles = 1000000")
+        .replace("steps_per_cycle = 100", "steps_per_cycle = 100000");
+    let (dir, _) = temp_with("long.toml", &long);
+    let o = run_in(dir.path(), &["validate", "long.toml"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let steps = out.lines().find(|l| l.contains("steps:")).unwrap();
+    assert!(
+        steps.contains("billion (") && steps.contains(','),
+        "{steps}"
+    );
+    let work = out.lines().find(|l| l.contains("work:")).unwrap();
+    assert!(
+        [" h (", " d (", " min ("].iter().any(|u| work.contains(u)),
+        "{work}"
+    );
+}
+
+/// An axis of material.mass through 0 makes empty-tray instances; the other material keys
+/// do not apply to them.
+#[test]
+fn a_mass_axis_through_zero_runs_empty_trays() {
+    let text = SMALL.replace(
+        "[[axis]]\nkey = \"drive.frequency\"\nvalues = [25.0, 50.0]",
+        "[[axis]]\nkey = \"material.mass\"\nvalues = [0.0, 1.0]",
+    );
+    assert!(text.contains("material.mass"));
+    let (dir, _) = temp_with("m0.toml", &text);
+    let o = run_in(dir.path(), &["run", "m0.toml", "--out", "m0.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.path().join("m0.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 6);
+    for r in &rows {
+        // instance, amplitude, mass, transport_speed
+        assert_eq!(r[3] == "NaN", r[2] == "0", "{r:?}");
+    }
+}
+
+/// Flags out of range: exit code 2 and one line naming the flag, the value and what is allowed.
+#[test]
+fn zero_threads_and_zero_every_are_refused() {
+    let (dir, _) = temp_with("small.toml", SMALL);
+    for args in [
+        &["run", "small.toml", "--threads", "0"][..],
+        &["validate", "small.toml", "--threads", "0"],
+        &["check", "small.toml", "--threads", "0"],
+        &["trace", "small.toml", "--instance", "0", "--every", "0"],
+    ] {
+        let o = run_in(dir.path(), args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        let flag = args[args.len() - 2];
+        assert!(
+            err.contains(&format!("{flag} 0")) && err.contains(">= 1"),
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    assert!(!dir.path().join("out/small.csv").exists());
+}
+
+/// The trace's units are in --help, its window column turns 1 at the settling time, and a
+/// reader that stops early (`| head`) ends it quietly with exit code 0.
+#[test]
+fn trace_lists_units_marks_the_window_and_ends_quietly_on_a_closed_pipe() {
+    let o = bin().args(["trace", "--help"]).output().unwrap();
+    let help = String::from_utf8_lossy(&o.stdout);
+    for (name, unit, _, _) in vibrosweep::output::trace::TRACE_COLUMNS {
+        assert!(
+            help.lines()
+                .any(|l| l.trim_start().starts_with(name) && l.contains(unit)),
+            "{name} {unit} in {help}"
+        );
+    }
+    let (dir, _) = temp_with("small.toml", SMALL);
+    let o = run_in(
+        dir.path(),
+        &["trace", "small.toml", "--instance", "3", "--out", "t.csv"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.path().join("t.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let (t_col, w_col) = (0, header.iter().position(|h| *h == "window").unwrap());
+    // Instance 3 runs at 50 Hz: 5 settling cycles = 0.1 s.
+    for line in text.lines().skip(1) {
+        let cells: Vec<&str> = line.split(',').collect();
+        let t: f64 = cells[t_col].parse().unwrap();
+        let want = if t >= 0.1 - 1e-12 { "1" } else { "0" };
+        if (t - 0.1).abs() > 1e-9 {
+            assert_eq!(cells[w_col], want, "t = {t}");
+        }
+    }
+    let mut child = bin()
+        .current_dir(dir.path())
+        .args(["trace", "small.toml", "--instance", "3"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = child.stdout.take().unwrap();
+    let mut first = [0u8; 64];
+    std::io::Read::read_exact(&mut stdout, &mut first).unwrap();
+    drop(stdout);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).trim().is_empty(), "not quiet: {}", stderr(&o));
+}
+
 /// `--backend gpu` and `adapters` through the binary (lavapipe in CI; a visible skip elsewhere).
 #[test]
 fn gpu_backend_runs_from_the_command_line() {

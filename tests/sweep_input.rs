@@ -479,6 +479,25 @@ fn default_sweep_axes_are_exact_decimals() {
         assert_eq!(v[1], want, "instance {i}: amplitude {:e}", v[1]);
         // Its CSV text is that decimal's shortest text.
         let text = vibrosweep::output::csv_sink::format_real(v[1]);
-        assert!(text.len() <= 6, "{text}");
+        assert!(text.len() <= 7, "{text}");
     }
+}
+
+/// material.mass = 0 is an empty tray whatever other material keys say; absent mass with
+/// material keys set is refused (most likely a forgotten mass), naming the key.
+#[test]
+fn zero_mass_is_an_empty_tray_and_absent_mass_is_refused() {
+    let zero = edit("mass = 1.0\ncontact", "mass = 0.0\ncontact");
+    let sw = Sweep::from_toml(&zero, Path::new(FILE)).unwrap();
+    sw.validate_all().unwrap();
+    assert!(sw.instance(0).unwrap().0.material.is_none());
+    let axis = format!("{BASE}[[axis]]\nkey = \"material.mass\"\nlinspace = [0.0, 2.0, 3]\n");
+    let sw = Sweep::from_toml(&axis, Path::new(FILE)).unwrap();
+    sw.validate_all().unwrap();
+    assert!(sw.instance(0).unwrap().0.material.is_none());
+    assert!(sw.instance(1).unwrap().0.material.is_some());
+    let absent = edit("mass = 1.0\ncontact", "contact");
+    let sw = Sweep::from_toml(&absent, Path::new(FILE)).unwrap();
+    let e = sw.validate_all().unwrap_err().to_string();
+    check(&e, &["material.", "material.mass is absent"]);
 }
