@@ -161,7 +161,15 @@ impl GpuBackend {
 
     /// Run instances that share one (machine, drive, contact) key.
     fn run_group(&mut self, items: &[&(Instance, Timing)]) -> Result<Vec<Metrics>> {
-        let variant = variant_of(items);
+        self.run_group_as(items, variant_of(items))
+    }
+
+    /// [`Self::run_group`] on a given variant (one that covers the items' options).
+    fn run_group_as(
+        &mut self,
+        items: &[&(Instance, Timing)],
+        variant: Variant,
+    ) -> Result<Vec<Metrics>> {
         let lags = items
             .iter()
             .map(|(_, t)| t.period_max.clamp(1, 64))
@@ -415,6 +423,17 @@ impl Backend for GpuBackend {
             });
             let t0 = std::time::Instant::now();
             self.pipelines.get(&self.device, &variant)?;
+            // lavapipe compiles a pipeline at its first dispatch, not at its creation: run one
+            // instance of the group for two steps, so that the compile happens here, timed as
+            // setup (the pacer's rate is kept: that submission's time is the compile's).
+            let (inst, t) = &batch[idx[0]];
+            let mut short = *t;
+            short.t_end = t.t_end.min(2.0 * t.dt);
+            short.t_settle = t.t_settle.min(0.5 * short.t_end);
+            let warm = (*inst, short);
+            let rate = self.pacer.rate;
+            self.run_group_as(&[&warm], variant)?;
+            self.pacer.rate = rate;
             report(SetupEvent {
                 what,
                 first,
