@@ -1446,11 +1446,10 @@ pub fn gpu_backend_runs_from_the_command_line() {
     assert!(stderr(&bad).contains("no-such-gpu"), "{}", stderr(&bad));
 }
 
-/// Instances per bundled sweep and per machine kind of the quick `check` (the acceptance run,
-/// tests/gpu_check.rs, takes 256 and 2,000).
+/// Instances per bundled sweep of the quick `check` (the acceptance run, tests/gpu_check.rs,
+/// takes 256, and 2,000 random instances per machine kind over every option, which compile a
+/// shader variant each: minutes on lavapipe; the cross-checks above run every option here).
 const QUICK_SWEEP_N: usize = 16;
-/// See [`QUICK_SWEEP_N`].
-const QUICK_RANDOM_N: usize = 24;
 /// The quick check holds its small samples to the rates less the 3-sigma binomial margin (as
 /// the acceptance run does a changing seed): an ideal backend lands outside the range of 24
 /// members with probability 2/25, so 6 sensitive instances of 6 would fail one time in three.
@@ -1488,37 +1487,6 @@ pub fn check_passes_on_a_sample_of_every_bundled_sweep() {
             failures.extend(check_set(&name, &cands, g, &opts));
         }
     });
-    assert!(failures.is_empty(), "{}", failures.join("\n  "));
-}
-
-/// `check` on random instances of every machine kind over tests/data/parameter_ranges.toml.
-pub fn check_passes_on_random_instances_of_every_machine_kind() {
-    use crate::common::{check_set, root, FIXED_SEED};
-    use vibrosweep::check::{random_candidates, CheckOptions, RangeTable};
-    use vibrosweep::model::MachineKind;
-    let table = RangeTable::load(&root().join("tests/data/parameter_ranges.toml"))
-        .unwrap_or_else(|e| panic!("{e}"));
-    let opts = CheckOptions {
-        sample: QUICK_RANDOM_N,
-        seed: FIXED_SEED,
-        margin_sigmas: QUICK_MARGIN,
-        ..CheckOptions::default()
-    };
-    let mut failures = Vec::new();
-    with_gpu(
-        "check_passes_on_random_instances_of_every_machine_kind",
-        |g| {
-            for kind in [
-                MachineKind::Kinematic,
-                MachineKind::OneMass,
-                MachineKind::TwoMass,
-            ] {
-                let cands = random_candidates(&table, kind, QUICK_RANDOM_N, FIXED_SEED).unwrap();
-                let name = format!("random {kind:?}, {QUICK_RANDOM_N} instances");
-                failures.extend(check_set(&name, &cands, g, &opts));
-            }
-        },
-    );
     assert!(failures.is_empty(), "{}", failures.join("\n  "));
 }
 

@@ -43,7 +43,6 @@ fn main() {
         closed_form_trials_skip_their_stages_without_changing_rows,
         gpu_backend_runs_from_the_command_line,
         check_passes_on_a_sample_of_every_bundled_sweep,
-        check_passes_on_random_instances_of_every_machine_kind,
         impacts_per_period_are_whole_on_both_backends,
         a_chattering_lump_counts_its_impacts_alike_on_both_backends,
         gpu_energy_residual_is_below_its_floor_on_every_bundled_sweep,
