@@ -534,23 +534,16 @@ pub fn rigid_lump_stick_slide_hop_matches_the_reference() {
 }
 
 pub fn rigid_lump_with_restitution_matches_the_reference() {
-    // Not 0.4 mm: there the reference loses the lump through the tray (a rebound that lands
-    // within the step it left in is never detected; see dropped_lump_chatter_settles).
-    let text = RIGID_INCLINED
-        .replace("restitution = 0.0", "restitution = 0.5")
-        .replace(
-            "values = [0.05e-3, 0.2e-3, 0.4e-3, 1.0e-3]",
-            "values = [0.05e-3, 0.2e-3, 1.0e-3]",
-        );
+    // 0.4 mm included: a bouncing lump whose rebounds land within a step (transport
+    // 0.0128456 m/s on both backends).
+    let text = RIGID_INCLINED.replace("restitution = 0.0", "restitution = 0.5");
     cross_check("rigid_lump_with_restitution", &text, false);
 }
 
 pub fn dropped_lump_chatter_settles() {
     // A lump dropped from 3 mm with e = 0.5 on a still tray: fall time sqrt(2h/g), then a
-    // chatter of total duration 2 e v / ((1 - e) g) with v = sqrt(2 g h), then rest. Checked
-    // against that, not against the reference: the reference never detects a rebound that
-    // lands within the step it started in (its touchdown event is 0, not > 0, right after an
-    // impact), so its lump sinks through the tray once the rebounds get short (flight = 1).
+    // chatter of total duration 2 e v / ((1 - e) g) with v = sqrt(2 g h), then rest; both
+    // backends against that.
     let text = r#"
 [run]
 settle_time = 0.0
@@ -574,22 +567,22 @@ drop_height = 0.003
     with_gpu("dropped_lump_chatter_settles", |gpu| {
         let s = sweep(text);
         let b = batch(&s);
-        let g = &gpu.run_batch(&b).unwrap()[0];
         let (h, e, gr) = (0.003f64, 0.5f64, 9.81f64);
         let v = (2.0 * gr * h).sqrt();
         let expect = ((2.0 * h / gr).sqrt() + 2.0 * e * v / ((1.0 - e) * gr)) / 0.3;
-        println!("flight gpu {} analytic {expect}", g.flight);
-        assert!(
-            (g.flight - expect).abs() < 0.01,
-            "flight {} vs analytic {expect}",
-            g.flight
-        );
-        assert!(
-            (g.max_flight_height - h).abs() < 1e-7,
-            "height {}",
-            g.max_flight_height
-        );
-        assert!(g.stick > 0.7, "the lump must come to rest: {g:?}");
+        for (side, g) in [("gpu", &gpu.run_batch(&b).unwrap()[0]), ("cpu", &cpu(&b)[0])] {
+            assert!(
+                (g.flight - expect).abs() < 0.01,
+                "{side}: flight {} vs analytic {expect}",
+                g.flight
+            );
+            assert!(
+                (g.max_flight_height - h).abs() < 1e-7,
+                "{side}: height {}",
+                g.max_flight_height
+            );
+            assert!(g.stick > 0.7, "{side}: the lump must come to rest: {g:?}");
+        }
     });
 }
 
@@ -871,18 +864,15 @@ pub fn runs_are_deterministic_and_chunking_does_not_change_rows() {
         |gpu| {
             let s = sweep(&RIGID_INCLINED.replace("restitution = 0.0", "restitution = 0.3"));
             let b = batch(&s);
-            let bits = |rows: &[Metrics]| -> Vec<Vec<u64>> {
+            // Every cell exactly: reals by their bits, categories by their text.
+            let bits = |rows: &[Metrics]| -> Vec<Vec<String>> {
                 rows.iter()
                     .map(|m| {
                         m.cells()
                             .iter()
                             .map(|c| match c {
-                                vibrosweep::metrics::Cell::Real(v) => v.to_bits(),
-                                vibrosweep::metrics::Cell::Int(v) => *v as u64,
-                                vibrosweep::metrics::Cell::Flag(v) => *v as u64,
-                                vibrosweep::metrics::Cell::Text(t) => {
-                                    t.map_or(0, |t| t.len() as u64 + 1)
-                                }
+                                vibrosweep::metrics::Cell::Real(v) => format!("{:016x}", v.to_bits()),
+                                other => format!("{other:?}"),
                             })
                             .collect()
                     })
@@ -1622,4 +1612,145 @@ pub fn gpu_energy_residual_is_below_its_floor_on_every_bundled_sweep() {
             }
         },
     );
+}
+
+// ---------------------------------------------------------------- the GPU against analytic values
+
+/// A lump dropped from 3 mm with restitution 0.9 onto a still tray rebounds to e^2 h: the
+/// window spans its first rebound (landing at sqrt(2h/g), next landing 2 e v / g later), so
+/// max_flight_height is that apex (paper Fig. 9).
+pub fn gpu_rebounds_to_e_squared_the_drop_height() {
+    let (h, e, g) = (0.003f64, 0.9f64, 9.81f64);
+    let v = (2.0 * g * h).sqrt();
+    let t1 = (2.0 * h / g).sqrt();
+    let text = format!(
+        r#"
+[run]
+settle_time = {settle}
+measure_time = {measure}
+dt = 1.0e-5
+[machine]
+kind = "kinematic"
+vibration_angle = 90.0
+amplitude = 0.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = {e}
+[material.friction]
+static = 0.5
+[initial]
+drop_height = {h}
+"#,
+        settle = t1 + 0.002,
+        measure = 2.0 * e * v / g - 0.004,
+    );
+    with_gpu("gpu_rebounds_to_e_squared_the_drop_height", |gpu| {
+        let m = &gpu.run_batch(&batch(&sweep(&text))).unwrap()[0];
+        let expect = e * e * h;
+        assert!(
+            (m.max_flight_height / expect - 1.0).abs() < 1e-4,
+            "apex {} vs e^2 h = {expect}",
+            m.max_flight_height
+        );
+        assert!(
+            (m.flight - 1.0).abs() < 1e-6,
+            "the window lies inside the rebound: {m:?}"
+        );
+    });
+}
+
+/// A 0.25 kg lump resting on a 1 kg machine tuned to 50 Hz: the resonance falls to
+/// 50/sqrt(1.25) = 44.72 Hz (paper Figs 14-15), on the GPU as on the reference.
+pub fn gpu_loaded_resonance_is_50_over_sqrt_1_25() {
+    let text = r#"
+[run]
+settle_time = 2.0
+measure_time = 0.5
+steps_per_cycle = 200
+[machine]
+kind = "one_mass"
+vibration_angle = 90.0
+mass = 1.0
+[machine.x]
+natural_frequency = 50.0
+damping_ratio = 0.02
+[machine.y]
+natural_frequency = 50.0
+damping_ratio = 0.02
+[drive]
+kind = "force"
+force = 0.1
+[material]
+mass = 0.25
+contact = "rigid"
+restitution = 0.0
+[material.friction]
+static = 0.5
+[[axis]]
+key = "drive.frequency"
+linspace = [43.5, 46.0, 51]
+"#;
+    with_gpu("gpu_loaded_resonance_is_50_over_sqrt_1_25", |gpu| {
+        let s = sweep(text);
+        let rows = gpu.run_batch(&batch(&s)).unwrap();
+        let amps: Vec<(f64, f64)> = rows
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                assert!(m.flight == 0.0, "the lump must stay in contact: {m:?}");
+                (s.column_values(i as u64)[0], m.amp_y)
+            })
+            .collect();
+        let k = (1..amps.len() - 1)
+            .max_by(|&a, &b| amps[a].1.total_cmp(&amps[b].1))
+            .unwrap();
+        let ((f0, a0), (f1, a1), (_, a2)) = (amps[k - 1], amps[k], amps[k + 1]);
+        let peak = f1 + 0.5 * (f1 - f0) * (a0 - a2) / (a0 - 2.0 * a1 + a2);
+        let expect = 50.0 / 1.25f64.sqrt();
+        assert!(
+            (peak - expect).abs() < 0.3,
+            "resonance at {peak} Hz, expected {expect}"
+        );
+    });
+}
+
+/// Without friction a lump on a tray inclined by 10 deg accelerates at -g sin(theta) along it
+/// whatever the tray does: from u'(0) = x'(0) = A cos(beta) omega, the window's mean speed is
+/// u'(0) - g sin(theta) (t_settle + t_end) / 2.
+pub fn gpu_frictionless_incline_accelerates_at_g_sin_theta() {
+    let text = r#"
+[run]
+settle_time = 0.1
+measure_time = 0.3
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+amplitude = 0.5e-3
+[drive]
+frequency = 50.0
+[tray]
+inclination = 10.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.3
+[material.friction]
+static = 0.0
+sliding = 0.0
+"#;
+    with_gpu("gpu_frictionless_incline_accelerates_at_g_sin_theta", |gpu| {
+        let m = &gpu.run_batch(&batch(&sweep(text))).unwrap()[0];
+        let omega = 2.0 * std::f64::consts::PI * 50.0;
+        let v0 = 0.5e-3 * 30f64.to_radians().cos() * omega;
+        let expect = v0 - 9.81 * 10f64.to_radians().sin() * 0.5 * (0.1 + 0.4);
+        assert!(
+            (m.transport_speed / expect - 1.0).abs() < 1e-3,
+            "transport {} vs {expect}",
+            m.transport_speed
+        );
+    });
 }

@@ -46,6 +46,9 @@ fn main() {
         impacts_per_period_are_whole_on_both_backends,
         a_chattering_lump_counts_its_impacts_alike_on_both_backends,
         gpu_energy_residual_is_below_its_floor_on_every_bundled_sweep,
+        gpu_rebounds_to_e_squared_the_drop_height,
+        gpu_loaded_resonance_is_50_over_sqrt_1_25,
+        gpu_frictionless_incline_accelerates_at_g_sin_theta,
     );
     t.run()
 }
