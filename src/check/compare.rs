@@ -18,8 +18,11 @@
 //! - `impacts_per_cycle`: one impact over the window's whole cycles, or 2 %, whichever is
 //!   larger: both backends count by one rule (MODEL.md section 4), but a touchdown whose speed
 //!   lies within rounding of the threshold may count on one side only.
-//! - `peak_load_ratio`: 2 % of the value, at least 0.02 (2 % of the weight): a peak of the
-//!   normal force, sampled at the steps.
+//! - `peak_load_ratio`: 2 % of the value, at least 0.02 (2 % of the weight), plus what the
+//!   tray's normal acceleration changes in two steps, `2 amp_y omega^3 dt / (g cos theta)`: a
+//!   rigid lump's contact force jumps at a landing and then follows the tray's acceleration,
+//!   and one backend takes the peak at the landing, the other at the next grid point (on
+//!   default.toml the differences reach one step's change, 0.18 of the weight at 84 Hz).
 //! - powers (`drive_power` and the losses, electrical too): 2 % of the value, plus `1e-4 P_ref`
 //!   with `P_ref = M (A_ref omega)^2 omega` (M the moving mass: material and machine): a net
 //!   power is a small difference of a gross flow of order P_ref, which f32 sums to about
@@ -30,13 +33,34 @@
 //! - `period`, `regime`, `direction` and the flags: equal.
 //!
 //! NaN: both NaN is equal, one NaN is a mismatch. Where either side stopped only the flags
-//! (and, both stopped, `stop_time`) are compared.
+//! (and, both stopped, `stop_time`) are compared. `speed_ratio` is left out where the
+//! reference's amp_x is below the amplitude floor (1e-3 A_ref): there amp_x is compared as
+//! zero, and the ratio divides by rounding (NaN below 1e-9 A_ref on one side, finite on the
+//! other: a vertical machine whose vibration angle is perturbed by 2^-24).
+//!
+//! Sensitive instances (their ensemble disagrees) are judged against the ensemble's range on
+//! the headline quantities only ([`RANGE_COLUMNS`]: transport speed, amplitudes, regime,
+//! period, flags): a chaotic run drawn from the members' own spread lands outside the range of
+//! n of them with probability 2/(n+1) per quantity, so every further column is another chance
+//! to miss. Checked on every column, the reference itself (`check --calibrate --step-noise
+//! 6e-8`) lands inside for 8 of two_mass.toml's 12 sensitive instances, below the 90 %.
 
 use crate::metrics::{Cell, Metrics, METRIC_COLUMNS};
 use crate::model::{Instance, Machine};
 use crate::sweep::Timing;
 
 use super::{Mismatch, Tolerances};
+
+/// The columns a sensitive instance is judged on against its ensemble's range (with the
+/// flags); see the module doc.
+pub const RANGE_COLUMNS: &[&str] = &[
+    "transport_speed",
+    "amp_x",
+    "amp_y",
+    "amp_s",
+    "regime",
+    "period",
+];
 
 /// How one column is compared.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -161,7 +185,10 @@ fn tolerance(rule: Rule, v: f64, r: &Metrics, tol: &Tolerances, sc: &RowScales) 
         Rule::Spread => 0.01 + 0.05 * v.abs(),
         Rule::Fraction => 0.005,
         Rule::Impacts => (1.0 / sc.window_cycles).max(0.02 * v.abs()),
-        Rule::Load => (0.02 * v.abs()).max(0.02),
+        Rule::Load => {
+            let jerk = finite(r.amp_y) * sc.omega.powi(3) / sc.g_n;
+            (0.02 * v.abs()).max(0.02) + 2.0 * jerk * sc.dt
+        }
         Rule::Power => {
             let p_ref = sc.mass * (a * sc.omega).powi(2) * sc.omega;
             0.02 * v.abs() + 1e-4 * p_ref
@@ -243,6 +270,9 @@ pub fn point_mismatches(
             continue;
         }
         let rule = rule(name).unwrap_or(Rule::Equal);
+        if rule == Rule::SpeedRatio && !(r.amp_x >= tol.amp_floor * a_ref(r)) {
+            continue;
+        }
         let ok = match (ca[k], cr[k]) {
             (Cell::Real(x), Cell::Real(y)) => match (x.is_nan(), y.is_nan()) {
                 (true, true) => true,
@@ -298,7 +328,7 @@ pub fn range_mismatches(
     let ca = a.cells();
     let cm: Vec<Vec<Cell>> = running.iter().map(|m| m.cells()).collect();
     for (k, &(name, _, _)) in METRIC_COLUMNS.iter().enumerate() {
-        if is_flag(name) || name == "stop_time" {
+        if !RANGE_COLUMNS.contains(&name) {
             continue;
         }
         let rule = rule(name).unwrap_or(Rule::Equal);

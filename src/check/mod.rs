@@ -9,10 +9,12 @@
 //! lie inside the ensemble's range widened by the tolerance, and the mean transport speed of each
 //! regime must agree.
 //!
-//! Every metric column is compared, each by its rule and tolerance ([`compare`]'s table:
-//! speeds within `max(2 %, 0.5 mm/s)`, amplitudes within 1 %, phase fractions, impacts,
-//! heights, peak load, powers and the residual by tolerances set from the physics and f32;
-//! period, regime, direction and flags equal). NaN: both NaN is equal, one NaN is a mismatch.
+//! On robust instances every metric column is compared, each by its rule and tolerance
+//! ([`compare`]'s table: speeds within `max(2 %, 0.5 mm/s)`, amplitudes within 1 %, phase
+//! fractions, impacts, heights, peak load, powers and the residual by tolerances set from the
+//! physics and f32; period, regime, direction and flags equal); sensitive ones against their
+//! ensemble's range on the headline columns ([`RANGE_COLUMNS`]). NaN: both NaN is equal, one
+//! NaN is a mismatch.
 //! Where either side stopped (gap closed, nonfinite, Painleve), only the flags and, both
 //! stopped, `stop_time` are compared.
 //!
@@ -45,7 +47,7 @@ use crate::metrics::{Metrics, Regime};
 use crate::model::Instance;
 use crate::sweep::{Sweep, Timing};
 
-pub use compare::{point_mismatches, range_mismatches, rule, RowScales, Rule};
+pub use compare::{point_mismatches, range_mismatches, rule, RowScales, Rule, RANGE_COLUMNS};
 pub use perturb::{perturb, F32_EPS};
 pub use ranges::{random_candidates, RangeTable};
 
