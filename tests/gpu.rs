@@ -24,29 +24,12 @@ const ALL_SKIPS: u32 = SKIP_FLIGHT | SKIP_PRESSED | SKIP_STAGES;
 // ---------------------------------------------------------------- naga, no GPU needed
 
 fn parse(v: &Variant) -> (naga::Module, String) {
-    let src = v.source();
-    let file = format!("shaders/{}", SHADERS[0].file);
-    let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| {
-        panic!(
-            "{} ({}):\n{}",
-            file,
-            v.label(),
-            e.emit_to_string_with_path(&src, &file)
-        )
-    });
-    let mut val = naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::all(),
-    );
-    if let Err(e) = val.validate(&module) {
-        panic!(
-            "{} ({}):\n{}",
-            file,
-            v.label(),
-            e.emit_to_string_with_path(&src, &file)
-        );
-    }
-    (module, src)
+    // The header and the files joined as the backend joins them; an error names file:line.
+    let joined = v.joined();
+    let module = joined
+        .module(&format!("{} ({})", SHADERS[0].name, v.label()))
+        .unwrap_or_else(|e| panic!("{e}"));
+    (module, joined.text)
 }
 
 pub fn every_shader_variant_validates_with_the_right_entry_point() {
@@ -61,7 +44,7 @@ pub fn every_shader_variant_validates_with_the_right_entry_point() {
             .entry_points
             .iter()
             .find(|e| e.name == SHADERS[0].entry)
-            .unwrap_or_else(|| panic!("{}: no entry point {}", SHADERS[0].file, SHADERS[0].entry));
+            .unwrap_or_else(|| panic!("{}: no entry point {}", SHADERS[0].name, SHADERS[0].entry));
         assert_eq!(ep.stage, naga::ShaderStage::Compute);
         assert_eq!(ep.workgroup_size, [WORKGROUP_SIZE, 1, 1], "{}", v.label());
     }

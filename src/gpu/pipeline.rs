@@ -61,7 +61,8 @@ impl Pipelines {
         if !self.cache.contains_key(v) {
             let label = v.label();
             let shader = integrator();
-            let src = v.source();
+            let joined = v.joined();
+            let src = joined.text.clone();
             let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
             let desc = wgpu::ShaderModuleDescriptor {
                 label: Some(&label),
@@ -86,7 +87,16 @@ impl Pipelines {
                 cache: None,
             });
             if let Some(e) = pollster::block_on(scope.pop()) {
-                return Err(Error::Run(format!("shader {} ({label}): {e}", shader.file)));
+                // naga's own message, its position mapped to a file of shaders/ (wgpu's gives
+                // lines of the joined source); wgpu's, mapped, where naga alone finds nothing.
+                let why = match joined.module(&label) {
+                    Err(m) => m,
+                    Ok(_) => joined.annotate(&joined.annotate(&e.to_string(), &label), "wgsl"),
+                };
+                return Err(Error::Run(format!(
+                    "shader {} ({label}): {why}",
+                    shader.name
+                )));
             }
             self.cache.insert(*v, pipeline);
         }

@@ -12,27 +12,168 @@ pub const WORKGROUP_SIZE: u32 = 64;
 /// main loop (an upper estimate; the shader flags `CUT` if the limiter ever ends a submission).
 pub const WORK_ITER: u32 = 16;
 
-/// An embedded shader: its file name (for messages), entry point and source body.
+/// A file of shaders/, embedded.
+#[derive(Clone, Copy, Debug)]
+pub struct ShaderFile {
+    /// File name under shaders/.
+    pub name: &'static str,
+    /// Its text.
+    pub text: &'static str,
+}
+
+macro_rules! shader_file {
+    ($name:literal) => {
+        ShaderFile {
+            name: $name,
+            text: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/", $name)),
+        }
+    };
+}
+
+/// An embedded shader: its name (for messages), entry point and the files its source joins.
 #[derive(Clone, Copy, Debug)]
 pub struct Shader {
-    /// File under shaders/.
-    pub file: &'static str,
+    /// Name in messages.
+    pub name: &'static str,
     /// Compute entry point.
     pub entry: &'static str,
-    /// The WGSL text as written (without the generated header).
-    pub body: &'static str,
+    /// The files of shaders/ joined, in this order, after the generated header into one module
+    /// (each as written; WGSL declarations may come in any order).
+    pub files: &'static [ShaderFile],
 }
 
 /// Every shader of the crate.
 pub const SHADERS: &[Shader] = &[Shader {
-    file: "sweep.wgsl",
+    name: "sweep",
     entry: "integrate",
-    body: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/sweep.wgsl")),
+    files: &[
+        shader_file!("layout.wgsl"),
+        shader_file!("numerics.wgsl"),
+        shader_file!("machine.wgsl"),
+        shader_file!("contact.wgsl"),
+        shader_file!("flight.wgsl"),
+        shader_file!("events.wgsl"),
+        shader_file!("metrics.wgsl"),
+        shader_file!("main.wgsl"),
+    ],
 }];
 
 /// The integrator shader.
 pub fn integrator() -> &'static Shader {
     &SHADERS[0]
+}
+
+/// Where the generated header's lines are, in [`Joined::locate`].
+pub const HEADER_PART: &str = "<generated header>";
+
+/// A shader's source as one module: the text naga and the driver get, and where each part
+/// (the generated header, then each file) begins in it, so that a line of the text can be
+/// mapped back to its file.
+#[derive(Clone, Debug)]
+pub struct Joined {
+    /// The whole WGSL module.
+    pub text: String,
+    /// (part, its first line in `text`, 1-based), in order: [`HEADER_PART`] or `shaders/<file>`.
+    pub parts: Vec<(String, usize)>,
+}
+
+impl Joined {
+    /// Join parts (name, text) in order; each text ends with a newline (one is added if not).
+    pub fn new<'a>(parts: impl IntoIterator<Item = (String, &'a str)>) -> Joined {
+        let mut text = String::new();
+        let mut list = Vec::new();
+        let mut line = 1;
+        for (name, t) in parts {
+            list.push((name, line));
+            text.push_str(t);
+            if !t.ends_with('\n') {
+                text.push('\n');
+            }
+            line += t.lines().count();
+        }
+        Joined { text, parts: list }
+    }
+
+    /// The part and the line in it (1-based) of line `line` (1-based) of the joined text.
+    pub fn locate(&self, line: usize) -> Option<(&str, usize)> {
+        if line == 0 || line > self.text.lines().count() {
+            return None;
+        }
+        let k = self.parts.partition_point(|(_, first)| *first <= line);
+        let (name, first) = &self.parts[k.checked_sub(1)?];
+        Some((name, line - first + 1))
+    }
+
+    /// `msg` with every `path:LINE:COL` (a position in the joined text, as naga's and wgpu's
+    /// messages give it) written as `part:line:COL`.
+    pub fn annotate(&self, msg: &str, path: &str) -> String {
+        let pat = format!("{path}:");
+        let mut out = String::with_capacity(msg.len());
+        let mut rest = msg;
+        while let Some(at) = rest.find(&pat) {
+            out.push_str(&rest[..at]);
+            let after = &rest[at + pat.len()..];
+            let digits = after.bytes().take_while(u8::is_ascii_digit).count();
+            let col = after[digits..]
+                .strip_prefix(':')
+                .map_or(0, |c| c.bytes().take_while(u8::is_ascii_digit).count());
+            match after[..digits]
+                .parse::<usize>()
+                .ok()
+                .and_then(|l| self.locate(l))
+            {
+                Some((part, l)) if col > 0 => {
+                    out.push_str(&format!(
+                        "{part}:{l}:{}",
+                        &after[digits + 1..digits + 1 + col]
+                    ));
+                    rest = &after[digits + 1 + col..];
+                }
+                _ => {
+                    out.push_str(&pat);
+                    rest = after;
+                }
+            }
+        }
+        out.push_str(rest);
+        out
+    }
+
+    /// Parse and validate with naga (every capability): the module, or the error with its
+    /// position mapped to a file (`label` names the shader in the message).
+    pub fn module(&self, label: &str) -> std::result::Result<naga::Module, String> {
+        const PATH: &str = "joined";
+        let err = |emitted: String, loc: Option<naga::SourceLocation>| {
+            let at = loc
+                .and_then(|l| {
+                    self.locate(l.line_number as usize)
+                        .map(|(p, n)| format!("{p}:{n}:{}", l.line_position))
+                })
+                .unwrap_or_else(|| "(no position)".to_string());
+            format!(
+                "{label} at {at}:\n{}\n(the margin's line numbers are those of the joined source)",
+                self.annotate(&emitted, PATH)
+            )
+        };
+        let module = naga::front::wgsl::parse_str(&self.text).map_err(|e| {
+            err(
+                e.emit_to_string_with_path(&self.text, PATH),
+                e.location(&self.text),
+            )
+        })?;
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&module)
+        .map_err(|e| {
+            err(
+                e.emit_to_string_with_path(&self.text, PATH),
+                e.location(&self.text),
+            )
+        })?;
+        Ok(module)
+    }
 }
 
 /// Machine kind code (`MACHINE` in the shader).
@@ -323,10 +464,20 @@ impl Variant {
         h
     }
 
-    /// Body plus header: the WGSL a pipeline is built from. The header goes last (WGSL
-    /// declarations may come in any order), so line numbers in messages are the file's.
+    /// The generated header, then the integrator's files: the module a pipeline is built
+    /// from, with where each part begins.
+    pub fn joined(&self) -> Joined {
+        let files = integrator()
+            .files
+            .iter()
+            .map(|f| (format!("shaders/{}", f.name), f.text));
+        let header = self.header();
+        Joined::new(std::iter::once((HEADER_PART.to_string(), header.as_str())).chain(files))
+    }
+
+    /// The WGSL a pipeline is built from ([`Self::joined`]'s text).
     pub fn source(&self) -> String {
-        format!("{}\n{}", integrator().body, self.header())
+        self.joined().text
     }
 
     /// A short name for labels and messages.
@@ -378,5 +529,92 @@ impl Variant {
             }
         }
         v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Joined {
+        Joined::new([
+            (HEADER_PART.to_string(), "const A: u32 = 1u;\n"),
+            ("shaders/a.wgsl".to_string(), "// a\nfn fa() {}\n\n"),
+            (
+                "shaders/b.wgsl".to_string(),
+                "// b\nfn fb() -> u32 {\n    return A + B;\n}",
+            ),
+        ])
+    }
+
+    #[test]
+    fn a_line_of_the_joined_source_maps_back_to_its_file() {
+        let j = sample();
+        assert_eq!(j.text.lines().count(), 8);
+        assert!(
+            j.text.ends_with("}\n"),
+            "a newline is added after a part without one"
+        );
+        let want = [
+            (HEADER_PART, 1),
+            ("shaders/a.wgsl", 1),
+            ("shaders/a.wgsl", 2),
+            ("shaders/a.wgsl", 3),
+            ("shaders/b.wgsl", 1),
+            ("shaders/b.wgsl", 2),
+            ("shaders/b.wgsl", 3),
+            ("shaders/b.wgsl", 4),
+        ];
+        for (k, w) in want.iter().enumerate() {
+            assert_eq!(j.locate(k + 1), Some(*w), "line {}", k + 1);
+        }
+        assert_eq!(j.locate(0), None);
+        assert_eq!(j.locate(9), None);
+        assert_eq!(
+            j.annotate("at joined:7:12 and joined:99:1, joined:x", "joined"),
+            "at shaders/b.wgsl:3:12 and joined:99:1, joined:x"
+        );
+    }
+
+    #[test]
+    fn a_naga_error_names_the_file_and_line() {
+        let e = sample().module("test").unwrap_err();
+        assert!(e.starts_with("test at shaders/b.wgsl:3:"), "{e}");
+        assert!(e.contains("shaders/b.wgsl:3:"), "{e}");
+    }
+
+    #[test]
+    fn every_file_of_the_integrator_is_joined_in_order_after_the_header() {
+        let v = Variant::coverage()[0];
+        let j = v.joined();
+        let lines: Vec<&str> = j.text.lines().collect();
+        assert_eq!(j.parts[0].0, HEADER_PART);
+        assert_eq!(j.parts.len(), integrator().files.len() + 1);
+        for (f, (name, first)) in integrator().files.iter().zip(&j.parts[1..]) {
+            assert_eq!(*name, format!("shaders/{}", f.name));
+            // Each file's text appears whole, from its first line on.
+            let n = f.text.lines().count();
+            assert_eq!(
+                lines[first - 1..first - 1 + n].join("\n"),
+                f.text.trim_end_matches('\n')
+            );
+        }
+        let at = lines
+            .iter()
+            .position(|l| l.starts_with("fn integrate("))
+            .unwrap()
+            + 1;
+        let main = integrator()
+            .files
+            .iter()
+            .find(|f| f.name == "main.wgsl")
+            .unwrap();
+        let want = main
+            .text
+            .lines()
+            .position(|l| l.starts_with("fn integrate("))
+            .unwrap()
+            + 1;
+        assert_eq!(j.locate(at), Some(("shaders/main.wgsl", want)));
     }
 }
