@@ -98,6 +98,7 @@ struct Dispatch {
     hot_iters: u32,
     opaque_zero: u32,
     skip: u32,
+    // Read only by the test-only shaders/cut_hook.wgsl.
     cut_after: u32,
     _pad0: u32,
     _pad1: u32,

@@ -514,10 +514,12 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     // to plan a piece, which is never more than STRETCH iterations away.
     let limit = select(disp.work_limit, 0xffffffffu, disp.work_limit == 0u);
     stop_at = select(0u, limit - STRETCH * WORK_ITER, limit > STRETCH * WORK_ITER);
-    // Tests stand in for that limiter where the driver has none (cut_after, 0 = never).
-    let cut_at = select(0xffffffffu, disp.cut_after, disp.cut_after != 0u);
+    // Tests stand in for that limiter where the driver has none: `cut_start`, `cut_reached`
+    // (shaders/cut_hook.wgsl, joined only into a variant with `cut_hook`; in any other the
+    // generated header's stubs, which never cut).
+    cut_start();
     loop {
-        if ((status & S_DONE) != 0u || stop || work >= cut_at) {
+        if ((status & S_DONE) != 0u || stop || cut_reached()) {
             break;
         }
         // The hot loop: integration only. A lane that needs rare work leaves it and waits;
@@ -525,7 +527,7 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
         var it = 0u;
         loop {
             if (rare != R_NONE || stop || (status & S_DONE) != 0u || it >= disp.hot_iters
-                || work >= cut_at) {
+                || cut_reached()) {
                 break;
             }
             it += 1u;

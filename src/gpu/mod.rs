@@ -98,6 +98,7 @@ impl GpuBackend {
     /// Work after which every invocation abandons its loops, as the loop limiter of Mesa
     /// 22.3's llvmpipe does after 65,535 iterations (None: never). Tests use it on drivers
     /// without such a limiter, so that the rerun of a cut chunk is exercised on every adapter.
+    /// Set, runs use variants of their own (`Variant::cut_hook`): the others have no such code.
     #[doc(hidden)]
     pub fn set_cut_after(&mut self, work: Option<u32>) {
         self.cut_after = work.unwrap_or(0);
@@ -161,7 +162,7 @@ impl GpuBackend {
 
     /// Run instances that share one (machine, drive, contact) key.
     fn run_group(&mut self, items: &[&(Instance, Timing)]) -> Result<Vec<Metrics>> {
-        self.run_group_as(items, variant_of(items))
+        self.run_group_as(items, variant_of(items, self.cut_after != 0))
     }
 
     /// [`Self::run_group`] on a given variant (one that covers the items' options).
@@ -268,8 +269,9 @@ impl GpuBackend {
     }
 }
 
-/// The pipeline variant a group of instances of one option key runs on.
-fn variant_of(items: &[&(Instance, Timing)]) -> Variant {
+/// The pipeline variant a group of instances of one option key runs on (`cut_hook`: the
+/// test-only stand-in for a loop limiter, while cut_after is set).
+fn variant_of(items: &[&(Instance, Timing)], cut_hook: bool) -> Variant {
     let (machine, drive, contact) = prepare::kinds(&items[0].0);
     let kmax = items
         .iter()
@@ -286,6 +288,7 @@ fn variant_of(items: &[&(Instance, Timing)]) -> Variant {
             .any(|(i, _)| i.material.is_some_and(|m| m.kappa > 0.0)),
         impulse: items.iter().any(|(i, _)| i.impulse.is_some()),
         bilinear: items.iter().any(|(i, _)| prepare::bilinear(i)),
+        cut_hook,
     }
 }
 
@@ -409,7 +412,7 @@ impl Backend for GpuBackend {
         // it slow again, which the reported time shows).
         for idx in groups_of(batch).values() {
             let items: Vec<&(Instance, Timing)> = idx.iter().map(|&i| &batch[i]).collect();
-            let variant = variant_of(&items);
+            let variant = variant_of(&items, self.cut_after != 0);
             if self.pipelines.has(&variant) {
                 continue;
             }

@@ -58,6 +58,9 @@ pub const SHADERS: &[Shader] = &[Shader {
     ],
 }];
 
+/// Test-only: joined after the integrator's files into a variant with [`Variant::cut_hook`].
+pub const CUT_HOOK: ShaderFile = shader_file!("cut_hook.wgsl");
+
 /// The integrator shader.
 pub fn integrator() -> &'static Shader {
     &SHADERS[0]
@@ -228,6 +231,10 @@ pub struct Variant {
     pub impulse: bool,
     /// Any instance with a bilinear suspension.
     pub bilinear: bool,
+    /// Test-only: the stand-in for a loop limiter (shaders/cut_hook.wgsl), set only while
+    /// the backend's cut_after is set (`GpuBackend::set_cut_after`). Without it the shader
+    /// has no such code (the header's stubs `cut_start`, `cut_reached` never cut).
+    pub cut_hook: bool,
 }
 
 impl Variant {
@@ -454,6 +461,10 @@ impl Variant {
                 "{{ let y = inc[{k}] - cmp[{k}]; let t = opaque(s0[{k}] + y); cmp[{k}] = (t - s0[{k}]) - y; s0[{k}] = t; }}"
             )
         }));
+        if !self.cut_hook {
+            // No stand-in for a loop limiter (shaders/cut_hook.wgsl): loops never cut.
+            h.push_str("fn cut_start() {}\nfn cut_reached() -> bool {\n    return false;\n}\n");
+        }
         h.push_str(&format!(
             "fn sum_s1() -> f32 {{\n    return {};\n}}\n",
             (0..ns)
@@ -464,12 +475,13 @@ impl Variant {
         h
     }
 
-    /// The generated header, then the integrator's files: the module a pipeline is built
-    /// from, with where each part begins.
+    /// The generated header, then the integrator's files (and, with `cut_hook`, the test-only
+    /// [`CUT_HOOK`]): the module a pipeline is built from, with where each part begins.
     pub fn joined(&self) -> Joined {
         let files = integrator()
             .files
             .iter()
+            .chain(self.cut_hook.then_some(&CUT_HOOK))
             .map(|f| (format!("shaders/{}", f.name), f.text));
         let header = self.header();
         Joined::new(std::iter::once((HEADER_PART.to_string(), header.as_str())).chain(files))
@@ -483,14 +495,15 @@ impl Variant {
     /// A short name for labels and messages.
     pub fn label(&self) -> String {
         format!(
-            "sweep.integrate.m{}d{}c{}k{}{}{}{}",
+            "sweep.integrate.m{}d{}c{}k{}{}{}{}{}",
             self.machine as u32,
             self.drive as u32,
             self.contact as u32,
             self.kmax,
             if self.drag { "D" } else { "" },
             if self.impulse { "I" } else { "" },
-            if self.bilinear { "B" } else { "" }
+            if self.bilinear { "B" } else { "" },
+            if self.cut_hook { "X" } else { "" }
         )
     }
 
@@ -523,11 +536,18 @@ impl Variant {
                             drag: extra,
                             impulse: extra,
                             bilinear: extra,
+                            cut_hook: false,
                         });
                     }
                 }
             }
         }
+        // The test-only hook, once (it does not depend on the options).
+        let last = *v.last().expect("variants");
+        v.push(Variant {
+            cut_hook: true,
+            ..last
+        });
         v
     }
 }
@@ -616,5 +636,16 @@ mod tests {
             .unwrap()
             + 1;
         assert_eq!(j.locate(at), Some(("shaders/main.wgsl", want)));
+    }
+
+    #[test]
+    fn only_a_variant_with_the_cut_hook_reads_cut_after() {
+        for v in Variant::coverage() {
+            let src = v.source();
+            assert_eq!(src.contains("disp.cut_after"), v.cut_hook, "{}", v.label());
+            assert_eq!(src.contains("work >= cut_at"), v.cut_hook, "{}", v.label());
+            assert!(src.contains("fn cut_reached"), "{}", v.label());
+        }
+        assert!(Variant::coverage().iter().any(|v| v.cut_hook));
     }
 }
