@@ -1,4 +1,4 @@
-//! Host-shared structs, laid out exactly as `shaders/sweep.wgsl` reads them (checked against
+//! Host-shared structs, laid out exactly as `shaders/layout.wgsl` reads them (checked against
 //! naga's `Layouter` in tests/gpu.rs): `#[repr(C)]`, `Pod`, 32-bit scalars and vec4 only,
 //! explicit padding. Index tables for the arrays inside them are emitted into the shader header
 //! from here (see [`crate::gpu::shaders::Variant::header`]), so the two sides never drift.
@@ -175,7 +175,7 @@ pub fn bit(table: &[(&str, u32)], name: &str) -> u32 {
         .expect("known bit")
 }
 
-/// Per-instance constants: WGSL `Params` in shaders/sweep.wgsl (storage, read-only).
+/// Per-instance constants: WGSL `Params` in shaders/layout.wgsl (storage, read-only).
 ///
 /// Machine block `mach0`/`mach1` by kind: kinematic `(ax, ay, sin psi, cos psi)`; one_mass
 /// `(m, c_x_pos, c_x_neg, n_x)`, `(c_y_pos, c_y_neg, n_y, 0)`; two_mass `(m1, m2, c, n)`,
@@ -281,7 +281,7 @@ pub struct GpuParams {
 }
 
 /// Everything an instance carries between submissions, and its accumulators: WGSL `State`
-/// in shaders/sweep.wgsl (storage, read-write).
+/// in shaders/layout.wgsl (storage, read-write).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct GpuState {
@@ -359,7 +359,7 @@ pub const SKIP_PRESSED: u32 = 2;
 /// are bit-identical either way.
 pub const SKIP_STAGES: u32 = 4;
 
-/// One submission: WGSL `Dispatch` in shaders/sweep.wgsl (uniform).
+/// One submission: WGSL `Dispatch` in shaders/layout.wgsl (uniform).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
 pub struct GpuDispatch {
