@@ -8,7 +8,8 @@
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use vibrosweep::backend::{Backend, CpuBackend};
+use vibrosweep::backend::Backend;
+use vibrosweep::CpuBackend;
 use vibrosweep::sweep::Sweep;
 
 fn bench_sweep(c: &mut Criterion) {

@@ -11,6 +11,8 @@ pub mod metrics;
 pub mod model;
 pub mod output;
 pub mod runner;
+pub mod study;
 pub mod sweep;
 
+pub use cpu::CpuBackend;
 pub use error::{Error, Result};

@@ -9,7 +9,9 @@ use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use vibrosweep::backend::{AutoChoice, Backend, CpuBackend};
+use vibrosweep::backend::Backend;
+use vibrosweep::study::AutoChoice;
+use vibrosweep::CpuBackend;
 use vibrosweep::gpu::GpuBackend;
 use vibrosweep::output::human;
 use vibrosweep::output::{csv_sink, CsvSink, RunMeta};
@@ -209,7 +211,7 @@ fn make_backend(
                 return Ok(gpu(Some(name))?);
             }
             let found = vibrosweep::gpu::list_adapters();
-            match vibrosweep::backend::auto_choice(&found, summary) {
+            match vibrosweep::study::auto_choice(&found, summary) {
                 AutoChoice::Gpu { adapter, why } => {
                     eprintln!("vibrosweep: --backend auto: gpu: {why}");
                     match gpu(Some(&adapter)) {

@@ -3,7 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use vibrosweep::backend::{Backend, CpuBackend};
+use vibrosweep::backend::Backend;
+use vibrosweep::CpuBackend;
 use vibrosweep::check::{
     check, judge, point_mismatches, random_candidates, range_mismatches, rate_threshold,
     required_passes, sample_sweep, Candidate, CheckOptions, Perturbed, RangeTable, RowScales,

@@ -546,7 +546,8 @@ fn energy_balance_closes_for_force_and_electromagnetic_drives_with_sliding_mater
 
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
-    use vibrosweep::backend::{Backend, CpuBackend};
+    use vibrosweep::backend::Backend;
+    use vibrosweep::CpuBackend;
     let s = sweep(
         r#"
 [run]

@@ -38,7 +38,8 @@ use std::time::Instant;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::backend::{Backend, CpuBackend};
+use crate::backend::Backend;
+use crate::cpu::CpuBackend;
 use crate::cpu::splitmix;
 use crate::error::{Error, Result};
 use crate::metrics::{Metrics, Regime};

@@ -2,9 +2,11 @@
 //! It is written from MODEL.md, independently of the shaders.
 
 pub mod accum;
+pub mod backend;
 pub mod dynamics;
 pub mod integrator;
 
+pub use backend::CpuBackend;
 pub use integrator::{NoObserver, Observer, Sample};
 
 use crate::metrics::Metrics;
