@@ -13,6 +13,19 @@ pub mod output;
 pub mod runner;
 pub mod study;
 pub mod sweep;
+pub mod trace;
 
 pub use cpu::CpuBackend;
 pub use error::{Error, Result};
+
+/// Integrate one instance and hand its trace to `sink` as backend-neutral samples: every
+/// `every`-th step and every sample where the contact changed or an event happened (see
+/// [`trace::TraceEvents`]). Runs the f64 reference; returns the instance's metrics.
+pub fn trace<S: trace::TraceSink>(
+    inst: &model::Instance,
+    timing: &sweep::Timing,
+    every: u64,
+    sink: &mut S,
+) -> metrics::Metrics {
+    cpu::trace(inst, timing, every, sink)
+}

@@ -87,7 +87,7 @@ enum Command {
         /// Output CSV (default: standard output).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Keep every n-th step (contact changes are always kept).
+        /// Keep every n-th step (contact changes and events are always kept).
         #[arg(long, default_value_t = 1)]
         every: u64,
         /// Overwrite an existing output file.
@@ -490,7 +490,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     csv_sink::prepare_output(path, force)?;
                     let f = std::fs::File::create(path)
                         .with_context(|| format!("{}", path.display()))?;
-                    vibrosweep::output::trace::write_trace(
+                    vibrosweep::study::write_trace(
                         &inst,
                         &timing,
                         std::io::BufWriter::new(f),
@@ -500,7 +500,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
                 None => {
                     let stdout = std::io::stdout().lock();
-                    match vibrosweep::output::trace::write_trace(
+                    match vibrosweep::study::write_trace(
                         &inst,
                         &timing,
                         std::io::BufWriter::new(stdout),

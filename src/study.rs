@@ -2,6 +2,22 @@
 //! choose the backend (`--backend auto`), write the metadata, stream the sweep through the
 //! backend into the CSV, and report what happened. The only module that knows both backends.
 
+/// Integrate one instance (the f64 reference) and write its trace as CSV to `out`.
+/// `every`: keep every n-th step (contact changes and events are always kept). `label` names
+/// `out` in errors.
+pub fn write_trace<W: std::io::Write>(
+    inst: &crate::model::Instance,
+    timing: &crate::sweep::Timing,
+    out: W,
+    every: u64,
+    label: &str,
+) -> crate::Result<crate::metrics::Metrics> {
+    let mut sink = crate::output::trace::TraceCsv::new(out, label);
+    let m = crate::trace(inst, timing, every, &mut sink);
+    sink.finish()?;
+    Ok(m)
+}
+
 /// What `--backend auto` takes for a sweep, and why (one line for the user).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum AutoChoice {

@@ -510,3 +510,98 @@ fn trace_lists_units_marks_the_window_and_ends_quietly_on_a_closed_pipe() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(stderr(&o).trim().is_empty(), "not quiet: {}", stderr(&o));
 }
+
+/// The rows of a CSV file as a header and records (no quoting in these files).
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
+/// The trace's `event` column (MODEL.md section 4's impact rule). On period-1 orbits of
+/// kinematic.toml (#8, #12, #52: one plastic landing per cycle, impacts_per_cycle exactly 1 in
+/// the run's CSV) the impacts marked between the first and the last cycle boundary of the
+/// window, the whole cycles `impacts_per_cycle` counts over, are impacts_per_cycle times those
+/// cycles, and window_start and window_end appear once each, at the window's ends. A compliant
+/// lump that hops (bench.toml #183) lands with touchdown+impact and lifts off; with --every,
+/// every event row is kept.
+#[test]
+fn trace_marks_touchdowns_impacts_lift_offs_and_the_window() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = root.join("sweeps/kinematic.toml");
+    let run_csv = dir.path().join("k.csv");
+    let o = bin()
+        .args(["run", sweep.to_str().unwrap(), "--backend", "cpu", "--out"])
+        .arg(&run_csv)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (head, rows) = read_csv(&run_csv);
+    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+    let trace = |sweep: &Path, i: u64, every: u64| {
+        let out = dir.path().join(format!("t{i}_{every}.csv"));
+        let o = bin()
+            .args(["trace", sweep.to_str().unwrap(), "--instance", &i.to_string()])
+            .args(["--every", &every.to_string(), "--force", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        read_csv(&out)
+    };
+    for i in [8u64, 12, 52] {
+        let row = &rows[i as usize];
+        let ipc: f64 = row[col("impacts_per_cycle")].parse().unwrap();
+        let f: f64 = row[col("drive.frequency")].parse().unwrap();
+        assert_eq!(
+            (ipc, row[col("period")].as_str()),
+            (1.0, "1"),
+            "#{i}: a period-1 orbit"
+        );
+        let (th, tr) = trace(&sweep, i, 1);
+        let (t_col, e_col) = (0, th.iter().position(|h| h == "event").unwrap());
+        let marked = |name: &str| -> Vec<f64> {
+            tr.iter()
+                .filter(|r| r[e_col].split('+').any(|e| e == name))
+                .map(|r| r[t_col].parse().unwrap())
+                .collect()
+        };
+        let (start, end) = (marked("window_start"), marked("window_end"));
+        assert_eq!((start.len(), end.len()), (1, 1), "#{i}: window marks");
+        // 40 settling and 40 measured cycles: both ends of the window are cycle boundaries.
+        let (first, last) = ((start[0] * f).round(), (end[0] * f).round());
+        assert!((start[0] * f - first).abs() < 1e-9 && (end[0] * f - last).abs() < 1e-9);
+        assert_eq!((first, last), (40.0, 80.0), "#{i}");
+        let inside = marked("impact")
+            .into_iter()
+            .filter(|&t| t > start[0] && t <= end[0])
+            .count();
+        assert_eq!(inside as f64, ipc * (last - first), "#{i}: impacts in the window");
+        // Every impact is a touchdown here (plastic landings: no chatter cut off).
+        for r in &tr {
+            if r[e_col].contains("impact") {
+                assert!(r[e_col].starts_with("touchdown+impact"), "{}", r[e_col]);
+            }
+        }
+        // With --every 1000 the event rows are all kept.
+        let (_, sparse) = trace(&sweep, i, 1000);
+        let events = |rows: &[Vec<String>]| -> Vec<String> {
+            rows.iter()
+                .filter(|r| !r[e_col].is_empty())
+                .map(|r| format!("{} {}", r[t_col], r[e_col]))
+                .collect()
+        };
+        assert_eq!(events(&sparse), events(&tr), "#{i}: --every keeps events");
+        assert!(sparse.len() < tr.len() / 10);
+    }
+    let (bh, br) = trace(&root.join("sweeps/bench.toml"), 183, 10);
+    let e_col = bh.iter().position(|h| h == "event").unwrap();
+    let count = |name: &str| br.iter().filter(|r| r[e_col] == name).count();
+    assert!(count("touchdown+impact") > 10, "compliant landings");
+    assert!(count("lift_off") > 10, "compliant lift-offs");
+}

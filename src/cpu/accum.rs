@@ -334,11 +334,14 @@ impl Window {
     }
 
     /// A touchdown of the bottom layer with normal relative speed `v_n` (w_1' - y' before it):
-    /// an impact if |v_n| >= IMPACT_SPEED A_ref omega.
-    pub fn touchdown(&mut self, ctx: &Ctx, v_n: f64) {
-        if self.started && v_n.abs() >= self.impact_speed(ctx) {
+    /// an impact if |v_n| >= IMPACT_SPEED A_ref omega. Returns whether it is one by that rule
+    /// (the trace's `impact` mark), inside the window or not; only the window's are counted.
+    pub fn touchdown(&mut self, ctx: &Ctx, v_n: f64) -> bool {
+        let impact = v_n.abs() >= self.impact_speed(ctx);
+        if self.started && impact {
             self.impacts += 1;
         }
+        impact
     }
 
     /// The least normal speed of a touchdown that counts as an impact.
@@ -349,11 +352,14 @@ impl Window {
     /// A chatter taken as plastic at a touchdown of speed `v_n` (restitution e): the impacts
     /// its rebounds would have counted, e^k |v_n| at or above the impact speed for k >= 1 (the
     /// geometric sequence that the chatter-time rule assumes), so that the count does not
-    /// depend on where a backend cuts the chatter off.
-    pub fn chatter_tail(&mut self, ctx: &Ctx, v_n: f64, e: f64) {
+    /// depend on where a backend cuts the chatter off. Returns whether it counts any (inside
+    /// the window or not; only the window's are counted).
+    pub fn chatter_tail(&mut self, ctx: &Ctx, v_n: f64, e: f64) -> bool {
+        let rebounds = crate::metrics::chatter_rebounds(v_n, e, self.impact_speed(ctx));
         if self.started {
-            self.impacts += crate::metrics::chatter_rebounds(v_n, e, self.impact_speed(ctx));
+            self.impacts += rebounds;
         }
+        rebounds > 0
     }
 
     /// Book the energy of a rigid impact: J on the material, relative velocities before and

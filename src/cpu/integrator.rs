@@ -14,6 +14,7 @@ use super::dynamics::{
 use crate::metrics::Metrics;
 use crate::model::{Drive, Instance, Machine, Supply, MAX_LAYERS};
 use crate::sweep::Timing;
+use crate::trace::TraceEvents;
 
 /// What a trace sees at each accepted step end and at each event.
 pub struct Sample<'a> {
@@ -27,6 +28,9 @@ pub struct Sample<'a> {
     pub mode: &'a Mode,
     /// The prepared instance.
     pub ctx: &'a Ctx,
+    /// Touchdowns, impacts and the window's start and end since the sample before (the marks
+    /// only the integrator knows; the trace derives lift-off, stick and slip from the mode).
+    pub events: TraceEvents,
 }
 
 /// Receives samples during a run (a trace); the plain run uses [`NoObserver`].
@@ -130,6 +134,8 @@ pub struct Integrator<'a, O: Observer> {
     step_noise: f64,
     /// State of the noise's generator (xorshift64*).
     noise_rng: u64,
+    /// Events for the observer's next sample (see [`Sample::events`]).
+    marks: TraceEvents,
 }
 
 /// What one event evaluation inside a step needs besides the integrator (see `loc`).
@@ -427,6 +433,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
             lean_flight: true,
             step_noise: 0.0,
             noise_rng: 0,
+            marks: TraceEvents::NONE,
             loc: RefCell::new(Box::new(LocScratch {
                 sc: Scratch::new(),
                 se: [0.0; NS],
@@ -616,14 +623,17 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     aux: &aux0,
                     mode: &self.mode,
                     ctx: &self.ctx,
-                })
+                    events: self.marks,
+                });
+                self.marks = TraceEvents::NONE;
             };
         }
-        show!();
         if self.timing.t_settle <= 0.0 {
             self.window
                 .start(&self.ctx, 0.0, &self.s, &aux0, &self.mode);
+            self.marks.insert(TraceEvents::WINDOW_START);
         }
+        show!();
         // Boxed so that handing the end values to the next step is a pointer swap.
         let mut ev0 = Box::new(Events::new());
         let mut ev1 = Box::new(Events::new());
@@ -939,6 +949,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 if !self.window.started && (self.timing.t_settle - t_next).abs() <= merge {
                     self.window
                         .start(&self.ctx, t_next, &self.s, &aux0, &self.mode);
+                    self.marks.insert(TraceEvents::WINDOW_START);
                 }
                 if (t_cycle - t_next).abs() <= merge {
                     self.window.cycle_boundary(&self.ctx, &self.s, &aux0);
@@ -958,6 +969,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     ev_fresh = false;
                 }
                 if (t_end - t_next).abs() <= merge || t_next >= t_end {
+                    self.marks.insert(TraceEvents::WINDOW_END);
                     show!();
                     break;
                 }
@@ -1175,7 +1187,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 };
                 if j == 0 {
                     // The penetration rate p' = y' - w_1' is the incoming normal speed.
-                    self.window.touchdown(&self.ctx, pd);
+                    self.marks.insert(TraceEvents::TOUCHDOWN);
+                    if self.window.touchdown(&self.ctx, pd) {
+                        self.marks.insert(TraceEvents::IMPACT);
+                    }
                     if self.mode.phase[0] == Phase::Pressing {
                         self.resolve_friction(false);
                     }
@@ -1260,7 +1275,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
         if v_n >= 0.0 {
             return;
         }
-        self.window.touchdown(&self.ctx, v_n);
+        self.marks.insert(TraceEvents::TOUCHDOWN);
+        if self.window.touchdown(&self.ctx, v_n) {
+            self.marks.insert(TraceEvents::IMPACT);
+        }
         let saved = self.s;
         let win_saved = self.window.clone();
         if !self.impact(e) {
@@ -1285,7 +1303,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 self.s = saved;
                 self.window = win_saved;
                 self.window.touchdown(&self.ctx, v_n);
-                self.window.chatter_tail(&self.ctx, v_n, e);
+                if self.window.chatter_tail(&self.ctx, v_n, e) {
+                    // Rebounds counted as impacts without touchdowns of their own.
+                    self.marks.insert(TraceEvents::IMPACT);
+                }
                 if !self.impact(0.0) {
                     self.stop = Some(Stop::Painleve);
                     return;

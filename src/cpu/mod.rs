@@ -5,9 +5,11 @@ pub mod accum;
 pub mod backend;
 pub mod dynamics;
 pub mod integrator;
+pub mod trace;
 
 pub use backend::CpuBackend;
 pub use integrator::{NoObserver, Observer, Sample};
+pub use trace::trace;
 
 use crate::metrics::Metrics;
 use crate::model::Instance;

@@ -1,15 +1,12 @@
 //! The time series of one instance (the paper's oscillograms): tray, machine, flux, material
-//! layers, contact forces and contact state, one row per step and per event.
+//! layers, contact forces and contact state, one row per step and per event. Only formats and
+//! writes the samples an integrator hands over (`crate::trace`); it runs nothing.
 
 use std::io::Write;
 
-use crate::cpu::dynamics::{vw, w, Body, Friction, Phase, MACH, PHI, U, VU};
-use crate::cpu::{simulate_observed, Observer, Sample};
 use crate::error::{Error, Result};
-use crate::metrics::Metrics;
-use crate::model::{Drive, Instance};
 use crate::output::csv_sink::format_real;
-use crate::sweep::Timing;
+use crate::trace::{TracePoint, TraceShape, TraceSink};
 
 /// Which instances have a column.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -108,6 +105,16 @@ pub const TRACE_COLUMNS: &[(&str, &str, &str, Group)] = &[
         Group::Material,
     ),
     (
+        "event",
+        "-",
+        "what happened since the row before, several joined by + (empty: nothing): touchdown (the \
+         bottom layer lands), impact (a touchdown that counts as an impact by MODEL.md section 4, \
+         or a chatter taken as plastic whose rebounds count), lift_off (the bottom layer stops \
+         carrying load), stick, slip (sliding after sticking), window_start, window_end; rows \
+         with an event are always kept",
+        Group::Always,
+    ),
+    (
         "window",
         "-",
         "0 while settling, 1 in the measurement window (t >= the settling time)",
@@ -118,7 +125,7 @@ pub const TRACE_COLUMNS: &[(&str, &str, &str, Group)] = &[
 /// The column table as text for `trace --help`.
 pub fn columns_help() -> String {
     let mut s = String::from(
-        "Columns (one row per kept step and per contact change; j = 1..K is the layer):\n",
+        "Columns (one row per kept step, per contact change and per event; j = 1..K is the layer):\n",
     );
     for (name, unit, doc, group) in TRACE_COLUMNS {
         let when = match group {
@@ -178,70 +185,94 @@ impl Columns {
     }
 }
 
-struct TraceWriter<W: Write> {
+/// A [`TraceSink`] that writes CSV: the header from the shape, then one row per sample.
+/// Writing errors are kept and returned by [`TraceCsv::finish`] (the samples after one are
+/// dropped).
+pub struct TraceCsv<W: Write> {
     out: csv::Writer<W>,
     cols: Columns,
-    every: u64,
-    seen: u64,
-    last_mode: Option<crate::cpu::dynamics::Mode>,
+    label: String,
     error: Option<csv::Error>,
     row: Vec<String>,
-    t_settle: f64,
 }
 
-impl<W: Write> Observer for TraceWriter<W> {
-    fn sample(&mut self, p: &Sample<'_>) {
-        // Keep every `every`-th step, and every sample where the contact mode changed.
-        let changed = self.last_mode != Some(*p.mode);
-        self.last_mode = Some(*p.mode);
-        self.seen += 1;
-        if !changed && self.every > 1 && !(self.seen - 1).is_multiple_of(self.every) {
-            return;
+impl<W: Write> TraceCsv<W> {
+    /// A trace to `out`; `label` names it in errors.
+    pub fn new(out: W, label: &str) -> TraceCsv<W> {
+        TraceCsv {
+            out: csv::Writer::from_writer(out),
+            cols: Columns {
+                two_mass: false,
+                magnet: false,
+                layers: 0,
+            },
+            label: label.into(),
+            error: None,
+            row: Vec::new(),
         }
+    }
+
+    /// Flush, and report the first writing error.
+    pub fn finish(mut self) -> Result<()> {
+        let label = self.label.clone();
+        if let Some(cause) = self.error.take() {
+            return Err(Error::Csv { path: label.into(), cause });
+        }
+        self.out.flush().map_err(|cause| Error::Io { path: label.into(), cause })
+    }
+
+    fn write_row(&mut self) {
+        if self.error.is_none() {
+            if let Err(e) = self.out.write_record(&self.row) {
+                self.error = Some(e);
+            }
+        }
+    }
+}
+
+impl<W: Write> TraceSink for TraceCsv<W> {
+    fn start(&mut self, shape: &TraceShape) {
+        self.cols = Columns {
+            two_mass: shape.two_mass,
+            magnet: shape.magnet,
+            layers: shape.layers,
+        };
+        self.row = self.cols.header();
+        self.write_row();
+    }
+
+    fn point(&mut self, p: &TracePoint) {
         if self.error.is_some() {
             return;
         }
-        let a = p.aux;
-        let s = p.s;
         self.row.clear();
-        for v in [p.t, a.x, a.y, a.vx, a.vy, a.ax, a.ay, a.force] {
+        for v in [p.t, p.x, p.y, p.vx, p.vy, p.ax, p.ay, p.force] {
             self.row.push(format_real(v));
         }
         if self.cols.two_mass {
-            for i in 0..4 {
-                self.row.push(format_real(s[MACH + i]));
+            for v in p.masses {
+                self.row.push(format_real(v));
             }
         }
         if self.cols.magnet {
-            self.row.push(format_real(s[PHI]));
-            self.row.push(format_real(a.gap));
+            self.row.push(format_real(p.phi));
+            self.row.push(format_real(p.gap));
         }
         if self.cols.layers > 0 {
-            for v in [s[U], s[VU], s[VU] - a.vx, a.f_t] {
+            for v in [p.u, p.vu, p.v_r, p.f_t] {
                 self.row.push(format_real(v));
             }
-            for j in 0..self.cols.layers {
-                self.row.push(format_real(s[w(j)]));
-                self.row.push(format_real(s[vw(j)]));
-                self.row.push(format_real(a.n[j]));
+            for l in &p.layers {
+                self.row.push(format_real(l.w));
+                self.row.push(format_real(l.vw));
+                self.row.push(format_real(l.n));
             }
-            let loaded = if p.ctx.rigid {
-                p.mode.rigid_contact
-            } else {
-                p.mode.phase[0] == Phase::Pressing
-            };
-            let state = match (loaded, p.mode.friction) {
-                (false, _) | (true, Friction::Free) => "flight",
-                (true, Friction::Stick) => "stick",
-                (true, Friction::Slide(_)) => "slide",
-            };
-            self.row.push(state.to_string());
+            self.row.push(p.contact.as_str().to_string());
         }
+        self.row.push(p.events.names());
         self.row
-            .push((if p.t >= self.t_settle { "1" } else { "0" }).to_string());
-        if let Err(e) = self.out.write_record(&self.row) {
-            self.error = Some(e);
-        }
+            .push((if p.window { "1" } else { "0" }).to_string());
+        self.write_row();
     }
 }
 
@@ -259,48 +290,6 @@ pub fn is_broken_pipe(e: &Error) -> bool {
     io == Some(std::io::ErrorKind::BrokenPipe)
 }
 
-/// Integrate one instance with the f64 reference and write its trace as CSV to `out`.
-/// `every`: keep every n-th step (events are always kept). `label` names `out` in errors.
-pub fn write_trace<W: Write>(
-    inst: &Instance,
-    timing: &Timing,
-    out: W,
-    every: u64,
-    label: &str,
-) -> Result<Metrics> {
-    let body = crate::cpu::dynamics::Ctx::new(inst).body;
-    let cols = Columns {
-        two_mass: matches!(body, Body::TwoMass),
-        magnet: matches!(inst.drive, Drive::Electromagnetic { .. }),
-        layers: inst.material.map(|m| m.layers).unwrap_or(0),
-    };
-    let csv_err = |cause| Error::Csv {
-        path: label.into(),
-        cause,
-    };
-    let mut out = csv::Writer::from_writer(out);
-    out.write_record(cols.header()).map_err(csv_err)?;
-    let mut tw = TraceWriter {
-        out,
-        cols,
-        every: every.max(1),
-        seen: 0,
-        last_mode: None,
-        error: None,
-        row: Vec::new(),
-        t_settle: timing.t_settle,
-    };
-    let m = simulate_observed(inst, timing, &mut tw);
-    if let Some(e) = tw.error.take() {
-        return Err(csv_err(e));
-    }
-    tw.out.flush().map_err(|cause| Error::Io {
-        path: label.into(),
-        cause,
-    })?;
-    Ok(m)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -314,7 +303,7 @@ mod tests {
         };
         assert_eq!(
             c.header().join(","),
-            "t,x,y,vx,vy,ax,ay,force,phi,gap,u,vu,v_r,f_t,w1,vw1,n1,w2,vw2,n2,contact,window"
+            "t,x,y,vx,vy,ax,ay,force,phi,gap,u,vu,v_r,f_t,w1,vw1,n1,w2,vw2,n2,contact,event,window"
         );
         let help = columns_help();
         for (name, unit, _, _) in TRACE_COLUMNS {
