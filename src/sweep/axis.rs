@@ -6,7 +6,7 @@ use std::fmt;
 use crate::model::params::{is_integer_key, scalar_key, ScalarKey, SCALAR_KEYS};
 
 use super::file::{AxisFile, ZipEntry};
-use super::run::sig;
+use super::text::{closest, sig};
 
 /// The most values one axis may have (its values are kept; the grid is not).
 pub const MAX_AXIS_LEN: usize = 1 << 24;
@@ -440,43 +440,10 @@ fn unknown_key(where_: &str, name: &str) -> String {
     msg
 }
 
-/// Up to three candidates closest to `given`: by edit distance, or sharing its prefix or last part.
-pub(crate) fn closest<'a>(given: &str, candidates: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
-    let limit = (given.chars().count() / 3).max(2);
-    let mut scored: Vec<(usize, usize, &str)> = candidates
-        .enumerate()
-        .filter_map(|(i, c)| {
-            let mut d = edit_distance(given, c);
-            let suffix = c.rsplit('.').next() == Some(given);
-            if (given.len() >= 3 && c.starts_with(given)) || suffix {
-                d = d.min(1);
-            }
-            (d <= limit).then_some((d, i, c))
-        })
-        .collect();
-    scored.sort_unstable();
-    scored.into_iter().take(3).map(|(_, _, c)| c).collect()
-}
-
-/// Levenshtein distance between two strings (characters).
-fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut prev = row[0];
-        row[0] = i + 1;
-        for (j, &cb) in b.iter().enumerate() {
-            let cur = row[j + 1];
-            row[j + 1] = (prev + usize::from(ca != cb)).min(row[j] + 1).min(cur + 1);
-            prev = cur;
-        }
-    }
-    row[b.len()]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sweep::text::edit_distance;
 
     #[test]
     fn linspace_has_inclusive_ends_and_count() {

@@ -13,7 +13,20 @@ use crate::model::params::{
     DriveParams, ImpulseParams, InitialParams, MachineParams, MaterialParams, TrayParams,
 };
 
-use super::run::StepCheck;
+use super::text::closest;
+
+/// What to do when the step is coarser than a compliant contact needs (MODEL.md sections 3, 5).
+#[derive(Deserialize, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum StepCheck {
+    /// Refuse the instance (and so the sweep).
+    #[default]
+    Refuse,
+    /// Use a finer step that resolves the contact.
+    Refine,
+    /// Keep the step and flag the instance `unresolved_contact`.
+    Flag,
+}
 
 /// The whole sweep file.
 #[derive(Deserialize, Debug, Default)]
@@ -187,7 +200,7 @@ fn rewrite_serde_message(message: &str) -> String {
             return format!("unknown {what}; this table takes no keys");
         }
         let mut out = format!("unknown {what}; allowed: {}", allowed.join(", "));
-        let close = super::axis::closest(given, allowed.iter().copied());
+        let close = closest(given, allowed.iter().copied());
         if !close.is_empty() {
             out.push_str(&format!(" (did you mean {}?)", close.join(" or ")));
         }

@@ -14,10 +14,14 @@
 //!
 //! Index mapping (fixed): the initial state is the fastest digit, then the last axis, ..., the
 //! first axis is the slowest: `i = ((a0 n1 + a1) n2 + a2) n_init + init`.
+//!
+//! Dependencies run one way: `text` (message helpers) <- `file` (the serde types and the parse)
+//! <- `axis` (the grid's axes) and `run` (the `[run]` section); this module assembles them.
 
 mod axis;
 mod file;
 mod run;
+mod text;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -30,7 +34,8 @@ use crate::model::params::InitialParams;
 use crate::model::{Instance, ParamError, Params};
 
 pub use axis::{linspace, logspace, Axis, MAX_AXIS_LEN};
-pub use run::{RunSpec, Span, StepCheck, StepSpec, Timing};
+pub use file::StepCheck;
+pub use run::{RunSpec, Span, StepSpec, Timing};
 
 /// A loaded and validated sweep: the base parameters, the axes and the initial states.
 #[derive(Clone, Debug)]

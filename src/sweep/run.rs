@@ -1,11 +1,11 @@
 //! `[run]`: how long each instance runs and with which step, and the per-instance [`Timing`]
 //! a backend receives (cycles turned into seconds, the step checked against the contact).
 
-use serde::Deserialize;
 
 use crate::model::{Instance, ParamError};
 
-use super::file::RunFile;
+use super::file::{RunFile, StepCheck};
+use super::text::sig;
 
 /// A length of time, as the sweep file gives it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,19 +33,6 @@ pub enum StepSpec {
     PerCycle(u32),
     /// A fixed step, s.
     Fixed(f64),
-}
-
-/// What to do when the step is coarser than a compliant contact needs (MODEL.md sections 3, 5).
-#[derive(Deserialize, Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum StepCheck {
-    /// Refuse the instance (and so the sweep).
-    #[default]
-    Refuse,
-    /// Use a finer step that resolves the contact.
-    Refine,
-    /// Keep the step and flag the instance `unresolved_contact`.
-    Flag,
 }
 
 /// The validated `[run]` section (not sweepable).
@@ -276,23 +263,5 @@ fn span(
             "run.{}: missing; give run.{} (whole cycles) or run.{} (s)",
             cycles.0, cycles.0, time.0
         )),
-    }
-}
-
-/// A number with 4 significant digits, compact (`2.5e-5`, `0.001`, `400`).
-pub(crate) fn sig(x: f64) -> String {
-    if x == 0.0 || !x.is_finite() {
-        return x.to_string();
-    }
-    let s = format!("{x:.3e}");
-    let (mantissa, exp) = s.split_once('e').unwrap_or((&s, "0"));
-    let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
-    let exp: i32 = exp.parse().unwrap_or(0);
-    if (-3..6).contains(&exp) {
-        // Re-read the rounded value and print it plainly.
-        let v: f64 = format!("{mantissa}e{exp}").parse().unwrap_or(x);
-        v.to_string()
-    } else {
-        format!("{mantissa}e{exp}")
     }
 }
