@@ -32,6 +32,7 @@ mod compare;
 mod perturb;
 pub mod ranges;
 mod report;
+mod stats;
 
 use std::time::Instant;
 
@@ -49,6 +50,8 @@ use crate::sweep::{Sweep, Timing};
 pub use compare::{point_mismatches, range_mismatches, rule, RowScales, Rule};
 pub use perturb::{perturb, F32_EPS};
 pub use ranges::{random_candidates, RangeTable};
+pub use stats::{rate_threshold, required_passes, student_t_sigmas};
+use stats::median;
 
 /// Tolerances and required rates (issue 3, item 5).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -184,55 +187,6 @@ pub fn sample_sweep(sweep: &Sweep, n: usize, seed: u64) -> Result<Vec<Candidate>
         .collect()
 }
 
-/// The required rate for `n` trials in the normal approximation: `p0` less `sigmas` binomial
-/// standard deviations `sqrt(p0 (1 - p0) / n)` (`p0` itself for n = 0). For information; the
-/// verdicts use the exact [`required_passes`].
-pub fn rate_threshold(p0: f64, n: usize, sigmas: f64) -> f64 {
-    if n == 0 {
-        return p0;
-    }
-    p0 - sigmas * (p0 * (1.0 - p0) / n as f64).sqrt()
-}
-
-/// The one-sided standard normal tail `Phi(-sigmas)`.
-fn normal_tail(sigmas: f64) -> f64 {
-    0.5 * statrs::function::erf::erfc(sigmas / std::f64::consts::SQRT_2)
-}
-
-/// Passes required of `n` trials for a required rate `p0` less a margin of `sigmas`: with
-/// `sigmas = 0`, `ceil(p0 n)`; otherwise the largest `k` with `P(X < k) <= Phi(-sigmas)` for
-/// `X ~ Binomial(n, p0)`: the exact form of the `sigmas`-sigma binomial margin, so that a true
-/// rate `p0` fails with probability at most `Phi(-3) = 0.135 %` at any size (the normal
-/// approximation [`rate_threshold`] gives up to 0.46 % at n = 300, p0 = 0.97).
-pub fn required_passes(p0: f64, n: usize, sigmas: f64) -> usize {
-    if n == 0 {
-        return 0;
-    }
-    let plain = ((p0 * n as f64) - 1e-9).ceil().max(0.0) as usize;
-    if sigmas <= 0.0 || p0 <= 0.0 {
-        return plain.min(n);
-    }
-    if p0 >= 1.0 {
-        return n;
-    }
-    let alpha = normal_tail(sigmas);
-    let mut lg = vec![0.0f64; n + 1];
-    for i in 1..=n {
-        lg[i] = lg[i - 1] + (i as f64).ln();
-    }
-    let pmf = |i: usize| {
-        (lg[n] - lg[i] - lg[n - i] + i as f64 * p0.ln() + (n - i) as f64 * (1.0 - p0).ln()).exp()
-    };
-    // P(X < k) grows with k: walk up while it stays within alpha.
-    let mut below = 0.0;
-    let mut k = 0;
-    while k < n && below + pmf(k) <= alpha {
-        below += pmf(k);
-        k += 1;
-    }
-    k.min(plain)
-}
-
 /// One compared quantity out of tolerance (or out of the ensemble's range).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Mismatch {
@@ -361,26 +315,15 @@ impl Verdict {
                 paired_sigmas,
                 ..
             } => {
-                let paired = paired_sigmas * paired_error;
-                let paired = if paired.is_finite() { paired } else { 0.0 };
-                Some(tolerance + (noise_sigmas * std_error).max(paired))
+                Some(stats::mean_allowance(
+                    *tolerance,
+                    *std_error,
+                    *noise_sigmas,
+                    *paired_error,
+                    *paired_sigmas,
+                ))
             }
         }
-    }
-}
-
-/// The Student-t quantile with `dof` degrees of freedom at the one-sided tail of `sigmas`
-/// standard normal deviations (`Phi(-sigmas)`), so that a small sample's own scatter estimate
-/// is held to the same false-alarm rate as the normal 3 sigma; NaN for `dof < 1`.
-pub fn student_t_sigmas(sigmas: f64, dof: usize) -> f64 {
-    use statrs::distribution::{ContinuousCDF, StudentsT};
-    if dof < 1 {
-        return f64::NAN;
-    }
-    let tail = normal_tail(sigmas);
-    match StudentsT::new(0.0, 1.0, dof as f64) {
-        Ok(t) => t.inverse_cdf(1.0 - tail),
-        Err(_) => f64::NAN,
     }
 }
 
@@ -598,19 +541,6 @@ pub fn check_sweep(
     check(&cands, gpu, reference, opts)
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 fn metric_diffs(results: &[InstanceResult]) -> Vec<MetricDiff> {
     use crate::metrics::{Cell, METRIC_COLUMNS};
     let cells: Vec<(Vec<Cell>, Vec<Cell>, bool)> = results
@@ -750,9 +680,7 @@ pub fn judge(
         });
     }
     for regime in [Regime::Stick, Regime::Slide, Regime::Hop, Regime::Aperiodic] {
-        let mut n = 0usize;
-        let (mut sg, mut sr, mut var) = (0.0, 0.0, 0.0);
-        let mut diffs: Vec<f64> = Vec::new();
+        let mut pairs = Vec::new();
         for (c, r) in instances.iter().enumerate() {
             if r.robust || r.reference.regime != Some(regime) {
                 continue;
@@ -760,49 +688,33 @@ pub fn judge(
             if !(r.gpu.transport_speed.is_finite() && r.ensemble_speed_mean.is_finite()) {
                 continue;
             }
-            n += 1;
-            sg += r.gpu.transport_speed;
-            sr += r.ensemble_speed_mean;
-            diffs.push(r.gpu.transport_speed - r.ensemble_speed_mean);
-            // Scatter of one ensemble member around the ensemble mean.
-            let members = &ens[c * e..(c + 1) * e];
-            let v: Vec<f64> = members
+            let members: Vec<f64> = ens[c * e..(c + 1) * e]
                 .iter()
                 .map(|m| m.transport_speed)
                 .filter(|v| v.is_finite())
                 .collect();
-            if v.len() > 1 {
-                let mu = r.ensemble_speed_mean;
-                var += v.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (v.len() - 1) as f64;
-            }
+            pairs.push(stats::Paired {
+                gpu: r.gpu.transport_speed,
+                ensemble_mean: r.ensemble_speed_mean,
+                member_variance: stats::sample_variance(&members, r.ensemble_speed_mean),
+            });
         }
-        if n == 0 {
+        let Some(d) = stats::MeanDifference::of(&pairs, e) else {
             continue;
-        }
-        let (gm, rm) = (sg / n as f64, sr / n as f64);
-        // The paired differences' own scatter: the sample variance of gpu - ensemble mean.
-        let paired_error = if n > 1 {
-            let md = gm - rm;
-            let v = diffs.iter().map(|d| (d - md).powi(2)).sum::<f64>() / (n - 1) as f64;
-            (v / n as f64).sqrt()
-        } else {
-            f64::NAN
         };
         verdicts.push(Verdict::Mean {
             name: format!(
                 "sensitive {} instances: mean transport speed",
                 regime.as_str()
             ),
-            n,
-            gpu: gm,
-            reference: rm,
-            tolerance: tol.speed(rm),
-            // A GPU run scatters like one member, and the ensemble mean carries var / e:
-            // SE of the difference of the means = sqrt(sum var (1 + 1/e)) / n.
-            std_error: (var * (1.0 + 1.0 / e as f64)).sqrt() / n as f64,
+            n: d.n,
+            gpu: d.gpu,
+            reference: d.reference,
+            tolerance: tol.speed(d.reference),
+            std_error: d.std_error,
             noise_sigmas: tol.mean_noise_sigmas,
-            paired_error,
-            paired_sigmas: student_t_sigmas(tol.mean_noise_sigmas, n - 1),
+            paired_error: d.paired_error,
+            paired_sigmas: student_t_sigmas(tol.mean_noise_sigmas, d.n - 1),
         });
     }
     let diffs = metric_diffs(&instances);
