@@ -10,12 +10,10 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use vibrosweep::backend::Backend;
-use vibrosweep::study::AutoChoice;
+use vibrosweep::study::{self, StudyEvent};
 use vibrosweep::CpuBackend;
-use vibrosweep::gpu::GpuBackend;
 use vibrosweep::output::human;
-use vibrosweep::output::{csv_sink, CsvSink, RunMeta};
-use vibrosweep::runner::Event;
+use vibrosweep::output::csv_sink;
 use vibrosweep::sweep::{Summary, Sweep};
 use vibrosweep::Error;
 
@@ -36,6 +34,16 @@ enum BackendChoice {
     Gpu,
     /// The f64 CPU reference integrator.
     Cpu,
+}
+
+impl From<BackendChoice> for study::BackendChoice {
+    fn from(c: BackendChoice) -> study::BackendChoice {
+        match c {
+            BackendChoice::Auto => study::BackendChoice::Auto,
+            BackendChoice::Gpu => study::BackendChoice::Gpu,
+            BackendChoice::Cpu => study::BackendChoice::Cpu,
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -158,12 +166,6 @@ fn main() -> ExitCode {
     }
 }
 
-fn load(path: &Path) -> Result<(Sweep, Summary), Error> {
-    let sweep = Sweep::load(path)?;
-    let summary = sweep.validate_all()?;
-    Ok((sweep, summary))
-}
-
 /// `--threads N` (None: one per core); 0 is refused, naming the flag, the value and what is
 /// allowed.
 fn check_threads(cmd: &str, threads: Option<usize>) -> Result<(), Error> {
@@ -173,62 +175,6 @@ fn check_threads(cmd: &str, threads: Option<usize>) -> Result<(), Error> {
         )));
     }
     Ok(())
-}
-
-fn default_output(sweep: &Sweep) -> PathBuf {
-    sweep.output.clone().unwrap_or_else(|| {
-        let stem = sweep.name.clone().unwrap_or_else(|| {
-            sweep
-                .path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "sweep".into())
-        });
-        PathBuf::from("results").join(format!("{stem}.csv"))
-    })
-}
-
-fn make_backend(
-    choice: BackendChoice,
-    threads: Option<usize>,
-    adapter: Option<&str>,
-    summary: &Summary,
-) -> anyhow::Result<Box<dyn Backend>> {
-    let cpu = || -> anyhow::Result<Box<dyn Backend>> { Ok(Box::new(CpuBackend::new(threads)?)) };
-    let gpu = |name: Option<&str>| -> vibrosweep::error::Result<Box<dyn Backend>> {
-        let g = GpuBackend::new(name)?;
-        if let Some(hint) = g.adapter().driver_hint() {
-            eprintln!("vibrosweep: note: {hint}");
-        }
-        Ok(Box::new(g))
-    };
-    match choice {
-        BackendChoice::Cpu => cpu(),
-        BackendChoice::Gpu => Ok(gpu(adapter)?),
-        BackendChoice::Auto => {
-            if let Some(name) = adapter {
-                eprintln!("vibrosweep: --backend auto: the adapter asked for ({name})");
-                return Ok(gpu(Some(name))?);
-            }
-            let found = vibrosweep::gpu::list_adapters();
-            match vibrosweep::study::auto_choice(&found, summary) {
-                AutoChoice::Gpu { adapter, why } => {
-                    eprintln!("vibrosweep: --backend auto: gpu: {why}");
-                    match gpu(Some(&adapter)) {
-                        Ok(g) => Ok(g),
-                        Err(e) => {
-                            eprintln!("vibrosweep: --backend auto: {e}; using the CPU reference");
-                            cpu()
-                        }
-                    }
-                }
-                AutoChoice::Cpu { why } => {
-                    eprintln!("vibrosweep: --backend auto: cpu: {why}");
-                    cpu()
-                }
-            }
-        }
-    }
 }
 
 /// A setup event as the user sees it: "compiling ..." before a first build, "compiled ... in
@@ -248,6 +194,42 @@ fn setup_line(e: &vibrosweep::backend::SetupEvent) -> Option<String> {
         )),
         Some(_) => None,
     }
+}
+
+/// The two summary lines of a finished run.
+fn print_run_summary(report: &vibrosweep::runner::RunReport, out: &Path) {
+    let stopped = if report.stopped > 0 {
+        format!(" ({} stopped early: see the flag columns)", report.stopped)
+    } else {
+        String::new()
+    };
+    let setup = report.setup.as_secs_f64();
+    let setup = if setup >= 0.05 {
+        format!(
+            " (of which setup {}: not in the rate)",
+            human::duration(setup)
+        )
+    } else {
+        String::new()
+    };
+    eprintln!(
+        "vibrosweep: {} instances in {}{setup}, {:.3e} instance-steps/s -> {}{}",
+        report.instances,
+        human::duration(report.wall.as_secs_f64()),
+        report.rate(),
+        out.display(),
+        stopped
+    );
+    let regimes = report.regimes_sorted();
+    eprintln!(
+        "vibrosweep: rows per regime: {}; rows per flag: {}",
+        if regimes.is_empty() {
+            "none".to_string()
+        } else {
+            tally_text(&regimes)
+        },
+        tally_text(&report.flags)
+    );
 }
 
 /// `name count, ...` of a tally.
@@ -270,43 +252,33 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             force,
         } => {
             check_threads("run", threads)?;
-            let (sw, summary) = load(&sweep)?;
-            let out = out.unwrap_or_else(|| default_output(&sw));
-            csv_sink::prepare_output(&out, force)?;
-            let mut be = make_backend(backend, threads, adapter.as_deref(), &summary)?;
-            let mut meta = RunMeta {
-                tool: "vibrosweep".into(),
-                version: env!("CARGO_PKG_VERSION").into(),
-                sweep: sweep.display().to_string(),
-                sweep_sha256: sw.source_hash.clone(),
-                backend: be.name().into(),
-                device: be.device(),
+            let opts = study::RunOptions {
+                sweep: sweep.clone(),
+                backend: backend.into(),
+                adapter,
+                out,
+                threads,
+                force,
                 command_line: std::env::args().collect::<Vec<_>>().join(" "),
-                started_unix: std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map(|d| d.as_secs())
-                    .unwrap_or(0),
-                instances: sw.instance_count(),
-                completed: 0,
-                status: "running".into(),
-                wall_s: 0.0,
-                instance_steps_per_s: 0.0,
-                setup_s: 0.0,
             };
-            meta.write(&out)?;
-            eprintln!(
-                "vibrosweep: {} instances of {} on {} ({})",
-                sw.instance_count(),
-                sweep.display(),
-                be.name(),
-                be.device()
-            );
-            let mut sink = CsvSink::create(&out, &sw.columns())?;
-            let bar = progress_bar(sw.instance_count());
+            let mut bar: Option<ProgressBar> = None;
             let started = Instant::now();
-            let result =
-                vibrosweep::runner::run_sweep(&sw, be.as_mut(), &mut sink, |event| match event {
-                    Event::Progress(done, _) => {
+            let result = study::run(&opts, |event| match event {
+                StudyEvent::Note(line) => eprintln!("vibrosweep: {line}"),
+                StudyEvent::Started {
+                    instances,
+                    backend,
+                    device,
+                    ..
+                } => {
+                    eprintln!(
+                        "vibrosweep: {instances} instances of {} on {backend} ({device})",
+                        sweep.display()
+                    );
+                    bar = Some(progress_bar(instances));
+                }
+                StudyEvent::Progress(done, _) => {
+                    if let Some(bar) = &bar {
                         if started.elapsed() > Duration::from_secs(1)
                             && bar.is_hidden()
                             && std::io::stderr().is_terminal()
@@ -315,65 +287,35 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         }
                         bar.set_position(done);
                     }
-                    Event::Setup(e) => {
-                        if let Some(line) = setup_line(&e) {
-                            bar.suspend(|| eprintln!("{line}"));
+                }
+                StudyEvent::Setup(e) => {
+                    if let Some(line) = setup_line(&e) {
+                        match &bar {
+                            Some(bar) => bar.suspend(|| eprintln!("{line}")),
+                            None => eprintln!("{line}"),
                         }
                     }
-                });
-            bar.finish_and_clear();
-            meta.completed = sink.rows();
-            meta.wall_s = started.elapsed().as_secs_f64();
+                }
+            });
+            if let Some(bar) = &bar {
+                bar.finish_and_clear();
+            }
             match result {
-                Ok(report) => {
-                    meta.status = "complete".into();
-                    meta.instance_steps_per_s = report.rate();
-                    meta.setup_s = report.setup.as_secs_f64();
-                    meta.write(&out)?;
-                    let stopped = if report.stopped > 0 {
-                        format!(" ({} stopped early: see the flag columns)", report.stopped)
-                    } else {
-                        String::new()
-                    };
-                    let setup = report.setup.as_secs_f64();
-                    let setup = if setup >= 0.05 {
-                        format!(
-                            " (of which setup {}: not in the rate)",
-                            human::duration(setup)
-                        )
-                    } else {
-                        String::new()
-                    };
-                    eprintln!(
-                        "vibrosweep: {} instances in {}{setup}, {:.3e} instance-steps/s -> {}{}",
-                        report.instances,
-                        human::duration(report.wall.as_secs_f64()),
-                        report.rate(),
-                        out.display(),
-                        stopped
-                    );
-                    let mut regimes = report.regimes.clone();
-                    regimes.sort_by(|a, b| (a.0 == "NaN").cmp(&(b.0 == "NaN")).then(a.0.cmp(&b.0)));
-                    eprintln!(
-                        "vibrosweep: rows per regime: {}; rows per flag: {}",
-                        if regimes.is_empty() {
-                            "none".to_string()
-                        } else {
-                            tally_text(&regimes)
-                        },
-                        tally_text(&report.flags)
-                    );
+                Ok(done) => {
+                    print_run_summary(&done.report, &done.out);
                     Ok(ExitCode::SUCCESS)
                 }
-                Err(e) => {
-                    meta.status = format!("failed: {e}");
-                    let _ = meta.write(&out);
-                    Err(anyhow::Error::new(e).context(format!(
-                        "after {} rows (kept in {})",
-                        sink.rows(),
-                        out.display()
-                    )))
-                }
+                Err(study::RunFailure {
+                    error,
+                    written: None,
+                }) => Err(error.into()),
+                Err(study::RunFailure {
+                    error,
+                    written: Some((rows, out)),
+                }) => Err(anyhow::Error::new(error).context(format!(
+                    "after {rows} rows (kept in {})",
+                    out.display()
+                ))),
             }
         }
         Command::Validate {
@@ -383,7 +325,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             threads,
         } => {
             check_threads("validate", threads)?;
-            let (sw, summary) = load(&sweep)?;
+            let (sw, summary) = study::load(&sweep)?;
             let n = summary.instances;
             println!("{}: valid", sweep.display());
             let shape = if summary.kinematic_lump == n {
@@ -414,7 +356,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             if summary.unresolved > 0 {
                 println!("  unresolved:     {} instances run with a step too coarse for their contact (flagged)", summary.unresolved);
             }
-            let mut be = make_backend(backend, threads, adapter.as_deref(), &summary)?;
+            let mut be = study::make_backend(backend.into(), threads, adapter.as_deref(), &summary, &mut |l| {
+                eprintln!("vibrosweep: {l}")
+            })?;
             // A GPU needs its lanes full to show its pace: a whole batch, and longer runs.
             let (lanes, probe_steps) = match be.name() {
                 "gpu" => (be.preferred_batch() as u64, 6000.0),
@@ -451,7 +395,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 probe.columns,
                 probe.row_bytes.round()
             );
-            println!("  to:             {}", default_output(&sw).display());
+            println!("  to:             {}", study::default_output(&sw).display());
             for w in validate_warnings(&sw, &summary)? {
                 println!("  warning:        {w}");
             }
@@ -566,7 +510,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .into());
             }
             check_threads("check", threads)?;
-            let (sw, summary) = load(&sweep)?;
+            let (sw, summary) = study::load(&sweep)?;
             let mut checked: Box<dyn Backend> = if calibrate {
                 Box::new(vibrosweep::check::Perturbed::new(
                     CpuBackend::new(threads)?.with_step_noise(step_noise),
@@ -574,7 +518,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     perturbation,
                 ))
             } else {
-                make_backend(backend, threads, adapter.as_deref(), &summary)?
+                study::make_backend(backend.into(), threads, adapter.as_deref(), &summary, &mut |l| {
+                eprintln!("vibrosweep: {l}")
+            })?
             };
             let mut reference = CpuBackend::new(threads)?;
             let opts = vibrosweep::check::CheckOptions {

@@ -39,6 +39,13 @@ impl RunReport {
                 .max(1e-9)
     }
 
+    /// [`Self::regimes`] sorted by name, `NaN` last (for the summary line).
+    pub fn regimes_sorted(&self) -> Vec<(String, u64)> {
+        let mut regimes = self.regimes.clone();
+        regimes.sort_by(|a, b| (a.0 == "NaN").cmp(&(b.0 == "NaN")).then(a.0.cmp(&b.0)));
+        regimes
+    }
+
     /// Count one row's regime and flags.
     fn tally(&mut self, m: &Metrics) {
         for ((name, _, _), cell) in METRIC_COLUMNS.iter().zip(m.cells()) {
