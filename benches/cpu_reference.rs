@@ -9,8 +9,8 @@ use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use vibrosweep::backend::Backend;
-use vibrosweep::CpuBackend;
 use vibrosweep::sweep::Sweep;
+use vibrosweep::CpuBackend;
 
 fn bench_sweep(c: &mut Criterion) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/bench.toml");

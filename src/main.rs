@@ -10,11 +10,11 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use vibrosweep::backend::Backend;
-use vibrosweep::study::{self, StudyEvent};
-use vibrosweep::CpuBackend;
-use vibrosweep::output::human;
 use vibrosweep::output::csv_sink;
+use vibrosweep::output::human;
+use vibrosweep::study::{self, StudyEvent};
 use vibrosweep::sweep::{Summary, Sweep};
+use vibrosweep::CpuBackend;
 use vibrosweep::Error;
 
 /// Sweeps of vibratory conveyors and feeders: transport speed, resonance and stability maps.
@@ -312,10 +312,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 Err(study::RunFailure {
                     error,
                     written: Some((rows, out)),
-                }) => Err(anyhow::Error::new(error).context(format!(
-                    "after {rows} rows (kept in {})",
-                    out.display()
-                ))),
+                }) => Err(anyhow::Error::new(error)
+                    .context(format!("after {rows} rows (kept in {})", out.display()))),
             }
         }
         Command::Validate {
@@ -356,9 +354,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             if summary.unresolved > 0 {
                 println!("  unresolved:     {} instances run with a step too coarse for their contact (flagged)", summary.unresolved);
             }
-            let mut be = study::make_backend(backend.into(), threads, adapter.as_deref(), &summary, &mut |l| {
-                eprintln!("vibrosweep: {l}")
-            })?;
+            let mut be = study::make_backend(
+                backend.into(),
+                threads,
+                adapter.as_deref(),
+                &summary,
+                &mut |l| eprintln!("vibrosweep: {l}"),
+            )?;
             // A GPU needs its lanes full to show its pace: a whole batch, and longer runs.
             let (lanes, probe_steps) = match be.name() {
                 "gpu" => (be.preferred_batch() as u64, 6000.0),
@@ -518,9 +520,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     perturbation,
                 ))
             } else {
-                study::make_backend(backend.into(), threads, adapter.as_deref(), &summary, &mut |l| {
-                eprintln!("vibrosweep: {l}")
-            })?
+                study::make_backend(
+                    backend.into(),
+                    threads,
+                    adapter.as_deref(),
+                    &summary,
+                    &mut |l| eprintln!("vibrosweep: {l}"),
+                )?
             };
             let mut reference = CpuBackend::new(threads)?;
             let opts = vibrosweep::check::CheckOptions {

@@ -308,7 +308,6 @@ pub fn auto_choice(
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,16 +4,15 @@
 use std::path::{Path, PathBuf};
 
 use vibrosweep::backend::Backend;
-use vibrosweep::CpuBackend;
 use vibrosweep::check::{
     check, judge, point_mismatches, random_candidates, range_mismatches, rate_threshold,
     required_passes, sample_sweep, Candidate, CheckOptions, Perturbed, RangeTable, RowScales,
-    Tolerances,
-    Verdict, F32_EPS,
+    Tolerances, Verdict, F32_EPS,
 };
 use vibrosweep::metrics::{Metrics, Regime};
 use vibrosweep::model::{Contact, Drive, Machine, MachineKind, Supply};
 use vibrosweep::sweep::{Sweep, Timing};
+use vibrosweep::CpuBackend;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -542,7 +541,10 @@ fn nan_and_stopped_instances_compare_as_documented() {
     c.transport_speed = 0.05 + 0.99e-3;
     assert!(point_mismatches(&c, &b, &tol, &sc).is_empty());
     c.transport_speed = 0.05 + 1.01e-3;
-    assert_eq!(point_mismatches(&c, &b, &tol, &sc)[0].metric, "transport_speed");
+    assert_eq!(
+        point_mismatches(&c, &b, &tol, &sc)[0].metric,
+        "transport_speed"
+    );
     let mut slow = a.clone();
     slow.transport_speed = 1e-4;
     let mut c = slow.clone();

@@ -546,7 +546,12 @@ fn trace_marks_touchdowns_impacts_lift_offs_and_the_window() {
     let trace = |sweep: &Path, i: u64, every: u64| {
         let out = dir.path().join(format!("t{i}_{every}.csv"));
         let o = bin()
-            .args(["trace", sweep.to_str().unwrap(), "--instance", &i.to_string()])
+            .args([
+                "trace",
+                sweep.to_str().unwrap(),
+                "--instance",
+                &i.to_string(),
+            ])
             .args(["--every", &every.to_string(), "--force", "--out"])
             .arg(&out)
             .output()
@@ -581,7 +586,11 @@ fn trace_marks_touchdowns_impacts_lift_offs_and_the_window() {
             .into_iter()
             .filter(|&t| t > start[0] && t <= end[0])
             .count();
-        assert_eq!(inside as f64, ipc * (last - first), "#{i}: impacts in the window");
+        assert_eq!(
+            inside as f64,
+            ipc * (last - first),
+            "#{i}: impacts in the window"
+        );
         // Every impact is a touchdown here (plastic landings: no chatter cut off).
         for r in &tr {
             if r[e_col].contains("impact") {

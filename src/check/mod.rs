@@ -40,8 +40,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::backend::Backend;
-use crate::cpu::CpuBackend;
 use crate::cpu::splitmix;
+use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
 use crate::metrics::{Metrics, Regime};
 use crate::model::Instance;
@@ -50,8 +50,8 @@ use crate::sweep::{Sweep, Timing};
 pub use compare::{point_mismatches, range_mismatches, rule, RowScales, Rule};
 pub use perturb::{perturb, F32_EPS};
 pub use ranges::{random_candidates, RangeTable};
-pub use stats::{rate_threshold, required_passes, student_t_sigmas};
 use stats::median;
+pub use stats::{rate_threshold, required_passes, student_t_sigmas};
 
 /// Tolerances and required rates (issue 3, item 5).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -314,15 +314,13 @@ impl Verdict {
                 paired_error,
                 paired_sigmas,
                 ..
-            } => {
-                Some(stats::mean_allowance(
-                    *tolerance,
-                    *std_error,
-                    *noise_sigmas,
-                    *paired_error,
-                    *paired_sigmas,
-                ))
-            }
+            } => Some(stats::mean_allowance(
+                *tolerance,
+                *std_error,
+                *noise_sigmas,
+                *paired_error,
+                *paired_sigmas,
+            )),
         }
     }
 }

@@ -91,4 +91,3 @@ impl Backend for CpuBackend {
         Precision::F64
     }
 }
-

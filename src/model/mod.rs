@@ -455,519 +455,30 @@ fn forbid(key: &str, v: Option<f64>, why: &str) -> Result<(), ParamError> {
 }
 
 impl Instance {
-    /// Derive and validate one instance from raw parameters.
+    /// Derive and validate one instance from raw parameters, section by section (in this order,
+    /// so that the first error reported is the same whatever the sections hold).
     pub fn from_params(p: &Params) -> Result<Instance, ParamError> {
-        let ck = Checker;
-        let mp = &p.machine;
-        let kind = mp
-            .kind
-            .ok_or_else(|| missing("machine.kind", "one of kinematic, one_mass, two_mass"))?;
-        let frequency = req_pos(
-            "drive.frequency",
-            p.drive.frequency,
-            "the excitation frequency",
-        )?;
-        let omega = 2.0 * std::f64::consts::PI * frequency;
-        let beta_deg = mp.vibration_angle.ok_or_else(|| {
-            missing(
-                "machine.vibration_angle",
-                "the vibration angle in degrees, in [-180, 180]",
-            )
-        })?;
-        if !(beta_deg.is_finite() && (-180.0..=180.0).contains(&beta_deg)) {
-            return Err(err(
-                "machine.vibration_angle",
-                beta_deg,
-                "must be in [-180, 180] deg",
-            ));
-        }
-        let theta_deg = finite("tray.inclination", p.tray.inclination.unwrap_or(0.0))?;
-        if theta_deg.abs() >= 90.0 {
-            return Err(err(
-                "tray.inclination",
-                theta_deg,
-                "must satisfy |inclination| < 90 deg",
-            ));
-        }
-        let (sb, cb) = sin_cos_deg(beta_deg);
-        let (st, ct) = sin_cos_deg(theta_deg);
-        let g_u = -G * st;
-        let g_w = -G * ct;
-
+        let a = angles(p)?;
+        let (kind, mp) = (a.kind, &p.machine);
         let machine = match kind {
-            MachineKind::Kinematic => {
-                for (key, v) in [
-                    ("machine.mass", mp.mass),
-                    ("machine.active_mass", mp.active_mass),
-                    ("machine.reactive_mass", mp.reactive_mass),
-                ] {
-                    forbid(
-                        key,
-                        v,
-                        "not used by a kinematic machine (its tray follows a prescribed path)",
-                    )?;
-                }
-                let (which, v) = ck.one_of(
-                    ("machine.amplitude", mp.amplitude),
-                    ("machine.throw_number", mp.throw_number),
-                )?;
-                let a = if which == 0 {
-                    nonneg("machine.amplitude", v)?
-                } else {
-                    let gamma = nonneg("machine.throw_number", v)?;
-                    if sb.abs() < 1e-12 {
-                        return Err(err(
-                            "machine.throw_number",
-                            gamma,
-                            "needs a vibration angle with a normal component (sin beta != 0); give machine.amplitude",
-                        ));
-                    }
-                    gamma * G * ct / (sb.abs() * omega * omega)
-                };
-                let psi = finite("machine.phase_lead", mp.phase_lead.unwrap_or(0.0))?.to_radians();
-                Machine::Kinematic {
-                    ax: a * cb,
-                    ay: a * sb,
-                    psi,
-                }
-            }
-            MachineKind::OneMass => {
-                forbid(
-                    "machine.amplitude",
-                    mp.amplitude,
-                    "only a kinematic machine takes an amplitude; drive this one",
-                )?;
-                forbid(
-                    "machine.throw_number",
-                    mp.throw_number,
-                    "only a kinematic machine takes a throw number",
-                )?;
-                forbid(
-                    "machine.active_mass",
-                    mp.active_mass,
-                    "one_mass takes machine.mass",
-                )?;
-                let m = req_pos("machine.mass", mp.mass, "the active mass in kg")?;
-                let x = ck.spring("machine.x", &mp.x, m, true)?;
-                let y = ck.spring("machine.y", &mp.y, m, true)?;
-                Machine::OneMass { m, x, y }
-            }
-            MachineKind::TwoMass => {
-                forbid(
-                    "machine.amplitude",
-                    mp.amplitude,
-                    "only a kinematic machine takes an amplitude; drive this one",
-                )?;
-                forbid(
-                    "machine.throw_number",
-                    mp.throw_number,
-                    "only a kinematic machine takes a throw number",
-                )?;
-                forbid(
-                    "machine.mass",
-                    mp.mass,
-                    "two_mass takes machine.active_mass and machine.reactive_mass",
-                )?;
-                let m1 = req_pos(
-                    "machine.active_mass",
-                    mp.active_mass,
-                    "the active mass m1 in kg",
-                )?;
-                let m2 = req_pos(
-                    "machine.reactive_mass",
-                    mp.reactive_mass,
-                    "the reactive mass m2 in kg",
-                )?;
-                let mr = m1 * m2 / (m1 + m2);
-                let s = ck.spring("machine.spring", &mp.spring, mr, false)?;
-                let (c1, n1) =
-                    ck.ground_spring("machine.active_suspension", &mp.active_suspension)?;
-                let (c2, n2) =
-                    ck.ground_spring("machine.reactive_suspension", &mp.reactive_suspension)?;
-                Machine::TwoMass {
-                    m1,
-                    m2,
-                    c: s.c_pos,
-                    n: s.n,
-                    c1,
-                    n1,
-                    c2,
-                    n2,
-                }
-            }
+            MachineKind::Kinematic => kinematic_machine(mp, &a)?,
+            MachineKind::OneMass => one_mass_machine(mp)?,
+            MachineKind::TwoMass => two_mass_machine(mp)?,
         };
-        if kind == MachineKind::Kinematic || kind == MachineKind::TwoMass {
-            for (ax, s) in [("machine.x", &mp.x), ("machine.y", &mp.y)] {
-                if *s != params::SpringParams::default() {
-                    return Err(err(
-                        ax,
-                        "(given)",
-                        "x/y suspensions belong to a one_mass machine",
-                    ));
-                }
-            }
-        }
-        if kind != MachineKind::TwoMass {
-            for (ax, s) in [
-                ("machine.spring", &mp.spring),
-                ("machine.active_suspension", &mp.active_suspension),
-                ("machine.reactive_suspension", &mp.reactive_suspension),
-            ] {
-                if *s != params::SpringParams::default() {
-                    return Err(err(
-                        ax,
-                        "(given)",
-                        "main spring and ground suspensions belong to a two_mass machine",
-                    ));
-                }
-            }
-        }
-
-        let dp = &p.drive;
-        let drive_kind = dp.kind.unwrap_or(if kind == MachineKind::Kinematic {
-            DriveKind::Kinematic
-        } else {
-            DriveKind::Force
-        });
-        let em_keys = [
-            ("drive.voltage", dp.voltage),
-            ("drive.turns", dp.turns),
-            ("drive.resistance", dp.resistance),
-            ("drive.pole_area", dp.pole_area),
-            ("drive.gap", dp.gap),
-            ("drive.b", dp.b),
-            ("drive.c0", dp.c0),
-            ("drive.k", dp.k),
-        ];
-        let drive = match drive_kind {
-            DriveKind::Kinematic => {
-                if kind != MachineKind::Kinematic {
-                    return Err(err("drive.kind", "\"kinematic\"", "a kinematic drive needs machine.kind = \"kinematic\"; use force or electromagnetic"));
-                }
-                forbid(
-                    "drive.force",
-                    dp.force,
-                    "a kinematic machine is not driven by a force",
-                )?;
-                for (key, v) in em_keys {
-                    forbid(key, v, "a kinematic machine has no electromagnet")?;
-                }
-                Drive::Kinematic
-            }
-            DriveKind::Force => {
-                if kind == MachineKind::Kinematic {
-                    return Err(err(
-                        "drive.kind",
-                        "\"force\"",
-                        "a kinematic machine takes drive.kind = \"kinematic\" (or none)",
-                    ));
-                }
-                for (key, v) in em_keys {
-                    forbid(key, v, "belongs to drive.kind = \"electromagnetic\"")?;
-                }
-                let f0 = finite("drive.force", dp.force.unwrap_or(0.0))?;
-                Drive::Force { f0 }
-            }
-            DriveKind::Electromagnetic => {
-                if kind == MachineKind::Kinematic {
-                    return Err(err(
-                        "drive.kind",
-                        "\"electromagnetic\"",
-                        "a kinematic machine takes drive.kind = \"kinematic\" (or none)",
-                    ));
-                }
-                forbid("drive.force", dp.force, "belongs to drive.kind = \"force\"")?;
-                let supply = dp.supply.unwrap_or(Supply::Ac);
-                let delta = req_pos("drive.gap", dp.gap, "the nominal air gap in m")?;
-                let physical = dp.voltage.is_some()
-                    || dp.turns.is_some()
-                    || dp.resistance.is_some()
-                    || dp.pole_area.is_some();
-                let paper = dp.b.is_some() || dp.c0.is_some() || dp.k.is_some();
-                let (b, c0, k) = if physical && paper {
-                    return Err(err("drive.b", "(given)", "give voltage, turns, resistance, pole_area or the paper's b, c0, k, not both"));
-                } else if paper {
-                    (
-                        nonneg(
-                            "drive.b",
-                            dp.b.ok_or_else(|| missing("drive.b", "b = U0/turns in V"))?,
-                        )?,
-                        nonneg(
-                            "drive.c0",
-                            dp.c0
-                                .ok_or_else(|| missing("drive.c0", "c0 = 2R/(mu0 S turns^2)"))?,
-                        )?,
-                        req_pos("drive.k", dp.k, "k = 1/(mu0 S)")?,
-                    )
-                } else {
-                    let u0 = nonneg(
-                        "drive.voltage",
-                        dp.voltage.ok_or_else(|| {
-                            missing(
-                                "drive.voltage",
-                                "the supply amplitude U0 in V (or give b, c0, k)",
-                            )
-                        })?,
-                    )?;
-                    let turns = req_pos("drive.turns", dp.turns, "the coil's turns")?;
-                    let r = nonneg(
-                        "drive.resistance",
-                        dp.resistance.ok_or_else(|| {
-                            missing("drive.resistance", "the coil resistance in ohm")
-                        })?,
-                    )?;
-                    let s = req_pos("drive.pole_area", dp.pole_area, "the pole-face area in m^2")?;
-                    (
-                        u0 / turns,
-                        2.0 * r / (MU0 * s * turns * turns),
-                        1.0 / (MU0 * s),
-                    )
-                };
-                Drive::Electromagnetic {
-                    supply,
-                    b,
-                    c0,
-                    k,
-                    delta,
-                }
-            }
-        };
-        if drive_kind != DriveKind::Electromagnetic && dp.supply.is_some() {
-            return Err(err(
-                "drive.supply",
-                "(given)",
-                "belongs to drive.kind = \"electromagnetic\"",
-            ));
-        }
-
-        let ip = &p.impulse;
-        let impulse = match ip.impulse {
-            None => {
-                forbid("impulse.cycle", ip.cycle, "give impulse.impulse too")?;
-                forbid("impulse.phase", ip.phase, "give impulse.impulse too")?;
-                None
-            }
-            Some(j) => {
-                let j = finite("impulse.impulse", j)?;
-                if kind == MachineKind::Kinematic {
-                    return Err(err(
-                        "impulse.impulse",
-                        j,
-                        "an impulse needs a dynamic machine (one_mass or two_mass)",
-                    ));
-                }
-                let n = nonneg("impulse.cycle", ip.cycle.unwrap_or(0.0))?;
-                if n.fract() != 0.0 {
-                    return Err(err(
-                        "impulse.cycle",
-                        n,
-                        "must be a whole number of cycles >= 0",
-                    ));
-                }
-                let ph = ip.phase.unwrap_or(0.0);
-                if !(ph.is_finite() && (0.0..360.0).contains(&ph)) {
-                    return Err(err("impulse.phase", ph, "must be in [0, 360) deg"));
-                }
-                Some(Impulse {
-                    j,
-                    time: (n + ph / 360.0) / frequency,
-                })
-            }
-        };
-
-        let m_tray_inv = |kind: MachineKind| -> f64 {
-            // Inverse mass of the tray seen by a normal contact (MODEL.md section 3).
-            match (kind, machine) {
-                (MachineKind::Kinematic, _) => 0.0,
-                (_, Machine::OneMass { m, .. }) => 1.0 / m,
-                (_, Machine::TwoMass { m1, .. }) => sb * sb / m1,
-                _ => 0.0,
-            }
-        };
-        let mtp = &p.material;
-        let m_t = nonneg("material.mass", mtp.mass.unwrap_or(0.0))?;
-        let material = if m_t == 0.0 {
-            // `mass = 0` (given, e.g. a material.mass axis through 0) is an empty tray: the
-            // other material keys do not apply to it. Absent mass with material keys set is
-            // most likely a forgotten mass: refused, naming the first such key.
-            if mtp.mass.is_none() {
-                for (key, v) in [
-                    ("material.layers", mtp.layers),
-                    ("material.restitution", mtp.restitution),
-                    ("material.damping_ratio", mtp.damping_ratio),
-                    ("material.stiffness", mtp.stiffness),
-                    ("material.layer_stiffness", mtp.layer_stiffness),
-                    ("material.drag", mtp.drag),
-                    ("material.friction.static", mtp.friction.static_),
-                    ("material.friction.sliding", mtp.friction.sliding),
-                ] {
-                    forbid(
-                        key,
-                        v,
-                        "material.mass is absent (no material on the tray); give material.mass \
-                         in kg (0 = an empty tray)",
-                    )?;
-                }
-            }
-            None
-        } else {
-            let layers_f = mtp.layers.unwrap_or(1.0);
-            if !(layers_f.fract() == 0.0 && layers_f >= 1.0 && layers_f <= MAX_LAYERS as f64) {
-                return Err(err(
-                    "material.layers",
-                    layers_f,
-                    format!("must be a whole number in 1..={MAX_LAYERS}"),
-                ));
-            }
-            let layers = layers_f as usize;
-            let contact_kind = mtp
-                .contact
-                .ok_or_else(|| missing("material.contact", "compliant or rigid"))?;
-            let f_static = mtp.friction.static_.ok_or_else(|| {
-                missing(
-                    "material.friction.static",
-                    "the static coefficient f_k >= 0",
-                )
-            })?;
-            let f_static = nonneg("material.friction.static", f_static)?;
-            let f_sliding = nonneg(
-                "material.friction.sliding",
-                mtp.friction.sliding.unwrap_or(f_static),
-            )?;
-            if f_sliding > f_static {
-                return Err(err(
-                    "material.friction.sliding",
-                    f_sliding,
-                    format!("must be <= material.friction.static ({f_static})"),
-                ));
-            }
-            let kappa = nonneg("material.drag", mtp.drag.unwrap_or(0.0))?;
-            let contact = match contact_kind {
-                ContactKind::Rigid => {
-                    if layers != 1 {
-                        return Err(err(
-                            "material.layers",
-                            layers,
-                            "rigid contact is for a lump (layers = 1); use compliant for bulk",
-                        ));
-                    }
-                    forbid(
-                        "material.stiffness",
-                        mtp.stiffness,
-                        "a rigid contact has no stiffness",
-                    )?;
-                    forbid(
-                        "material.layer_stiffness",
-                        mtp.layer_stiffness,
-                        "a rigid contact has no stiffness",
-                    )?;
-                    forbid(
-                        "material.damping_ratio",
-                        mtp.damping_ratio,
-                        "a rigid contact takes restitution",
-                    )?;
-                    let e = mtp.restitution.ok_or_else(|| {
-                        missing("material.restitution", "restitution e in [0, 1]")
-                    })?;
-                    if !(e.is_finite() && (0.0..=1.0).contains(&e)) {
-                        return Err(err(
-                            "material.restitution",
-                            e,
-                            "must be in [0, 1] for rigid contact",
-                        ));
-                    }
-                    Contact::Rigid { e }
-                }
-                ContactKind::Compliant => {
-                    let c_tray = req_pos(
-                        "material.stiffness",
-                        mtp.stiffness,
-                        "the contact stiffness c_c in N/m",
-                    )?;
-                    let c_layer = pos(
-                        "material.layer_stiffness",
-                        mtp.layer_stiffness.unwrap_or(c_tray),
-                    )?;
-                    let zeta = match (mtp.restitution, mtp.damping_ratio) {
-                        (Some(_), Some(_)) => {
-                            return Err(err(
-                                "material.restitution",
-                                "(given)",
-                                "give restitution or damping_ratio, not both",
-                            ))
-                        }
-                        (Some(e), None) => {
-                            if !(e.is_finite() && e > 0.0 && e <= 1.0) {
-                                return Err(err(
-                                    "material.restitution",
-                                    e,
-                                    "must be in (0, 1] for compliant contact",
-                                ));
-                            }
-                            contact::damping_ratio_for_restitution(e)
-                        }
-                        (None, Some(z)) => nonneg("material.damping_ratio", z)?,
-                        (None, None) => {
-                            return Err(missing(
-                                "material.restitution",
-                                "give restitution (0, 1] or damping_ratio >= 0",
-                            ))
-                        }
-                    };
-                    let m_l = m_t / layers as f64;
-                    let inv_tray = m_tray_inv(kind);
-                    let m_eff_tray = 1.0 / (1.0 / m_l + inv_tray);
-                    let m_eff_layer = m_l / 2.0;
-                    Contact::Compliant {
-                        c_tray,
-                        d_tray: 2.0 * zeta * (c_tray * m_eff_tray).sqrt(),
-                        c_layer,
-                        d_layer: 2.0 * zeta * (c_layer * m_eff_layer).sqrt(),
-                        zeta,
-                    }
-                }
-            };
-            Some(Material {
-                m_t,
-                layers,
-                contact,
-                f_static,
-                f_sliding,
-                kappa,
-            })
-        };
-
-        let ini = &p.initial;
-        let initial = Initial {
-            drop_height: ini
-                .drop_height
-                .map(|h| nonneg("initial.drop_height", h))
-                .transpose()?,
-            velocity_u: ini
-                .velocity_u
-                .map(|v| finite("initial.velocity_u", v))
-                .transpose()?,
-            velocity_w: ini
-                .velocity_w
-                .map(|v| finite("initial.velocity_w", v))
-                .transpose()?,
-            nudge: Nudge::default(),
-        };
-        if let (Some(vw), None) = (initial.velocity_w, initial.drop_height) {
-            return Err(err(
-                "initial.velocity_w",
-                vw,
-                "needs initial.drop_height (material resting on the tray moves with it)",
-            ));
-        }
-        if material.is_none() && *ini != params::InitialParams::default() {
-            return Err(err(
-                "initial",
-                "(given)",
-                "there is no material to place (material.mass is 0 or absent)",
-            ));
-        }
-
+        check_spring_sections(kind, mp)?;
+        let drive = drive(kind, &p.drive)?;
+        let impulse = impulse(kind, &p.impulse, a.frequency)?;
+        let material = material(kind, machine, a.sb, &p.material)?;
+        let initial = initial(&p.initial, material.is_some())?;
+        let Angles {
+            frequency,
+            omega,
+            beta_deg,
+            theta_deg,
+            g_u,
+            g_w,
+            ..
+        } = a;
         Ok(Instance {
             frequency,
             omega,
@@ -1024,4 +535,591 @@ impl Instance {
             _ => None,
         }
     }
+}
+
+/// The frequency and the angles of an instance, with what is derived from them.
+struct Angles {
+    kind: MachineKind,
+    frequency: f64,
+    omega: f64,
+    beta_deg: f64,
+    theta_deg: f64,
+    sb: f64,
+    cb: f64,
+    ct: f64,
+    g_u: f64,
+    g_w: f64,
+}
+
+/// `machine.kind`, `drive.frequency`, the vibration angle and the inclination.
+fn angles(p: &Params) -> Result<Angles, ParamError> {
+    let kind = p
+        .machine
+        .kind
+        .ok_or_else(|| missing("machine.kind", "one of kinematic, one_mass, two_mass"))?;
+    let frequency = req_pos(
+        "drive.frequency",
+        p.drive.frequency,
+        "the excitation frequency",
+    )?;
+    let omega = 2.0 * std::f64::consts::PI * frequency;
+    let beta_deg = p.machine.vibration_angle.ok_or_else(|| {
+        missing(
+            "machine.vibration_angle",
+            "the vibration angle in degrees, in [-180, 180]",
+        )
+    })?;
+    if !(beta_deg.is_finite() && (-180.0..=180.0).contains(&beta_deg)) {
+        return Err(err(
+            "machine.vibration_angle",
+            beta_deg,
+            "must be in [-180, 180] deg",
+        ));
+    }
+    let theta_deg = finite("tray.inclination", p.tray.inclination.unwrap_or(0.0))?;
+    if theta_deg.abs() >= 90.0 {
+        return Err(err(
+            "tray.inclination",
+            theta_deg,
+            "must satisfy |inclination| < 90 deg",
+        ));
+    }
+    let (sb, cb) = sin_cos_deg(beta_deg);
+    let (st, ct) = sin_cos_deg(theta_deg);
+    let g_u = -G * st;
+    let g_w = -G * ct;
+    Ok(Angles {
+        kind,
+        frequency,
+        omega,
+        beta_deg,
+        theta_deg,
+        sb,
+        cb,
+        ct,
+        g_u,
+        g_w,
+    })
+}
+
+/// `[machine]` of a kinematic tray: the prescribed path's amplitudes and phase lead.
+fn kinematic_machine(mp: &params::MachineParams, a: &Angles) -> Result<Machine, ParamError> {
+    let ck = Checker;
+    let (sb, cb, ct, omega) = (a.sb, a.cb, a.ct, a.omega);
+    for (key, v) in [
+        ("machine.mass", mp.mass),
+        ("machine.active_mass", mp.active_mass),
+        ("machine.reactive_mass", mp.reactive_mass),
+    ] {
+        forbid(
+            key,
+            v,
+            "not used by a kinematic machine (its tray follows a prescribed path)",
+        )?;
+    }
+    let (which, v) = ck.one_of(
+        ("machine.amplitude", mp.amplitude),
+        ("machine.throw_number", mp.throw_number),
+    )?;
+    let a = if which == 0 {
+        nonneg("machine.amplitude", v)?
+    } else {
+        let gamma = nonneg("machine.throw_number", v)?;
+        if sb.abs() < 1e-12 {
+            return Err(err(
+                "machine.throw_number",
+                gamma,
+                "needs a vibration angle with a normal component (sin beta != 0); give machine.amplitude",
+            ));
+        }
+        gamma * G * ct / (sb.abs() * omega * omega)
+    };
+    let psi = finite("machine.phase_lead", mp.phase_lead.unwrap_or(0.0))?.to_radians();
+    Ok(Machine::Kinematic {
+        ax: a * cb,
+        ay: a * sb,
+        psi,
+    })
+}
+
+/// `[machine]` of a one_mass machine: its mass and x/y suspensions.
+fn one_mass_machine(mp: &params::MachineParams) -> Result<Machine, ParamError> {
+    let ck = Checker;
+    forbid(
+        "machine.amplitude",
+        mp.amplitude,
+        "only a kinematic machine takes an amplitude; drive this one",
+    )?;
+    forbid(
+        "machine.throw_number",
+        mp.throw_number,
+        "only a kinematic machine takes a throw number",
+    )?;
+    forbid(
+        "machine.active_mass",
+        mp.active_mass,
+        "one_mass takes machine.mass",
+    )?;
+    let m = req_pos("machine.mass", mp.mass, "the active mass in kg")?;
+    let x = ck.spring("machine.x", &mp.x, m, true)?;
+    let y = ck.spring("machine.y", &mp.y, m, true)?;
+    Ok(Machine::OneMass { m, x, y })
+}
+
+/// `[machine]` of a two_mass machine: both masses, the main spring, the ground suspensions.
+fn two_mass_machine(mp: &params::MachineParams) -> Result<Machine, ParamError> {
+    let ck = Checker;
+    forbid(
+        "machine.amplitude",
+        mp.amplitude,
+        "only a kinematic machine takes an amplitude; drive this one",
+    )?;
+    forbid(
+        "machine.throw_number",
+        mp.throw_number,
+        "only a kinematic machine takes a throw number",
+    )?;
+    forbid(
+        "machine.mass",
+        mp.mass,
+        "two_mass takes machine.active_mass and machine.reactive_mass",
+    )?;
+    let m1 = req_pos(
+        "machine.active_mass",
+        mp.active_mass,
+        "the active mass m1 in kg",
+    )?;
+    let m2 = req_pos(
+        "machine.reactive_mass",
+        mp.reactive_mass,
+        "the reactive mass m2 in kg",
+    )?;
+    let mr = m1 * m2 / (m1 + m2);
+    let s = ck.spring("machine.spring", &mp.spring, mr, false)?;
+    let (c1, n1) = ck.ground_spring("machine.active_suspension", &mp.active_suspension)?;
+    let (c2, n2) = ck.ground_spring("machine.reactive_suspension", &mp.reactive_suspension)?;
+    Ok(Machine::TwoMass {
+        m1,
+        m2,
+        c: s.c_pos,
+        n: s.n,
+        c1,
+        n1,
+        c2,
+        n2,
+    })
+}
+
+/// The spring sections a machine kind does not have are refused.
+fn check_spring_sections(kind: MachineKind, mp: &params::MachineParams) -> Result<(), ParamError> {
+    if kind == MachineKind::Kinematic || kind == MachineKind::TwoMass {
+        for (ax, s) in [("machine.x", &mp.x), ("machine.y", &mp.y)] {
+            if *s != params::SpringParams::default() {
+                return Err(err(
+                    ax,
+                    "(given)",
+                    "x/y suspensions belong to a one_mass machine",
+                ));
+            }
+        }
+    }
+    if kind != MachineKind::TwoMass {
+        for (ax, s) in [
+            ("machine.spring", &mp.spring),
+            ("machine.active_suspension", &mp.active_suspension),
+            ("machine.reactive_suspension", &mp.reactive_suspension),
+        ] {
+            if *s != params::SpringParams::default() {
+                return Err(err(
+                    ax,
+                    "(given)",
+                    "main spring and ground suspensions belong to a two_mass machine",
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `[drive]`: kinematic, a harmonic force, or an electromagnet (physical or the paper's b, c0, k).
+fn drive(kind: MachineKind, dp: &params::DriveParams) -> Result<Drive, ParamError> {
+    let drive_kind = dp.kind.unwrap_or(if kind == MachineKind::Kinematic {
+        DriveKind::Kinematic
+    } else {
+        DriveKind::Force
+    });
+    let em_keys = [
+        ("drive.voltage", dp.voltage),
+        ("drive.turns", dp.turns),
+        ("drive.resistance", dp.resistance),
+        ("drive.pole_area", dp.pole_area),
+        ("drive.gap", dp.gap),
+        ("drive.b", dp.b),
+        ("drive.c0", dp.c0),
+        ("drive.k", dp.k),
+    ];
+    let drive = match drive_kind {
+        DriveKind::Kinematic => {
+            if kind != MachineKind::Kinematic {
+                return Err(err("drive.kind", "\"kinematic\"", "a kinematic drive needs machine.kind = \"kinematic\"; use force or electromagnetic"));
+            }
+            forbid(
+                "drive.force",
+                dp.force,
+                "a kinematic machine is not driven by a force",
+            )?;
+            for (key, v) in em_keys {
+                forbid(key, v, "a kinematic machine has no electromagnet")?;
+            }
+            Drive::Kinematic
+        }
+        DriveKind::Force => {
+            if kind == MachineKind::Kinematic {
+                return Err(err(
+                    "drive.kind",
+                    "\"force\"",
+                    "a kinematic machine takes drive.kind = \"kinematic\" (or none)",
+                ));
+            }
+            for (key, v) in em_keys {
+                forbid(key, v, "belongs to drive.kind = \"electromagnetic\"")?;
+            }
+            let f0 = finite("drive.force", dp.force.unwrap_or(0.0))?;
+            Drive::Force { f0 }
+        }
+        DriveKind::Electromagnetic => electromagnetic_drive(kind, dp)?,
+    };
+    if drive_kind != DriveKind::Electromagnetic && dp.supply.is_some() {
+        return Err(err(
+            "drive.supply",
+            "(given)",
+            "belongs to drive.kind = \"electromagnetic\"",
+        ));
+    }
+    Ok(drive)
+}
+
+/// An electromagnetic `[drive]`.
+fn electromagnetic_drive(kind: MachineKind, dp: &params::DriveParams) -> Result<Drive, ParamError> {
+    if kind == MachineKind::Kinematic {
+        return Err(err(
+            "drive.kind",
+            "\"electromagnetic\"",
+            "a kinematic machine takes drive.kind = \"kinematic\" (or none)",
+        ));
+    }
+    forbid("drive.force", dp.force, "belongs to drive.kind = \"force\"")?;
+    let supply = dp.supply.unwrap_or(Supply::Ac);
+    let delta = req_pos("drive.gap", dp.gap, "the nominal air gap in m")?;
+    let physical = dp.voltage.is_some()
+        || dp.turns.is_some()
+        || dp.resistance.is_some()
+        || dp.pole_area.is_some();
+    let paper = dp.b.is_some() || dp.c0.is_some() || dp.k.is_some();
+    let (b, c0, k) = if physical && paper {
+        return Err(err(
+            "drive.b",
+            "(given)",
+            "give voltage, turns, resistance, pole_area or the paper's b, c0, k, not both",
+        ));
+    } else if paper {
+        (
+            nonneg(
+                "drive.b",
+                dp.b.ok_or_else(|| missing("drive.b", "b = U0/turns in V"))?,
+            )?,
+            nonneg(
+                "drive.c0",
+                dp.c0
+                    .ok_or_else(|| missing("drive.c0", "c0 = 2R/(mu0 S turns^2)"))?,
+            )?,
+            req_pos("drive.k", dp.k, "k = 1/(mu0 S)")?,
+        )
+    } else {
+        let u0 = nonneg(
+            "drive.voltage",
+            dp.voltage.ok_or_else(|| {
+                missing(
+                    "drive.voltage",
+                    "the supply amplitude U0 in V (or give b, c0, k)",
+                )
+            })?,
+        )?;
+        let turns = req_pos("drive.turns", dp.turns, "the coil's turns")?;
+        let r = nonneg(
+            "drive.resistance",
+            dp.resistance
+                .ok_or_else(|| missing("drive.resistance", "the coil resistance in ohm"))?,
+        )?;
+        let s = req_pos("drive.pole_area", dp.pole_area, "the pole-face area in m^2")?;
+        (
+            u0 / turns,
+            2.0 * r / (MU0 * s * turns * turns),
+            1.0 / (MU0 * s),
+        )
+    };
+    Ok(Drive::Electromagnetic {
+        supply,
+        b,
+        c0,
+        k,
+        delta,
+    })
+}
+
+/// `[impulse]`: a velocity jump of the active mass at a cycle and phase.
+fn impulse(
+    kind: MachineKind,
+    ip: &params::ImpulseParams,
+    frequency: f64,
+) -> Result<Option<Impulse>, ParamError> {
+    let impulse = match ip.impulse {
+        None => {
+            forbid("impulse.cycle", ip.cycle, "give impulse.impulse too")?;
+            forbid("impulse.phase", ip.phase, "give impulse.impulse too")?;
+            None
+        }
+        Some(j) => {
+            let j = finite("impulse.impulse", j)?;
+            if kind == MachineKind::Kinematic {
+                return Err(err(
+                    "impulse.impulse",
+                    j,
+                    "an impulse needs a dynamic machine (one_mass or two_mass)",
+                ));
+            }
+            let n = nonneg("impulse.cycle", ip.cycle.unwrap_or(0.0))?;
+            if n.fract() != 0.0 {
+                return Err(err(
+                    "impulse.cycle",
+                    n,
+                    "must be a whole number of cycles >= 0",
+                ));
+            }
+            let ph = ip.phase.unwrap_or(0.0);
+            if !(ph.is_finite() && (0.0..360.0).contains(&ph)) {
+                return Err(err("impulse.phase", ph, "must be in [0, 360) deg"));
+            }
+            Some(Impulse {
+                j,
+                time: (n + ph / 360.0) / frequency,
+            })
+        }
+    };
+    Ok(impulse)
+}
+
+/// `[material]`: none (mass 0 or absent), or a lump or bulk with its contact and friction.
+fn material(
+    kind: MachineKind,
+    machine: Machine,
+    sb: f64,
+    mtp: &params::MaterialParams,
+) -> Result<Option<Material>, ParamError> {
+    let m_tray_inv = |kind: MachineKind| -> f64 {
+        // Inverse mass of the tray seen by a normal contact (MODEL.md section 3).
+        match (kind, machine) {
+            (MachineKind::Kinematic, _) => 0.0,
+            (_, Machine::OneMass { m, .. }) => 1.0 / m,
+            (_, Machine::TwoMass { m1, .. }) => sb * sb / m1,
+            _ => 0.0,
+        }
+    };
+    let m_t = nonneg("material.mass", mtp.mass.unwrap_or(0.0))?;
+    let material = if m_t == 0.0 {
+        // `mass = 0` (given, e.g. a material.mass axis through 0) is an empty tray: the
+        // other material keys do not apply to it. Absent mass with material keys set is
+        // most likely a forgotten mass: refused, naming the first such key.
+        if mtp.mass.is_none() {
+            for (key, v) in [
+                ("material.layers", mtp.layers),
+                ("material.restitution", mtp.restitution),
+                ("material.damping_ratio", mtp.damping_ratio),
+                ("material.stiffness", mtp.stiffness),
+                ("material.layer_stiffness", mtp.layer_stiffness),
+                ("material.drag", mtp.drag),
+                ("material.friction.static", mtp.friction.static_),
+                ("material.friction.sliding", mtp.friction.sliding),
+            ] {
+                forbid(
+                    key,
+                    v,
+                    "material.mass is absent (no material on the tray); give material.mass \
+                     in kg (0 = an empty tray)",
+                )?;
+            }
+        }
+        None
+    } else {
+        let layers_f = mtp.layers.unwrap_or(1.0);
+        if !(layers_f.fract() == 0.0 && layers_f >= 1.0 && layers_f <= MAX_LAYERS as f64) {
+            return Err(err(
+                "material.layers",
+                layers_f,
+                format!("must be a whole number in 1..={MAX_LAYERS}"),
+            ));
+        }
+        let layers = layers_f as usize;
+        let contact_kind = mtp
+            .contact
+            .ok_or_else(|| missing("material.contact", "compliant or rigid"))?;
+        let f_static = mtp.friction.static_.ok_or_else(|| {
+            missing(
+                "material.friction.static",
+                "the static coefficient f_k >= 0",
+            )
+        })?;
+        let f_static = nonneg("material.friction.static", f_static)?;
+        let f_sliding = nonneg(
+            "material.friction.sliding",
+            mtp.friction.sliding.unwrap_or(f_static),
+        )?;
+        if f_sliding > f_static {
+            return Err(err(
+                "material.friction.sliding",
+                f_sliding,
+                format!("must be <= material.friction.static ({f_static})"),
+            ));
+        }
+        let kappa = nonneg("material.drag", mtp.drag.unwrap_or(0.0))?;
+        let contact = match contact_kind {
+            ContactKind::Rigid => rigid_contact(mtp, layers)?,
+            ContactKind::Compliant => compliant_contact(mtp, m_t, layers, m_tray_inv(kind))?,
+        };
+        Some(Material {
+            m_t,
+            layers,
+            contact,
+            f_static,
+            f_sliding,
+            kappa,
+        })
+    };
+    Ok(material)
+}
+
+/// `[initial]`: where the material starts.
+fn initial(ini: &params::InitialParams, has_material: bool) -> Result<Initial, ParamError> {
+    let initial = Initial {
+        drop_height: ini
+            .drop_height
+            .map(|h| nonneg("initial.drop_height", h))
+            .transpose()?,
+        velocity_u: ini
+            .velocity_u
+            .map(|v| finite("initial.velocity_u", v))
+            .transpose()?,
+        velocity_w: ini
+            .velocity_w
+            .map(|v| finite("initial.velocity_w", v))
+            .transpose()?,
+        nudge: Nudge::default(),
+    };
+    if let (Some(vw), None) = (initial.velocity_w, initial.drop_height) {
+        return Err(err(
+            "initial.velocity_w",
+            vw,
+            "needs initial.drop_height (material resting on the tray moves with it)",
+        ));
+    }
+    if !has_material && *ini != params::InitialParams::default() {
+        return Err(err(
+            "initial",
+            "(given)",
+            "there is no material to place (material.mass is 0 or absent)",
+        ));
+    }
+    Ok(initial)
+}
+
+/// A rigid `material.contact` (a lump): its restitution.
+fn rigid_contact(mtp: &params::MaterialParams, layers: usize) -> Result<Contact, ParamError> {
+    if layers != 1 {
+        return Err(err(
+            "material.layers",
+            layers,
+            "rigid contact is for a lump (layers = 1); use compliant for bulk",
+        ));
+    }
+    forbid(
+        "material.stiffness",
+        mtp.stiffness,
+        "a rigid contact has no stiffness",
+    )?;
+    forbid(
+        "material.layer_stiffness",
+        mtp.layer_stiffness,
+        "a rigid contact has no stiffness",
+    )?;
+    forbid(
+        "material.damping_ratio",
+        mtp.damping_ratio,
+        "a rigid contact takes restitution",
+    )?;
+    let e = mtp
+        .restitution
+        .ok_or_else(|| missing("material.restitution", "restitution e in [0, 1]"))?;
+    if !(e.is_finite() && (0.0..=1.0).contains(&e)) {
+        return Err(err(
+            "material.restitution",
+            e,
+            "must be in [0, 1] for rigid contact",
+        ));
+    }
+    Ok(Contact::Rigid { e })
+}
+
+/// A compliant `material.contact`: stiffness and damping at the tray and between layers
+/// (`inv_tray`: the inverse mass of the tray a contact sees).
+fn compliant_contact(
+    mtp: &params::MaterialParams,
+    m_t: f64,
+    layers: usize,
+    inv_tray: f64,
+) -> Result<Contact, ParamError> {
+    let c_tray = req_pos(
+        "material.stiffness",
+        mtp.stiffness,
+        "the contact stiffness c_c in N/m",
+    )?;
+    let c_layer = pos(
+        "material.layer_stiffness",
+        mtp.layer_stiffness.unwrap_or(c_tray),
+    )?;
+    let zeta = match (mtp.restitution, mtp.damping_ratio) {
+        (Some(_), Some(_)) => {
+            return Err(err(
+                "material.restitution",
+                "(given)",
+                "give restitution or damping_ratio, not both",
+            ))
+        }
+        (Some(e), None) => {
+            if !(e.is_finite() && e > 0.0 && e <= 1.0) {
+                return Err(err(
+                    "material.restitution",
+                    e,
+                    "must be in (0, 1] for compliant contact",
+                ));
+            }
+            contact::damping_ratio_for_restitution(e)
+        }
+        (None, Some(z)) => nonneg("material.damping_ratio", z)?,
+        (None, None) => {
+            return Err(missing(
+                "material.restitution",
+                "give restitution (0, 1] or damping_ratio >= 0",
+            ))
+        }
+    };
+    let m_l = m_t / layers as f64;
+    let m_eff_tray = 1.0 / (1.0 / m_l + inv_tray);
+    let m_eff_layer = m_l / 2.0;
+    Ok(Contact::Compliant {
+        c_tray,
+        d_tray: 2.0 * zeta * (c_tray * m_eff_tray).sqrt(),
+        c_layer,
+        d_layer: 2.0 * zeta * (c_layer * m_eff_layer).sqrt(),
+        zeta,
+    })
 }

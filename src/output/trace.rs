@@ -216,9 +216,15 @@ impl<W: Write> TraceCsv<W> {
     pub fn finish(mut self) -> Result<()> {
         let label = self.label.clone();
         if let Some(cause) = self.error.take() {
-            return Err(Error::Csv { path: label.into(), cause });
+            return Err(Error::Csv {
+                path: label.into(),
+                cause,
+            });
         }
-        self.out.flush().map_err(|cause| Error::Io { path: label.into(), cause })
+        self.out.flush().map_err(|cause| Error::Io {
+            path: label.into(),
+            cause,
+        })
     }
 
     fn write_row(&mut self) {

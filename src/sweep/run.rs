@@ -1,7 +1,6 @@
 //! `[run]`: how long each instance runs and with which step, and the per-instance [`Timing`]
 //! a backend receives (cycles turned into seconds, the step checked against the contact).
 
-
 use crate::model::{Instance, ParamError};
 
 use super::file::{RunFile, StepCheck};
