@@ -845,38 +845,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     self.events_gen::<B, C>(&self.s, &aux0, &self.mode, &mut ev0);
                 }
                 self.events_gen::<B, C>(&s1, &aux1, &self.mode, &mut ev1);
-                // Earliest event inside the step.
-                let mut first: Option<(f64, usize)> = None;
-                for i in 0..ev0.n {
-                    if Some(ev0.kind[i]) == suppressed {
-                        continue;
-                    }
-                    let (g0, g1) = (ev0.val[i], ev1.val[i]);
-                    let (n0, n1) = (ev0.noise[i], ev1.noise[i]);
-                    if g1 <= 0.0 {
-                        // Locating or probing needs the start derivatives.
-                        k1_ready!();
-                    }
-                    let theta = if g0 > n0 && g1 <= 0.0 {
-                        Some(self.locate(&k1, h, ev0.kind[i], 0.0, g0, g1))
-                    } else if g0 <= n0 && g1 <= 0.0 && (events_here > 0 || g1 < -n1) {
-                        // The function starts on its boundary (within rounding of zero): after
-                        // its own transition it may leave and come back inside one step (a short
-                        // bounce or slip); otherwise, clearly past zero at the end, it is due now.
-                        match self.probe_positive(&k1, h, ev0.kind[i]) {
-                            Some((a, ga)) => Some(self.locate(&k1, h, ev0.kind[i], a, ga, g1)),
-                            None if g1 < -n1 => Some(0.0),
-                            None => None,
-                        }
-                    } else {
-                        None
-                    };
-                    if let Some(theta) = theta {
-                        if first.is_none_or(|(th, _)| theta < th) {
-                            first = Some((theta, i));
-                        }
-                    }
+                // Locating or probing needs the start derivatives.
+                if (0..ev0.n).any(|i| Some(ev0.kind[i]) != suppressed && ev1.val[i] <= 0.0) {
+                    k1_ready!();
                 }
+                let first = self.earliest_event(&ev0, &ev1, &k1, h, suppressed, events_here);
                 if let Some((theta, i)) = first {
                     events_here += 1;
                     if events_here > 10_000 {
@@ -945,24 +918,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 // Marks due at this time, in order: window start, cycle boundary, impulse, end.
                 // The clock is recomputed from t here, so rotations never drift past a cycle.
                 clk0 = Clock::at(f, t_next);
-                let mut changed = false;
-                if !self.window.started && (self.timing.t_settle - t_next).abs() <= merge {
-                    self.window
-                        .start(&self.ctx, t_next, &self.s, &aux0, &self.mode);
-                    self.marks.insert(TraceEvents::WINDOW_START);
-                }
-                if (t_cycle - t_next).abs() <= merge {
-                    self.window.cycle_boundary(&self.ctx, &self.s, &aux0);
-                    next_cycle += 1;
-                    t_cycle = (next_cycle as f64) / f;
-                }
-                if let Some(imp) = self.ctx.inst.impulse {
-                    if !self.impulse_done && (imp.time - t_next).abs() <= merge {
-                        self.impulse_done = true;
-                        self.apply_impulse(imp.j);
-                        changed = true;
-                    }
-                }
+                let changed =
+                    self.pass_marks(t_next, merge, &mut t_cycle, &mut next_cycle, &aux0);
                 if changed {
                     k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
@@ -976,6 +933,86 @@ impl<'a, O: Observer> Integrator<'a, O> {
             }
             show!();
         }
+        self.finish()
+    }
+
+    /// The earliest event inside a step of length `h` from the start's event values `ev0` to
+    /// the end's `ev1`: its fraction of the step and its index, skipping `suppressed`.
+    /// `events_here`: events already handled inside this step. `k1` must be ready wherever an
+    /// end value is <= 0.
+    #[inline(always)]
+    fn earliest_event(
+        &self,
+        ev0: &Events,
+        ev1: &Events,
+        k1: &State,
+        h: f64,
+        suppressed: Option<Ev>,
+        events_here: u32,
+    ) -> Option<(f64, usize)> {
+        let mut first: Option<(f64, usize)> = None;
+        for i in 0..ev0.n {
+            if Some(ev0.kind[i]) == suppressed {
+                continue;
+            }
+            let (g0, g1) = (ev0.val[i], ev1.val[i]);
+            let (n0, n1) = (ev0.noise[i], ev1.noise[i]);
+            let theta = if g0 > n0 && g1 <= 0.0 {
+                Some(self.locate(k1, h, ev0.kind[i], 0.0, g0, g1))
+            } else if g0 <= n0 && g1 <= 0.0 && (events_here > 0 || g1 < -n1) {
+                // The function starts on its boundary (within rounding of zero): after
+                // its own transition it may leave and come back inside one step (a short
+                // bounce or slip); otherwise, clearly past zero at the end, it is due now.
+                match self.probe_positive(k1, h, ev0.kind[i]) {
+                    Some((a, ga)) => Some(self.locate(k1, h, ev0.kind[i], a, ga, g1)),
+                    None if g1 < -n1 => Some(0.0),
+                    None => None,
+                }
+            } else {
+                None
+            };
+            if let Some(theta) = theta {
+                if first.is_none_or(|(th, _)| theta < th) {
+                    first = Some((theta, i));
+                }
+            }
+        }
+        first
+    }
+
+    /// The marks due at `t` (within `merge`), in order: window start, cycle boundary (then
+    /// `t_cycle` and `next_cycle` move on to the next), impulse. Returns whether the state
+    /// changed (an impulse).
+    fn pass_marks(
+        &mut self,
+        t: f64,
+        merge: f64,
+        t_cycle: &mut f64,
+        next_cycle: &mut u64,
+        aux: &Aux,
+    ) -> bool {
+        let mut changed = false;
+        if !self.window.started && (self.timing.t_settle - t).abs() <= merge {
+            self.window.start(&self.ctx, t, &self.s, aux, &self.mode);
+            self.marks.insert(TraceEvents::WINDOW_START);
+        }
+        if (*t_cycle - t).abs() <= merge {
+            self.window.cycle_boundary(&self.ctx, &self.s, aux);
+            *next_cycle += 1;
+            *t_cycle = (*next_cycle as f64) / self.ctx.inst.frequency;
+        }
+        if let Some(imp) = self.ctx.inst.impulse {
+            if !self.impulse_done && (imp.time - t).abs() <= merge {
+                self.impulse_done = true;
+                self.apply_impulse(imp.j);
+                changed = true;
+            }
+        }
+        changed
+    }
+
+    /// The metrics at the end of the run (or of a run that stopped early).
+    fn finish(self) -> Metrics {
         if let Some(stop) = self.stop {
             let mut m = Metrics::stopped_at(self.t, |m| match stop {
                 Stop::GapClosed => m.gap_closed = true,
