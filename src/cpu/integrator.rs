@@ -617,15 +617,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
         // Show the current time and state to the observer (after each step and event).
         macro_rules! show {
             () => {
-                self.obs.sample(&Sample {
-                    t: self.t,
-                    s: &self.s,
-                    aux: &aux0,
-                    mode: &self.mode,
-                    ctx: &self.ctx,
-                    events: self.marks,
-                });
-                self.marks = TraceEvents::NONE;
+                self.show(&aux0)
             };
         }
         if self.timing.t_settle <= 0.0 {
@@ -690,67 +682,19 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 && !self.mode.rigid_contact
                 && self.ballistic_gen::<B, C>()
             {
-                // Closed-form flight in a loop of its own: whole grid steps with no mark and no
-                // event in them, each the same arithmetic as the general step below takes for
-                // it (which redoes, bit for bit, the step this loop leaves at). Its few live
-                // values stay in registers, where the general step keeps its many on the stack.
-                let n = self.ctx.len;
-                let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
-                // No mark passes inside the loop, so the next one stays where it is.
-                let t_mark = self.next_mark(t_cycle);
-                // Only the four coordinates of the parabola move: s1 and the state agree on the
-                // rest from here on (the mode, and with it snap, leaves them alone in flight).
-                copy_active(&mut s1, &self.s, n);
-                loop {
-                    let t_grid = (grid + 1) as f64 * dt;
-                    if (t_grid - t_mark).abs() <= merge || t_grid >= t_mark {
-                        break;
-                    }
-                    let h = t_grid - self.t;
-                    if !(h > 0.0 && (h - dt).abs() <= merge) {
-                        break;
-                    }
-                    if self.ctx.rigid
-                        && self.s[w(0)] - aux0.y <= 0.0
-                        && self.s[vw(0)] - aux0.vy < 0.0
-                    {
-                        break;
-                    }
-                    let end = clk0.rotate(&rot_full);
-                    s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
-                    s1[VU] = self.s[VU] + h * gu;
-                    s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
-                    s1[vw(0)] = self.s[vw(0)] + h * gw;
-                    if self.ctx.aux_gen::<B, C>(&end, &s1, &self.mode, &mut aux1) {
-                        break;
-                    }
-                    if !s1[..n].iter().sum::<f64>().is_finite() {
-                        break;
-                    }
-                    self.events_gen::<B, C>(&s1, &aux1, &self.mode, &mut ev1);
-                    if (0..ev0.n).any(|i| ev1.val[i] <= 0.0) {
-                        break;
-                    }
-                    self.window
-                        .segment(&self.ctx, self.t, t_grid, &s1, &aux1, &self.mode);
-                    for i in [U, VU, w(0), vw(0)] {
-                        self.s[i] = s1[i];
-                    }
-                    self.t = t_grid;
-                    k1_at = Some(end);
-                    if let Some(e) = &mut k1_expect {
-                        let mut a = Aux::default();
-                        self.ctx.eval_gen::<B, C>(&end, &s1, &self.mode, e, &mut a);
-                    }
-                    std::mem::swap(&mut aux0, &mut aux1);
-                    clk0 = end;
-                    self.snap(&aux0);
-                    std::mem::swap(&mut ev0, &mut ev1);
-                    grid += 1;
-                    #[cfg(test)]
-                    tests::LEAN_STEPS.with(|c| c.set(c.get() + 1));
-                    show!();
-                }
+                self.lean_flight_gen::<B, C>(
+                    t_cycle,
+                    &rot_full,
+                    &mut grid,
+                    &mut clk0,
+                    &mut s1,
+                    &mut aux0,
+                    &mut aux1,
+                    &mut ev0,
+                    &mut ev1,
+                    &mut k1_at,
+                    &mut k1_expect,
+                );
             }
             // Next time to reach: the grid point or a mark, whichever comes first.
             let t_grid = (grid + 1) as f64 * dt;
@@ -934,6 +878,107 @@ impl<'a, O: Observer> Integrator<'a, O> {
             show!();
         }
         self.finish()
+    }
+
+    /// Show the current time, state and marks to the observer (after each step and event).
+    #[inline(always)]
+    fn show(&mut self, aux: &Aux) {
+        self.obs.sample(&Sample {
+            t: self.t,
+            s: &self.s,
+            aux,
+            mode: &self.mode,
+            ctx: &self.ctx,
+            events: self.marks,
+        });
+        self.marks = TraceEvents::NONE;
+    }
+
+    /// The lean loop of closed-form flight (a drag-free lump over a kinematic tray): whole grid
+    /// steps while no mark and no event falls in them, carrying the general step's values
+    /// (`grid`, the start phase `clk0`, the end state `s1`, the forces, the event values, the
+    /// deferred start derivatives) exactly as the general step would leave them.
+    #[inline(always)]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the step loop's carried values, lent to the flight loop"
+    )]
+    fn lean_flight_gen<const B: u8, const C: u8>(
+        &mut self,
+        t_cycle: f64,
+        rot_full: &Rot,
+        grid: &mut u64,
+        clk0: &mut Clock,
+        s1: &mut State,
+        aux0: &mut Box<Aux>,
+        aux1: &mut Box<Aux>,
+        ev0: &mut Box<Events>,
+        ev1: &mut Box<Events>,
+        k1_at: &mut Option<Clock>,
+        k1_expect: &mut Option<Box<State>>,
+    ) {
+        // Closed-form flight in a loop of its own: whole grid steps with no mark and no
+        // event in them, each the same arithmetic as the general step below takes for
+        // it (which redoes, bit for bit, the step this loop leaves at). Its few live
+        // values stay in registers, where the general step keeps its many on the stack.
+        let n = self.ctx.len;
+        let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
+        // No mark passes inside the loop, so the next one stays where it is.
+        let t_mark = self.next_mark(t_cycle);
+        let (dt, merge) = (self.timing.dt, 1e-9 * self.timing.dt);
+        // Only the four coordinates of the parabola move: s1 and the state agree on the
+        // rest from here on (the mode, and with it snap, leaves them alone in flight).
+        copy_active(s1, &self.s, n);
+        loop {
+            let t_grid = (*grid + 1) as f64 * dt;
+            if (t_grid - t_mark).abs() <= merge || t_grid >= t_mark {
+                break;
+            }
+            let h = t_grid - self.t;
+            if !(h > 0.0 && (h - dt).abs() <= merge) {
+                break;
+            }
+            if self.ctx.rigid
+                && self.s[w(0)] - aux0.y <= 0.0
+                && self.s[vw(0)] - aux0.vy < 0.0
+            {
+                break;
+            }
+            let end = clk0.rotate(rot_full);
+            s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
+            s1[VU] = self.s[VU] + h * gu;
+            s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
+            s1[vw(0)] = self.s[vw(0)] + h * gw;
+            if self.ctx.aux_gen::<B, C>(&end, s1, &self.mode, aux1) {
+                break;
+            }
+            if !s1[..n].iter().sum::<f64>().is_finite() {
+                break;
+            }
+            self.events_gen::<B, C>(s1, aux1, &self.mode, ev1);
+            if (0..ev0.n).any(|i| ev1.val[i] <= 0.0) {
+                break;
+            }
+            self.window
+                .segment(&self.ctx, self.t, t_grid, s1, aux1, &self.mode);
+            for i in [U, VU, w(0), vw(0)] {
+                self.s[i] = s1[i];
+            }
+            self.t = t_grid;
+            *k1_at = Some(end);
+            if let Some(e) = k1_expect {
+                let mut a = Aux::default();
+                self.ctx.eval_gen::<B, C>(&end, s1, &self.mode, e, &mut a);
+            }
+            std::mem::swap(aux0, aux1);
+            *clk0 = end;
+            self.snap(aux0);
+            std::mem::swap(ev0, ev1);
+            *grid += 1;
+            #[cfg(test)]
+            tests::LEAN_STEPS.with(|c| c.set(c.get() + 1));
+            self.show(aux0);
+        }
     }
 
     /// The earliest event inside a step of length `h` from the start's event values `ev0` to
