@@ -14,6 +14,7 @@ use super::dynamics::{
 use crate::metrics::Metrics;
 use crate::model::{Drive, Instance, Machine, Supply, MAX_LAYERS};
 use crate::sweep::Timing;
+use crate::trace::TraceEvents;
 
 /// What a trace sees at each accepted step end and at each event.
 pub struct Sample<'a> {
@@ -27,6 +28,9 @@ pub struct Sample<'a> {
     pub mode: &'a Mode,
     /// The prepared instance.
     pub ctx: &'a Ctx,
+    /// Touchdowns, impacts and the window's start and end since the sample before (the marks
+    /// only the integrator knows; the trace derives lift-off, stick and slip from the mode).
+    pub events: TraceEvents,
 }
 
 /// Receives samples during a run (a trace); the plain run uses [`NoObserver`].
@@ -130,6 +134,8 @@ pub struct Integrator<'a, O: Observer> {
     step_noise: f64,
     /// State of the noise's generator (xorshift64*).
     noise_rng: u64,
+    /// Events for the observer's next sample (see [`Sample::events`]).
+    marks: TraceEvents,
 }
 
 /// What one event evaluation inside a step needs besides the integrator (see `loc`).
@@ -427,6 +433,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
             lean_flight: true,
             step_noise: 0.0,
             noise_rng: 0,
+            marks: TraceEvents::NONE,
             loc: RefCell::new(Box::new(LocScratch {
                 sc: Scratch::new(),
                 se: [0.0; NS],
@@ -610,20 +617,15 @@ impl<'a, O: Observer> Integrator<'a, O> {
         // Show the current time and state to the observer (after each step and event).
         macro_rules! show {
             () => {
-                self.obs.sample(&Sample {
-                    t: self.t,
-                    s: &self.s,
-                    aux: &aux0,
-                    mode: &self.mode,
-                    ctx: &self.ctx,
-                })
+                self.show(&aux0)
             };
         }
-        show!();
         if self.timing.t_settle <= 0.0 {
             self.window
                 .start(&self.ctx, 0.0, &self.s, &aux0, &self.mode);
+            self.marks.insert(TraceEvents::WINDOW_START);
         }
+        show!();
         // Boxed so that handing the end values to the next step is a pointer swap.
         let mut ev0 = Box::new(Events::new());
         let mut ev1 = Box::new(Events::new());
@@ -680,67 +682,19 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 && !self.mode.rigid_contact
                 && self.ballistic_gen::<B, C>()
             {
-                // Closed-form flight in a loop of its own: whole grid steps with no mark and no
-                // event in them, each the same arithmetic as the general step below takes for
-                // it (which redoes, bit for bit, the step this loop leaves at). Its few live
-                // values stay in registers, where the general step keeps its many on the stack.
-                let n = self.ctx.len;
-                let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
-                // No mark passes inside the loop, so the next one stays where it is.
-                let t_mark = self.next_mark(t_cycle);
-                // Only the four coordinates of the parabola move: s1 and the state agree on the
-                // rest from here on (the mode, and with it snap, leaves them alone in flight).
-                copy_active(&mut s1, &self.s, n);
-                loop {
-                    let t_grid = (grid + 1) as f64 * dt;
-                    if (t_grid - t_mark).abs() <= merge || t_grid >= t_mark {
-                        break;
-                    }
-                    let h = t_grid - self.t;
-                    if !(h > 0.0 && (h - dt).abs() <= merge) {
-                        break;
-                    }
-                    if self.ctx.rigid
-                        && self.s[w(0)] - aux0.y <= 0.0
-                        && self.s[vw(0)] - aux0.vy < 0.0
-                    {
-                        break;
-                    }
-                    let end = clk0.rotate(&rot_full);
-                    s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
-                    s1[VU] = self.s[VU] + h * gu;
-                    s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
-                    s1[vw(0)] = self.s[vw(0)] + h * gw;
-                    if self.ctx.aux_gen::<B, C>(&end, &s1, &self.mode, &mut aux1) {
-                        break;
-                    }
-                    if !s1[..n].iter().sum::<f64>().is_finite() {
-                        break;
-                    }
-                    self.events_gen::<B, C>(&s1, &aux1, &self.mode, &mut ev1);
-                    if (0..ev0.n).any(|i| ev1.val[i] <= 0.0) {
-                        break;
-                    }
-                    self.window
-                        .segment(&self.ctx, self.t, t_grid, &s1, &aux1, &self.mode);
-                    for i in [U, VU, w(0), vw(0)] {
-                        self.s[i] = s1[i];
-                    }
-                    self.t = t_grid;
-                    k1_at = Some(end);
-                    if let Some(e) = &mut k1_expect {
-                        let mut a = Aux::default();
-                        self.ctx.eval_gen::<B, C>(&end, &s1, &self.mode, e, &mut a);
-                    }
-                    std::mem::swap(&mut aux0, &mut aux1);
-                    clk0 = end;
-                    self.snap(&aux0);
-                    std::mem::swap(&mut ev0, &mut ev1);
-                    grid += 1;
-                    #[cfg(test)]
-                    tests::LEAN_STEPS.with(|c| c.set(c.get() + 1));
-                    show!();
-                }
+                self.lean_flight_gen::<B, C>(
+                    t_cycle,
+                    &rot_full,
+                    &mut grid,
+                    &mut clk0,
+                    &mut s1,
+                    &mut aux0,
+                    &mut aux1,
+                    &mut ev0,
+                    &mut ev1,
+                    &mut k1_at,
+                    &mut k1_expect,
+                );
             }
             // Next time to reach: the grid point or a mark, whichever comes first.
             let t_grid = (grid + 1) as f64 * dt;
@@ -835,38 +789,11 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     self.events_gen::<B, C>(&self.s, &aux0, &self.mode, &mut ev0);
                 }
                 self.events_gen::<B, C>(&s1, &aux1, &self.mode, &mut ev1);
-                // Earliest event inside the step.
-                let mut first: Option<(f64, usize)> = None;
-                for i in 0..ev0.n {
-                    if Some(ev0.kind[i]) == suppressed {
-                        continue;
-                    }
-                    let (g0, g1) = (ev0.val[i], ev1.val[i]);
-                    let (n0, n1) = (ev0.noise[i], ev1.noise[i]);
-                    if g1 <= 0.0 {
-                        // Locating or probing needs the start derivatives.
-                        k1_ready!();
-                    }
-                    let theta = if g0 > n0 && g1 <= 0.0 {
-                        Some(self.locate(&k1, h, ev0.kind[i], 0.0, g0, g1))
-                    } else if g0 <= n0 && g1 <= 0.0 && (events_here > 0 || g1 < -n1) {
-                        // The function starts on its boundary (within rounding of zero): after
-                        // its own transition it may leave and come back inside one step (a short
-                        // bounce or slip); otherwise, clearly past zero at the end, it is due now.
-                        match self.probe_positive(&k1, h, ev0.kind[i]) {
-                            Some((a, ga)) => Some(self.locate(&k1, h, ev0.kind[i], a, ga, g1)),
-                            None if g1 < -n1 => Some(0.0),
-                            None => None,
-                        }
-                    } else {
-                        None
-                    };
-                    if let Some(theta) = theta {
-                        if first.is_none_or(|(th, _)| theta < th) {
-                            first = Some((theta, i));
-                        }
-                    }
+                // Locating or probing needs the start derivatives.
+                if (0..ev0.n).any(|i| Some(ev0.kind[i]) != suppressed && ev1.val[i] <= 0.0) {
+                    k1_ready!();
                 }
+                let first = self.earliest_event(&ev0, &ev1, &k1, h, suppressed, events_here);
                 if let Some((theta, i)) = first {
                     events_here += 1;
                     if events_here > 10_000 {
@@ -935,35 +862,202 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 // Marks due at this time, in order: window start, cycle boundary, impulse, end.
                 // The clock is recomputed from t here, so rotations never drift past a cycle.
                 clk0 = Clock::at(f, t_next);
-                let mut changed = false;
-                if !self.window.started && (self.timing.t_settle - t_next).abs() <= merge {
-                    self.window
-                        .start(&self.ctx, t_next, &self.s, &aux0, &self.mode);
-                }
-                if (t_cycle - t_next).abs() <= merge {
-                    self.window.cycle_boundary(&self.ctx, &self.s, &aux0);
-                    next_cycle += 1;
-                    t_cycle = (next_cycle as f64) / f;
-                }
-                if let Some(imp) = self.ctx.inst.impulse {
-                    if !self.impulse_done && (imp.time - t_next).abs() <= merge {
-                        self.impulse_done = true;
-                        self.apply_impulse(imp.j);
-                        changed = true;
-                    }
-                }
+                let changed =
+                    self.pass_marks(t_next, merge, &mut t_cycle, &mut next_cycle, &aux0);
                 if changed {
                     k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
                     ev_fresh = false;
                 }
                 if (t_end - t_next).abs() <= merge || t_next >= t_end {
+                    self.marks.insert(TraceEvents::WINDOW_END);
                     show!();
                     break;
                 }
             }
             show!();
         }
+        self.finish()
+    }
+
+    /// Show the current time, state and marks to the observer (after each step and event).
+    #[inline(always)]
+    fn show(&mut self, aux: &Aux) {
+        self.obs.sample(&Sample {
+            t: self.t,
+            s: &self.s,
+            aux,
+            mode: &self.mode,
+            ctx: &self.ctx,
+            events: self.marks,
+        });
+        self.marks = TraceEvents::NONE;
+    }
+
+    /// The lean loop of closed-form flight (a drag-free lump over a kinematic tray): whole grid
+    /// steps while no mark and no event falls in them, carrying the general step's values
+    /// (`grid`, the start phase `clk0`, the end state `s1`, the forces, the event values, the
+    /// deferred start derivatives) exactly as the general step would leave them.
+    #[inline(always)]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the step loop's carried values, lent to the flight loop"
+    )]
+    fn lean_flight_gen<const B: u8, const C: u8>(
+        &mut self,
+        t_cycle: f64,
+        rot_full: &Rot,
+        grid: &mut u64,
+        clk0: &mut Clock,
+        s1: &mut State,
+        aux0: &mut Box<Aux>,
+        aux1: &mut Box<Aux>,
+        ev0: &mut Box<Events>,
+        ev1: &mut Box<Events>,
+        k1_at: &mut Option<Clock>,
+        k1_expect: &mut Option<Box<State>>,
+    ) {
+        // Closed-form flight in a loop of its own: whole grid steps with no mark and no
+        // event in them, each the same arithmetic as the general step below takes for
+        // it (which redoes, bit for bit, the step this loop leaves at). Its few live
+        // values stay in registers, where the general step keeps its many on the stack.
+        let n = self.ctx.len;
+        let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
+        // No mark passes inside the loop, so the next one stays where it is.
+        let t_mark = self.next_mark(t_cycle);
+        let (dt, merge) = (self.timing.dt, 1e-9 * self.timing.dt);
+        // Only the four coordinates of the parabola move: s1 and the state agree on the
+        // rest from here on (the mode, and with it snap, leaves them alone in flight).
+        copy_active(s1, &self.s, n);
+        loop {
+            let t_grid = (*grid + 1) as f64 * dt;
+            if (t_grid - t_mark).abs() <= merge || t_grid >= t_mark {
+                break;
+            }
+            let h = t_grid - self.t;
+            if !(h > 0.0 && (h - dt).abs() <= merge) {
+                break;
+            }
+            if self.ctx.rigid
+                && self.s[w(0)] - aux0.y <= 0.0
+                && self.s[vw(0)] - aux0.vy < 0.0
+            {
+                break;
+            }
+            let end = clk0.rotate(rot_full);
+            s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
+            s1[VU] = self.s[VU] + h * gu;
+            s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
+            s1[vw(0)] = self.s[vw(0)] + h * gw;
+            if self.ctx.aux_gen::<B, C>(&end, s1, &self.mode, aux1) {
+                break;
+            }
+            if !s1[..n].iter().sum::<f64>().is_finite() {
+                break;
+            }
+            self.events_gen::<B, C>(s1, aux1, &self.mode, ev1);
+            if (0..ev0.n).any(|i| ev1.val[i] <= 0.0) {
+                break;
+            }
+            self.window
+                .segment(&self.ctx, self.t, t_grid, s1, aux1, &self.mode);
+            for i in [U, VU, w(0), vw(0)] {
+                self.s[i] = s1[i];
+            }
+            self.t = t_grid;
+            *k1_at = Some(end);
+            if let Some(e) = k1_expect {
+                let mut a = Aux::default();
+                self.ctx.eval_gen::<B, C>(&end, s1, &self.mode, e, &mut a);
+            }
+            std::mem::swap(aux0, aux1);
+            *clk0 = end;
+            self.snap(aux0);
+            std::mem::swap(ev0, ev1);
+            *grid += 1;
+            #[cfg(test)]
+            tests::LEAN_STEPS.with(|c| c.set(c.get() + 1));
+            self.show(aux0);
+        }
+    }
+
+    /// The earliest event inside a step of length `h` from the start's event values `ev0` to
+    /// the end's `ev1`: its fraction of the step and its index, skipping `suppressed`.
+    /// `events_here`: events already handled inside this step. `k1` must be ready wherever an
+    /// end value is <= 0.
+    #[inline(always)]
+    fn earliest_event(
+        &self,
+        ev0: &Events,
+        ev1: &Events,
+        k1: &State,
+        h: f64,
+        suppressed: Option<Ev>,
+        events_here: u32,
+    ) -> Option<(f64, usize)> {
+        let mut first: Option<(f64, usize)> = None;
+        for i in 0..ev0.n {
+            if Some(ev0.kind[i]) == suppressed {
+                continue;
+            }
+            let (g0, g1) = (ev0.val[i], ev1.val[i]);
+            let (n0, n1) = (ev0.noise[i], ev1.noise[i]);
+            let theta = if g0 > n0 && g1 <= 0.0 {
+                Some(self.locate(k1, h, ev0.kind[i], 0.0, g0, g1))
+            } else if g0 <= n0 && g1 <= 0.0 && (events_here > 0 || g1 < -n1) {
+                // The function starts on its boundary (within rounding of zero): after
+                // its own transition it may leave and come back inside one step (a short
+                // bounce or slip); otherwise, clearly past zero at the end, it is due now.
+                match self.probe_positive(k1, h, ev0.kind[i]) {
+                    Some((a, ga)) => Some(self.locate(k1, h, ev0.kind[i], a, ga, g1)),
+                    None if g1 < -n1 => Some(0.0),
+                    None => None,
+                }
+            } else {
+                None
+            };
+            if let Some(theta) = theta {
+                if first.is_none_or(|(th, _)| theta < th) {
+                    first = Some((theta, i));
+                }
+            }
+        }
+        first
+    }
+
+    /// The marks due at `t` (within `merge`), in order: window start, cycle boundary (then
+    /// `t_cycle` and `next_cycle` move on to the next), impulse. Returns whether the state
+    /// changed (an impulse).
+    fn pass_marks(
+        &mut self,
+        t: f64,
+        merge: f64,
+        t_cycle: &mut f64,
+        next_cycle: &mut u64,
+        aux: &Aux,
+    ) -> bool {
+        let mut changed = false;
+        if !self.window.started && (self.timing.t_settle - t).abs() <= merge {
+            self.window.start(&self.ctx, t, &self.s, aux, &self.mode);
+            self.marks.insert(TraceEvents::WINDOW_START);
+        }
+        if (*t_cycle - t).abs() <= merge {
+            self.window.cycle_boundary(&self.ctx, &self.s, aux);
+            *next_cycle += 1;
+            *t_cycle = (*next_cycle as f64) / self.ctx.inst.frequency;
+        }
+        if let Some(imp) = self.ctx.inst.impulse {
+            if !self.impulse_done && (imp.time - t).abs() <= merge {
+                self.impulse_done = true;
+                self.apply_impulse(imp.j);
+                changed = true;
+            }
+        }
+        changed
+    }
+
+    /// The metrics at the end of the run (or of a run that stopped early).
+    fn finish(self) -> Metrics {
         if let Some(stop) = self.stop {
             let mut m = Metrics::stopped_at(self.t, |m| match stop {
                 Stop::GapClosed => m.gap_closed = true,
@@ -1175,7 +1269,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 };
                 if j == 0 {
                     // The penetration rate p' = y' - w_1' is the incoming normal speed.
-                    self.window.touchdown(&self.ctx, pd);
+                    self.marks.insert(TraceEvents::TOUCHDOWN);
+                    if self.window.touchdown(&self.ctx, pd) {
+                        self.marks.insert(TraceEvents::IMPACT);
+                    }
                     if self.mode.phase[0] == Phase::Pressing {
                         self.resolve_friction(false);
                     }
@@ -1260,7 +1357,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
         if v_n >= 0.0 {
             return;
         }
-        self.window.touchdown(&self.ctx, v_n);
+        self.marks.insert(TraceEvents::TOUCHDOWN);
+        if self.window.touchdown(&self.ctx, v_n) {
+            self.marks.insert(TraceEvents::IMPACT);
+        }
         let saved = self.s;
         let win_saved = self.window.clone();
         if !self.impact(e) {
@@ -1285,7 +1385,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 self.s = saved;
                 self.window = win_saved;
                 self.window.touchdown(&self.ctx, v_n);
-                self.window.chatter_tail(&self.ctx, v_n, e);
+                if self.window.chatter_tail(&self.ctx, v_n, e) {
+                    // Rebounds counted as impacts without touchdowns of their own.
+                    self.marks.insert(TraceEvents::IMPACT);
+                }
                 if !self.impact(0.0) {
                     self.stop = Some(Stop::Painleve);
                     return;

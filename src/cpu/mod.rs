@@ -2,10 +2,14 @@
 //! It is written from MODEL.md, independently of the shaders.
 
 pub mod accum;
+pub mod backend;
 pub mod dynamics;
 pub mod integrator;
+pub mod trace;
 
+pub use backend::CpuBackend;
 pub use integrator::{NoObserver, Observer, Sample};
+pub use trace::trace;
 
 use crate::metrics::Metrics;
 use crate::model::Instance;
