@@ -697,15 +697,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 );
             }
             // Next time to reach: the grid point or a mark, whichever comes first.
-            let t_grid = (grid + 1) as f64 * dt;
-            let t_mark = self.next_mark(t_cycle);
-            let (t_next, on_grid, on_mark) = if (t_grid - t_mark).abs() <= merge {
-                (t_mark, true, true)
-            } else if t_grid < t_mark {
-                (t_grid, true, false)
-            } else {
-                (t_mark, false, true)
-            };
+            let (t_next, on_grid, on_mark) = self.next_stop(grid, t_cycle);
             let h = t_next - self.t;
             if self.ctx.rigid && !self.mode.rigid_contact && self.ctx.k > 0 {
                 // A lump found at or below the tray surface while approaching it (rounding at a
@@ -738,11 +730,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     // power integrands are all zero, so the quadratures stand still.
                     let n = self.ctx.len;
                     copy_active(&mut s1, &self.s, n);
-                    let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
-                    s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
-                    s1[VU] = self.s[VU] + h * gu;
-                    s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
-                    s1[vw(0)] = self.s[vw(0)] + h * gw;
+                    self.parabola(h, &mut s1);
                 } else {
                     k1_ready!();
                     let pl = rk4_gen::<B, C>(
@@ -789,11 +777,20 @@ impl<'a, O: Observer> Integrator<'a, O> {
                     self.events_gen::<B, C>(&self.s, &aux0, &self.mode, &mut ev0);
                 }
                 self.events_gen::<B, C>(&s1, &aux1, &self.mode, &mut ev1);
-                // Locating or probing needs the start derivatives.
-                if (0..ev0.n).any(|i| Some(ev0.kind[i]) != suppressed && ev1.val[i] <= 0.0) {
+                // Earliest event inside the step.
+                let mut first: Option<(f64, usize)> = None;
+                for i in 0..ev0.n {
+                    if Some(ev0.kind[i]) == suppressed || !(ev1.val[i] <= 0.0) {
+                        continue;
+                    }
+                    // Locating or probing needs the start derivatives.
                     k1_ready!();
+                    if let Some(theta) = self.crossing(&ev0, &ev1, i, &k1, h, events_here) {
+                        if first.is_none_or(|(th, _)| theta < th) {
+                            first = Some((theta, i));
+                        }
+                    }
                 }
-                let first = self.earliest_event(&ev0, &ev1, &k1, h, suppressed, events_here);
                 if let Some((theta, i)) = first {
                     events_here += 1;
                     if events_here > 10_000 {
@@ -813,16 +810,8 @@ impl<'a, O: Observer> Integrator<'a, O> {
                         repeats = 0;
                     }
                     last_event = Some((ev0.kind[i], te));
-                    let mut se = [0.0; NS];
-                    self.substep(&k1, theta * h, &mut se);
-                    let mut kd = [0.0; NS];
-                    let auxe = self.eval(te, &se, &self.mode, &mut kd);
-                    self.window
-                        .segment(&self.ctx, self.t, te, &se, &auxe, &self.mode);
-                    self.t = te;
-                    self.s = se;
+                    self.advance_to_event(ev0.kind[i], te, theta * h, &k1);
                     ev_fresh = false;
-                    self.transition(ev0.kind[i], &auxe);
                     if self.stop.is_some() {
                         break;
                     }
@@ -880,6 +869,48 @@ impl<'a, O: Observer> Integrator<'a, O> {
         self.finish()
     }
 
+    /// The next time the general step reaches: the next grid point or the next mark, whichever
+    /// comes first (merged when within rounding), and whether it is on the grid, on a mark.
+    #[inline(always)]
+    fn next_stop(&self, grid: u64, t_cycle: f64) -> (f64, bool, bool) {
+        let dt = self.timing.dt;
+        let merge = 1e-9 * dt;
+        let t_grid = (grid + 1) as f64 * dt;
+        let t_mark = self.next_mark(t_cycle);
+        if (t_grid - t_mark).abs() <= merge {
+            (t_mark, true, true)
+        } else if t_grid < t_mark {
+            (t_grid, true, false)
+        } else {
+            (t_mark, false, true)
+        }
+    }
+
+    /// A flight of length `h` in closed form: the parabola of the lump's four coordinates
+    /// (what RK4 would give up to rounding, for a quarter of the work), written into `s1`.
+    #[inline(always)]
+    fn parabola(&self, h: f64, s1: &mut State) {
+        let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
+        s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
+        s1[VU] = self.s[VU] + h * gu;
+        s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
+        s1[vw(0)] = self.s[vw(0)] + h * gw;
+    }
+
+    /// Move to an event of `kind` located at `te`, a sub-step `sub_h` from the current time
+    /// (start derivatives `k1`), book the smooth motion up to it and apply its transition.
+    fn advance_to_event(&mut self, kind: Ev, te: f64, sub_h: f64, k1: &State) {
+        let mut se = [0.0; NS];
+        self.substep(k1, sub_h, &mut se);
+        let mut kd = [0.0; NS];
+        let auxe = self.eval(te, &se, &self.mode, &mut kd);
+        self.window
+            .segment(&self.ctx, self.t, te, &se, &auxe, &self.mode);
+        self.t = te;
+        self.s = se;
+        self.transition(kind, &auxe);
+    }
+
     /// Show the current time, state and marks to the observer (after each step and event).
     #[inline(always)]
     fn show(&mut self, aux: &Aux) {
@@ -922,15 +953,20 @@ impl<'a, O: Observer> Integrator<'a, O> {
         // it (which redoes, bit for bit, the step this loop leaves at). Its few live
         // values stay in registers, where the general step keeps its many on the stack.
         let n = self.ctx.len;
-        let (gu, gw) = (self.ctx.g_u, self.ctx.g_w);
         // No mark passes inside the loop, so the next one stays where it is.
         let t_mark = self.next_mark(t_cycle);
         let (dt, merge) = (self.timing.dt, 1e-9 * self.timing.dt);
         // Only the four coordinates of the parabola move: s1 and the state agree on the
         // rest from here on (the mode, and with it snap, leaves them alone in flight).
         copy_active(s1, &self.s, n);
+        // The carried values as locals for the loop (registers; the boxes' contents are
+        // swapped by swapping references), written back when it ends.
+        let (mut g, mut clk, mut moved) = (*grid, *clk0, false);
+        let (mut a0, mut a1): (&mut Aux, &mut Aux) = (&mut **aux0, &mut **aux1);
+        let (mut e0, mut e1): (&mut Events, &mut Events) = (&mut **ev0, &mut **ev1);
+        let mut swapped = false;
         loop {
-            let t_grid = (*grid + 1) as f64 * dt;
+            let t_grid = (g + 1) as f64 * dt;
             if (t_grid - t_mark).abs() <= merge || t_grid >= t_mark {
                 break;
             }
@@ -938,91 +974,82 @@ impl<'a, O: Observer> Integrator<'a, O> {
             if !(h > 0.0 && (h - dt).abs() <= merge) {
                 break;
             }
-            if self.ctx.rigid
-                && self.s[w(0)] - aux0.y <= 0.0
-                && self.s[vw(0)] - aux0.vy < 0.0
-            {
+            if self.ctx.rigid && self.s[w(0)] - a0.y <= 0.0 && self.s[vw(0)] - a0.vy < 0.0 {
                 break;
             }
-            let end = clk0.rotate(rot_full);
-            s1[U] = self.s[U] + h * (self.s[VU] + 0.5 * h * gu);
-            s1[VU] = self.s[VU] + h * gu;
-            s1[w(0)] = self.s[w(0)] + h * (self.s[vw(0)] + 0.5 * h * gw);
-            s1[vw(0)] = self.s[vw(0)] + h * gw;
-            if self.ctx.aux_gen::<B, C>(&end, s1, &self.mode, aux1) {
+            let end = clk.rotate(rot_full);
+            self.parabola(h, s1);
+            if self.ctx.aux_gen::<B, C>(&end, s1, &self.mode, a1) {
                 break;
             }
             if !s1[..n].iter().sum::<f64>().is_finite() {
                 break;
             }
-            self.events_gen::<B, C>(s1, aux1, &self.mode, ev1);
-            if (0..ev0.n).any(|i| ev1.val[i] <= 0.0) {
+            self.events_gen::<B, C>(s1, a1, &self.mode, e1);
+            if (0..e0.n).any(|i| e1.val[i] <= 0.0) {
                 break;
             }
             self.window
-                .segment(&self.ctx, self.t, t_grid, s1, aux1, &self.mode);
+                .segment(&self.ctx, self.t, t_grid, s1, a1, &self.mode);
             for i in [U, VU, w(0), vw(0)] {
                 self.s[i] = s1[i];
             }
             self.t = t_grid;
-            *k1_at = Some(end);
             if let Some(e) = k1_expect {
                 let mut a = Aux::default();
                 self.ctx.eval_gen::<B, C>(&end, s1, &self.mode, e, &mut a);
             }
-            std::mem::swap(aux0, aux1);
-            *clk0 = end;
-            self.snap(aux0);
-            std::mem::swap(ev0, ev1);
-            *grid += 1;
+            std::mem::swap(&mut a0, &mut a1);
+            clk = end;
+            moved = true;
+            self.snap(a0);
+            std::mem::swap(&mut e0, &mut e1);
+            swapped = !swapped;
+            g += 1;
             #[cfg(test)]
             tests::LEAN_STEPS.with(|c| c.set(c.get() + 1));
-            self.show(aux0);
+            self.show(a0);
+        }
+        if moved {
+            // The start derivatives belong to the new start's phase, evaluated on demand.
+            *k1_at = Some(clk);
+        }
+        (*grid, *clk0) = (g, clk);
+        if swapped {
+            std::mem::swap(aux0, aux1);
+            std::mem::swap(ev0, ev1);
         }
     }
 
-    /// The earliest event inside a step of length `h` from the start's event values `ev0` to
-    /// the end's `ev1`: its fraction of the step and its index, skipping `suppressed`.
-    /// `events_here`: events already handled inside this step. `k1` must be ready wherever an
-    /// end value is <= 0.
+    /// Where inside a step of length `h` event `i` fires, as a fraction of the step, given its
+    /// value at the start (`ev0`) and at the end (`ev1`, where it is <= 0); None if it does
+    /// not. `events_here`: events already handled inside this step; `k1`: the start derivatives.
     #[inline(always)]
-    fn earliest_event(
+    fn crossing(
         &self,
         ev0: &Events,
         ev1: &Events,
+        i: usize,
         k1: &State,
         h: f64,
-        suppressed: Option<Ev>,
         events_here: u32,
-    ) -> Option<(f64, usize)> {
-        let mut first: Option<(f64, usize)> = None;
-        for i in 0..ev0.n {
-            if Some(ev0.kind[i]) == suppressed {
-                continue;
+    ) -> Option<f64> {
+        let (g0, g1) = (ev0.val[i], ev1.val[i]);
+        let (n0, n1) = (ev0.noise[i], ev1.noise[i]);
+        if g0 > n0 && g1 <= 0.0 {
+            Some(self.locate(k1, h, ev0.kind[i], 0.0, g0, g1))
+        } else if g0 <= n0 && g1 <= 0.0 && (events_here > 0 || g1 < -n1) {
+            // The function starts on its boundary (within rounding of zero): after its own
+            // transition it may leave and come back inside one step (a short bounce or slip);
+            // otherwise, clearly past zero at the end, it is due now.
+            match self.probe_positive(k1, h, ev0.kind[i]) {
+                Some((a, ga)) => Some(self.locate(k1, h, ev0.kind[i], a, ga, g1)),
+                None if g1 < -n1 => Some(0.0),
+                None => None,
             }
-            let (g0, g1) = (ev0.val[i], ev1.val[i]);
-            let (n0, n1) = (ev0.noise[i], ev1.noise[i]);
-            let theta = if g0 > n0 && g1 <= 0.0 {
-                Some(self.locate(k1, h, ev0.kind[i], 0.0, g0, g1))
-            } else if g0 <= n0 && g1 <= 0.0 && (events_here > 0 || g1 < -n1) {
-                // The function starts on its boundary (within rounding of zero): after
-                // its own transition it may leave and come back inside one step (a short
-                // bounce or slip); otherwise, clearly past zero at the end, it is due now.
-                match self.probe_positive(k1, h, ev0.kind[i]) {
-                    Some((a, ga)) => Some(self.locate(k1, h, ev0.kind[i], a, ga, g1)),
-                    None if g1 < -n1 => Some(0.0),
-                    None => None,
-                }
-            } else {
-                None
-            };
-            if let Some(theta) = theta {
-                if first.is_none_or(|(th, _)| theta < th) {
-                    first = Some((theta, i));
-                }
-            }
+        } else {
+            None
         }
-        first
     }
 
     /// The marks due at `t` (within `merge`), in order: window start, cycle boundary (then
