@@ -780,7 +780,9 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 // Earliest event inside the step.
                 let mut first: Option<(f64, usize)> = None;
                 for i in 0..ev0.n {
-                    if Some(ev0.kind[i]) == suppressed || !(ev1.val[i] <= 0.0) {
+                    // Only an end value <= 0 can fire (a NaN does not).
+                    let at_or_past = ev1.val[i] <= 0.0;
+                    if Some(ev0.kind[i]) == suppressed || !at_or_past {
                         continue;
                     }
                     // Locating or probing needs the start derivatives.
@@ -851,8 +853,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
                 // Marks due at this time, in order: window start, cycle boundary, impulse, end.
                 // The clock is recomputed from t here, so rotations never drift past a cycle.
                 clk0 = Clock::at(f, t_next);
-                let changed =
-                    self.pass_marks(t_next, merge, &mut t_cycle, &mut next_cycle, &aux0);
+                let changed = self.pass_marks(t_next, merge, &mut t_cycle, &mut next_cycle, &aux0);
                 if changed {
                     k1_at = None;
                     *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
