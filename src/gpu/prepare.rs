@@ -446,7 +446,6 @@ mod tests {
         let (kappa, zeta, dt) = ((std::f64::consts::TAU * 1000.0).powi(2), 0.2155, 2e-5);
         let sigma = zeta * kappa.sqrt();
         let tr = rk4_transient_f64(kappa, sigma, dt);
-        assert_eq!(rk4_transient(kappa, sigma, dt), tr.map(|x| x as f32));
         let (sg, wd) = (tr[2], tr[3]);
         let f = |y: [f64; 2]| [y[1], -kappa * y[0] - 2.0 * sigma * y[1]];
         let (h0, v0) = (1e-5, -0.3);

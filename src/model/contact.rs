@@ -68,13 +68,36 @@ mod tests {
         assert!((a - (-2.0f64).exp()).abs() < 1e-5 && (b - (-2.0f64).exp()).abs() < 1e-5);
     }
 
+    /// The restitution of a clamped Kelvin-Voigt contact, simulated: a unit mass meets a unit
+    /// spring with damping 2 zeta at unit speed; the force max(0, p + 2 zeta p') pushes it
+    /// back until it vanishes (or the contact opens); then it leaves at constant speed.
+    fn simulated_restitution(zeta: f64) -> f64 {
+        let acc = |p: f64, v: f64| -(p + 2.0 * zeta * v).max(0.0);
+        let (mut p, mut v, dt) = (0.0f64, 1.0f64, 1e-5);
+        loop {
+            let (k1p, k1v) = (v, acc(p, v));
+            let (k2p, k2v) = (v + 0.5 * dt * k1v, acc(p + 0.5 * dt * k1p, v + 0.5 * dt * k1v));
+            let (k3p, k3v) = (v + 0.5 * dt * k2v, acc(p + 0.5 * dt * k2p, v + 0.5 * dt * k2v));
+            let (k4p, k4v) = (v + dt * k3v, acc(p + dt * k3p, v + dt * k3v));
+            p += dt / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p);
+            v += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+            if p <= 0.0 || (v < 0.0 && p + 2.0 * zeta * v <= 0.0) {
+                return -v;
+            }
+        }
+    }
+
     #[test]
-    fn clamped_damping_is_below_the_unclamped_value() {
-        // The clamp removes the attractive end of the contact, so it takes more damping for the same e.
+    fn the_relation_is_that_of_a_simulated_clamped_contact() {
+        for zeta in [0.05, 0.2155, 0.5, 1.0, 1.7] {
+            let e = restitution_for_damping_ratio(zeta);
+            let sim = simulated_restitution(zeta);
+            assert!((e - sim).abs() < 1e-4, "zeta {zeta}: relation {e}, simulated {sim}");
+        }
+        // The clamp ends the contact early, so it takes more damping than the unclamped
+        // relation -ln(e)/sqrt(pi^2 + ln^2 e) for the same e.
         let e: f64 = 0.5;
         let unclamped = -e.ln() / (std::f64::consts::PI.powi(2) + e.ln().powi(2)).sqrt();
-        let clamped = damping_ratio_for_restitution(e);
-        assert!((unclamped - 0.2155).abs() < 1e-3);
-        assert!(clamped > unclamped, "{clamped} vs {unclamped}");
+        assert!(damping_ratio_for_restitution(e) > unclamped);
     }
 }
