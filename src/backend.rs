@@ -61,9 +61,3 @@ pub trait Backend {
         Ok(())
     }
 }
-
-/// A convenience path for tests written against `vibrosweep::backend::CpuBackend` (the type
-/// lives in `crate::cpu`, also re-exported as `vibrosweep::CpuBackend`). The only line of this
-/// module that names a backend; drop it once those tests import `vibrosweep::CpuBackend`.
-#[doc(hidden)]
-pub use crate::cpu::CpuBackend;

@@ -553,7 +553,10 @@ drop_height = 0.003
         let (h, e, gr) = (0.003f64, 0.5f64, 9.81f64);
         let v = (2.0 * gr * h).sqrt();
         let expect = ((2.0 * h / gr).sqrt() + 2.0 * e * v / ((1.0 - e) * gr)) / 0.3;
-        for (side, g) in [("gpu", &gpu.run_batch(&b).unwrap()[0]), ("cpu", &cpu(&b)[0])] {
+        for (side, g) in [
+            ("gpu", &gpu.run_batch(&b).unwrap()[0]),
+            ("cpu", &cpu(&b)[0]),
+        ] {
             assert!(
                 (g.flight - expect).abs() < 0.01,
                 "{side}: flight {} vs analytic {expect}",
@@ -854,7 +857,9 @@ pub fn runs_are_deterministic_and_chunking_does_not_change_rows() {
                         m.cells()
                             .iter()
                             .map(|c| match c {
-                                vibrosweep::metrics::Cell::Real(v) => format!("{:016x}", v.to_bits()),
+                                vibrosweep::metrics::Cell::Real(v) => {
+                                    format!("{:016x}", v.to_bits())
+                                }
                                 other => format!("{other:?}"),
                             })
                             .collect()
@@ -1725,15 +1730,18 @@ restitution = 0.3
 static = 0.0
 sliding = 0.0
 "#;
-    with_gpu("gpu_frictionless_incline_accelerates_at_g_sin_theta", |gpu| {
-        let m = &gpu.run_batch(&batch(&sweep(text))).unwrap()[0];
-        let omega = 2.0 * std::f64::consts::PI * 50.0;
-        let v0 = 0.5e-3 * 30f64.to_radians().cos() * omega;
-        let expect = v0 - 9.81 * 10f64.to_radians().sin() * 0.5 * (0.1 + 0.4);
-        assert!(
-            (m.transport_speed / expect - 1.0).abs() < 1e-3,
-            "transport {} vs {expect}",
-            m.transport_speed
-        );
-    });
+    with_gpu(
+        "gpu_frictionless_incline_accelerates_at_g_sin_theta",
+        |gpu| {
+            let m = &gpu.run_batch(&batch(&sweep(text))).unwrap()[0];
+            let omega = 2.0 * std::f64::consts::PI * 50.0;
+            let v0 = 0.5e-3 * 30f64.to_radians().cos() * omega;
+            let expect = v0 - 9.81 * 10f64.to_radians().sin() * 0.5 * (0.1 + 0.4);
+            assert!(
+                (m.transport_speed / expect - 1.0).abs() < 1e-3,
+                "transport {} vs {expect}",
+                m.transport_speed
+            );
+        },
+    );
 }

@@ -145,7 +145,9 @@ impl RowScales {
         };
         RowScales {
             dt: timing.dt,
-            window_cycles: ((timing.t_end - timing.t_settle) * inst.frequency).floor().max(1.0),
+            window_cycles: ((timing.t_end - timing.t_settle) * inst.frequency)
+                .floor()
+                .max(1.0),
             omega: inst.omega,
             g_n: -inst.g_w,
             mass: m_t + machine,
@@ -180,7 +182,9 @@ fn tolerance(rule: Rule, v: f64, r: &Metrics, tol: &Tolerances, sc: &RowScales) 
         }
         Rule::Amp => tol.amp(v, a),
         Rule::Throw(pct) => {
-            0.01 * pct as f64 * v.abs().max(tol.amp_floor * a * sc.omega * sc.omega / sc.g_n)
+            0.01 * pct as f64
+                * v.abs()
+                    .max(tol.amp_floor * a * sc.omega * sc.omega / sc.g_n)
         }
         Rule::Spread => 0.01 + 0.05 * v.abs(),
         Rule::Fraction => 0.005,

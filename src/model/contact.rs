@@ -76,8 +76,14 @@ mod tests {
         let (mut p, mut v, dt) = (0.0f64, 1.0f64, 1e-5);
         loop {
             let (k1p, k1v) = (v, acc(p, v));
-            let (k2p, k2v) = (v + 0.5 * dt * k1v, acc(p + 0.5 * dt * k1p, v + 0.5 * dt * k1v));
-            let (k3p, k3v) = (v + 0.5 * dt * k2v, acc(p + 0.5 * dt * k2p, v + 0.5 * dt * k2v));
+            let (k2p, k2v) = (
+                v + 0.5 * dt * k1v,
+                acc(p + 0.5 * dt * k1p, v + 0.5 * dt * k1v),
+            );
+            let (k3p, k3v) = (
+                v + 0.5 * dt * k2v,
+                acc(p + 0.5 * dt * k2p, v + 0.5 * dt * k2v),
+            );
             let (k4p, k4v) = (v + dt * k3v, acc(p + dt * k3p, v + dt * k3v));
             p += dt / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p);
             v += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
@@ -92,7 +98,10 @@ mod tests {
         for zeta in [0.05, 0.2155, 0.5, 1.0, 1.7] {
             let e = restitution_for_damping_ratio(zeta);
             let sim = simulated_restitution(zeta);
-            assert!((e - sim).abs() < 1e-4, "zeta {zeta}: relation {e}, simulated {sim}");
+            assert!(
+                (e - sim).abs() < 1e-4,
+                "zeta {zeta}: relation {e}, simulated {sim}"
+            );
         }
         // The clamp ends the contact early, so it takes more damping than the unclamped
         // relation -ln(e)/sqrt(pi^2 + ln^2 e) for the same e.

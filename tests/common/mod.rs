@@ -5,10 +5,11 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use vibrosweep::backend::{Backend, CpuBackend};
+use vibrosweep::backend::Backend;
 use vibrosweep::metrics::Metrics;
 use vibrosweep::model::Instance;
 use vibrosweep::sweep::{Sweep, Timing};
+use vibrosweep::CpuBackend;
 
 /// The crate's root folder.
 pub fn root() -> PathBuf {
