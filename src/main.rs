@@ -505,6 +505,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 ))
                 .into());
             }
+            if sample == 0 {
+                return Err(Error::Usage(
+                    "check: --sample 0 checks nothing and would pass; give --sample N with N >= 1"
+                        .into(),
+                )
+                .into());
+            }
             if !(8..=4096).contains(&ensemble) {
                 return Err(Error::Usage(format!(
                     "check: --ensemble {ensemble}: must be in 8..=4096 (the unperturbed run and at least 7 perturbed ones)"

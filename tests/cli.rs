@@ -1,56 +1,8 @@
 //! The command line end to end: run, validate, trace, and bad input (exit code 2, one line).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_vibrosweep"))
-}
-
-fn run_in(dir: &Path, args: &[&str]) -> Output {
-    bin()
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-const SMALL: &str = r#"
-output = "out/small.csv"
-[run]
-settle_cycles = 5
-measure_cycles = 5
-steps_per_cycle = 100
-[machine]
-kind = "kinematic"
-vibration_angle = 30.0
-[drive]
-frequency = 50.0
-[material]
-mass = 1.0
-contact = "rigid"
-restitution = 0.2
-[material.friction]
-static = 0.5
-sliding = 0.4
-[[axis]]
-key = "machine.amplitude"
-linspace = [0.1e-3, 2e-3, 3]
-[[axis]]
-key = "drive.frequency"
-values = [25.0, 50.0]
-"#;
-
-fn temp_with(name: &str, text: &str) -> (tempfile::TempDir, PathBuf) {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join(name);
-    std::fs::write(&path, text).unwrap();
-    (dir, path)
-}
+use crate::common::{bin, run_in, stderr, temp_with, SMALL};
 
 #[test]
 fn run_writes_rows_in_instance_order_with_metadata_and_refuses_to_overwrite() {
@@ -613,4 +565,18 @@ fn trace_marks_touchdowns_impacts_lift_offs_and_the_window() {
     let count = |name: &str| br.iter().filter(|r| r[e_col] == name).count();
     assert!(count("touchdown+impact") > 10, "compliant landings");
     assert!(count("lift_off") > 10, "compliant lift-offs");
+}
+
+/// `check --sample 0` would check nothing and pass: it is refused (exit 2, one line).
+#[test]
+fn check_refuses_an_empty_sample() {
+    let (dir, _) = temp_with("small.toml", SMALL);
+    let o = run_in(
+        dir.path(),
+        &["check", "small.toml", "--sample", "0", "--backend", "cpu"],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("--sample 0"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
 }

@@ -7,9 +7,8 @@ use vibrosweep::cpu::{simulate, simulate_observed, Observer, Sample};
 use vibrosweep::metrics::Metrics;
 use vibrosweep::sweep::Sweep;
 
-fn sweep(text: &str) -> Sweep {
-    Sweep::from_toml(text, Path::new("test.toml")).unwrap_or_else(|e| panic!("{e}"))
-}
+use crate::common::sweep;
+
 
 fn metrics(s: &Sweep, i: u64) -> Metrics {
     let (inst, timing) = s.instance(i).unwrap_or_else(|e| panic!("{e}"));
