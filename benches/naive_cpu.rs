@@ -9,7 +9,7 @@
 //! sweeps/bench.toml, in f32 and in f64, on rayon's threads. Its equations are those of
 //! benches/naive_rk4.wgsl (a lump on a horizontal kinematic tray, compliant contact, Coulomb
 //! friction regularised over V_EPS, fixed-step RK4, four force evaluations per step, speed only).
-//! It is not a model (the engine's physics is src/cpu and shaders/sweep.wgsl): it measures what
+//! It is not a model (the engine's physics is src/cpu and shaders/): it measures what
 //! this VM gives such a loop today, so that the targets (the f64 reference at half of the f64
 //! loop, the GPU backend at twice the f32 loop) can be read in the same minutes.
 

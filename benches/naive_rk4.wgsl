@@ -3,7 +3,7 @@
 // contact, Coulomb friction regularised over V_EPS, fixed-step RK4 with four force evaluations
 // per step, no events, no metrics but the transport speed. It measures what this machine's
 // adapter gives such a kernel, so that the engine's figure can be read against it here; it is
-// not a model (the engine's physics is shaders/sweep.wgsl).
+// not a model (the engine's physics is shaders/*.wgsl).
 
 struct Run {
     // First step of this submission, steps in it, the step that starts the measured window,
