@@ -1653,34 +1653,7 @@ drop_height = {h}
 /// A 0.25 kg lump resting on a 1 kg machine tuned to 50 Hz: the resonance falls to
 /// 50/sqrt(1.25) = 44.72 Hz (paper Figs 14-15), on the GPU as on the reference.
 pub fn gpu_loaded_resonance_is_50_over_sqrt_1_25() {
-    let text = r#"
-[run]
-settle_time = 2.0
-measure_time = 0.5
-steps_per_cycle = 200
-[machine]
-kind = "one_mass"
-vibration_angle = 90.0
-mass = 1.0
-[machine.x]
-natural_frequency = 50.0
-damping_ratio = 0.02
-[machine.y]
-natural_frequency = 50.0
-damping_ratio = 0.02
-[drive]
-kind = "force"
-force = 0.1
-[material]
-mass = 0.25
-contact = "rigid"
-restitution = 0.0
-[material.friction]
-static = 0.5
-[[axis]]
-key = "drive.frequency"
-linspace = [43.5, 46.0, 51]
-"#;
+    let text = crate::common::LOADED_RESONANCE;
     with_gpu("gpu_loaded_resonance_is_50_over_sqrt_1_25", |gpu| {
         let s = sweep(text);
         let rows = gpu.run_batch(&batch(&s)).unwrap();
@@ -1709,27 +1682,7 @@ linspace = [43.5, 46.0, 51]
 /// whatever the tray does: from u'(0) = x'(0) = A cos(beta) omega, the window's mean speed is
 /// u'(0) - g sin(theta) (t_settle + t_end) / 2.
 pub fn gpu_frictionless_incline_accelerates_at_g_sin_theta() {
-    let text = r#"
-[run]
-settle_time = 0.1
-measure_time = 0.3
-steps_per_cycle = 400
-[machine]
-kind = "kinematic"
-vibration_angle = 30.0
-amplitude = 0.5e-3
-[drive]
-frequency = 50.0
-[tray]
-inclination = 10.0
-[material]
-mass = 1.0
-contact = "rigid"
-restitution = 0.3
-[material.friction]
-static = 0.0
-sliding = 0.0
-"#;
+    let text = crate::common::FRICTIONLESS_INCLINE;
     with_gpu(
         "gpu_frictionless_incline_accelerates_at_g_sin_theta",
         |gpu| {

@@ -9,7 +9,6 @@ use vibrosweep::sweep::Sweep;
 
 use crate::common::sweep;
 
-
 fn metrics(s: &Sweep, i: u64) -> Metrics {
     let (inst, timing) = s.instance(i).unwrap_or_else(|e| panic!("{e}"));
     simulate(&inst, &timing)
@@ -328,36 +327,7 @@ phase = 0.0
 
 #[test]
 fn lump_in_contact_lowers_the_resonance_to_50_over_sqrt_1_25() {
-    let s = sweep(
-        r#"
-[run]
-settle_time = 2.0
-measure_time = 0.5
-steps_per_cycle = 200
-[machine]
-kind = "one_mass"
-vibration_angle = 90.0
-mass = 1.0
-[machine.x]
-natural_frequency = 50.0
-damping_ratio = 0.02
-[machine.y]
-natural_frequency = 50.0
-damping_ratio = 0.02
-[drive]
-kind = "force"
-force = 0.1
-[material]
-mass = 0.25
-contact = "rigid"
-restitution = 0.0
-[material.friction]
-static = 0.5
-[[axis]]
-key = "drive.frequency"
-linspace = [43.5, 46.0, 51]
-"#,
-    );
+    let s = sweep(crate::common::LOADED_RESONANCE);
     let amps: Vec<(f64, f64)> = (0..s.instance_count())
         .map(|i| {
             let m = metrics(&s, i);
@@ -428,29 +398,7 @@ values = [0.0, 0.5]
 
 #[test]
 fn frictionless_inclined_tray_accelerates_at_g_sin_theta() {
-    let s = sweep(
-        r#"
-[run]
-settle_time = 0.1
-measure_time = 0.3
-steps_per_cycle = 400
-[machine]
-kind = "kinematic"
-vibration_angle = 30.0
-amplitude = 0.5e-3
-[drive]
-frequency = 50.0
-[tray]
-inclination = 10.0
-[material]
-mass = 1.0
-contact = "rigid"
-restitution = 0.3
-[material.friction]
-static = 0.0
-sliding = 0.0
-"#,
-    );
+    let s = sweep(crate::common::FRICTIONLESS_INCLINE);
     let (_, rows) = trace(&s, 0);
     let first = rows.iter().find(|r| r.t >= 0.1).unwrap();
     let last = rows.last().unwrap();

@@ -206,3 +206,56 @@ impl Trials {
         libtest_mimic::run(&args, self.trials).exit()
     }
 }
+
+/// A 1 kg lump on a kinematic tray inclined by 10 deg, without friction.
+pub const FRICTIONLESS_INCLINE: &str = r#"
+[run]
+settle_time = 0.1
+measure_time = 0.3
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+amplitude = 0.5e-3
+[drive]
+frequency = 50.0
+[tray]
+inclination = 10.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.3
+[material.friction]
+static = 0.0
+sliding = 0.0
+"#;
+
+/// A 0.25 kg lump resting on a 1 kg one_mass machine tuned to 50 Hz, near its loaded resonance.
+pub const LOADED_RESONANCE: &str = r#"
+[run]
+settle_time = 2.0
+measure_time = 0.5
+steps_per_cycle = 200
+[machine]
+kind = "one_mass"
+vibration_angle = 90.0
+mass = 1.0
+[machine.x]
+natural_frequency = 50.0
+damping_ratio = 0.02
+[machine.y]
+natural_frequency = 50.0
+damping_ratio = 0.02
+[drive]
+kind = "force"
+force = 0.1
+[material]
+mass = 0.25
+contact = "rigid"
+restitution = 0.0
+[material.friction]
+static = 0.5
+[[axis]]
+key = "drive.frequency"
+linspace = [43.5, 46.0, 51]
+"#;
