@@ -274,7 +274,9 @@ pub fn point_mismatches(
             continue;
         }
         let rule = rule(name).unwrap_or(Rule::Equal);
-        if rule == Rule::SpeedRatio && !(r.amp_x >= tol.amp_floor * a_ref(r)) {
+        // amp_x NaN or below the floor: the ratio divides by rounding.
+        let amp_x_resolved = r.amp_x >= tol.amp_floor * a_ref(r);
+        if rule == Rule::SpeedRatio && !amp_x_resolved {
             continue;
         }
         let ok = match (ca[k], cr[k]) {
