@@ -527,26 +527,7 @@ pub fn dropped_lump_chatter_settles() {
     // A lump dropped from 3 mm with e = 0.5 on a still tray: fall time sqrt(2h/g), then a
     // chatter of total duration 2 e v / ((1 - e) g) with v = sqrt(2 g h), then rest; both
     // backends against that.
-    let text = r#"
-[run]
-settle_time = 0.0
-measure_time = 0.3
-dt = 1.0e-5
-[machine]
-kind = "kinematic"
-vibration_angle = 90.0
-amplitude = 0.0
-[drive]
-frequency = 50.0
-[material]
-mass = 1.0
-contact = "rigid"
-restitution = 0.5
-[material.friction]
-static = 0.5
-[initial]
-drop_height = 0.003
-"#;
+    let text = &crate::common::drop_on_still_tray(0.0, 0.3, 0.5, 0.003);
     with_gpu("dropped_lump_chatter_settles", |gpu| {
         let s = sweep(text);
         let b = batch(&s);
@@ -1611,30 +1592,7 @@ pub fn gpu_rebounds_to_e_squared_the_drop_height() {
     let (h, e, g) = (0.003f64, 0.9f64, 9.81f64);
     let v = (2.0 * g * h).sqrt();
     let t1 = (2.0 * h / g).sqrt();
-    let text = format!(
-        r#"
-[run]
-settle_time = {settle}
-measure_time = {measure}
-dt = 1.0e-5
-[machine]
-kind = "kinematic"
-vibration_angle = 90.0
-amplitude = 0.0
-[drive]
-frequency = 50.0
-[material]
-mass = 1.0
-contact = "rigid"
-restitution = {e}
-[material.friction]
-static = 0.5
-[initial]
-drop_height = {h}
-"#,
-        settle = t1 + 0.002,
-        measure = 2.0 * e * v / g - 0.004,
-    );
+    let text = crate::common::drop_on_still_tray(t1 + 0.002, 2.0 * e * v / g - 0.004, e, h);
     with_gpu("gpu_rebounds_to_e_squared_the_drop_height", |gpu| {
         let m = &gpu.run_batch(&batch(&sweep(&text))).unwrap()[0];
         let expect = e * e * h;

@@ -210,28 +210,7 @@ fn lift_off_starts_at_throw_number_one() {
 }
 
 fn drop_sweep(e: f64) -> String {
-    format!(
-        r#"
-[run]
-settle_time = 0.0
-measure_time = 0.4
-dt = 1.0e-5
-[machine]
-kind = "kinematic"
-vibration_angle = 90.0
-amplitude = 0.0
-[drive]
-frequency = 50.0
-[material]
-mass = 1.0
-contact = "rigid"
-restitution = {e}
-[material.friction]
-static = 0.5
-[initial]
-drop_height = 0.003
-"#
-    )
+    crate::common::drop_on_still_tray(0.0, 0.4, e, 0.003)
 }
 
 /// Apex heights of the bottom layer above the tray between impacts.

@@ -259,3 +259,30 @@ static = 0.5
 key = "drive.frequency"
 linspace = [43.5, 46.0, 51]
 "#;
+
+/// A rigid lump dropped from `h` onto a still tray (vibration angle 90 deg, amplitude 0) with
+/// restitution `e`, measured from `settle` for `measure` seconds at a step of 1e-5 s.
+pub fn drop_on_still_tray(settle: f64, measure: f64, e: f64, h: f64) -> String {
+    format!(
+        r#"
+[run]
+settle_time = {settle}
+measure_time = {measure}
+dt = 1.0e-5
+[machine]
+kind = "kinematic"
+vibration_angle = 90.0
+amplitude = 0.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = {e}
+[material.friction]
+static = 0.5
+[initial]
+drop_height = {h}
+"#
+    )
+}
