@@ -642,9 +642,8 @@ fn kinematic_machine(mp: &params::MachineParams, a: &Angles) -> Result<Machine, 
     })
 }
 
-/// `[machine]` of a one_mass machine: its mass and x/y suspensions.
-fn one_mass_machine(mp: &params::MachineParams) -> Result<Machine, ParamError> {
-    let ck = Checker;
+/// A machine with dynamics is driven: it takes no prescribed amplitude or throw number.
+fn forbid_kinematic_motion(mp: &params::MachineParams) -> Result<(), ParamError> {
     forbid(
         "machine.amplitude",
         mp.amplitude,
@@ -654,7 +653,13 @@ fn one_mass_machine(mp: &params::MachineParams) -> Result<Machine, ParamError> {
         "machine.throw_number",
         mp.throw_number,
         "only a kinematic machine takes a throw number",
-    )?;
+    )
+}
+
+/// `[machine]` of a one_mass machine: its mass and x/y suspensions.
+fn one_mass_machine(mp: &params::MachineParams) -> Result<Machine, ParamError> {
+    let ck = Checker;
+    forbid_kinematic_motion(mp)?;
     forbid(
         "machine.active_mass",
         mp.active_mass,
@@ -669,16 +674,7 @@ fn one_mass_machine(mp: &params::MachineParams) -> Result<Machine, ParamError> {
 /// `[machine]` of a two_mass machine: both masses, the main spring, the ground suspensions.
 fn two_mass_machine(mp: &params::MachineParams) -> Result<Machine, ParamError> {
     let ck = Checker;
-    forbid(
-        "machine.amplitude",
-        mp.amplitude,
-        "only a kinematic machine takes an amplitude; drive this one",
-    )?;
-    forbid(
-        "machine.throw_number",
-        mp.throw_number,
-        "only a kinematic machine takes a throw number",
-    )?;
+    forbid_kinematic_motion(mp)?;
     forbid(
         "machine.mass",
         mp.mass,
