@@ -1,7 +1,7 @@
 //! From a derived [`Instance`] and its [`Timing`] to the f32 parameter block and the initial
 //! state the shader starts from (MODEL.md section 3, "Initial state"), computed here in f64.
 
-use super::layout::{self, acc, bit, slot, GpuParams, GpuState, EMPTY, FLAGS};
+use super::layout::{acc, bit, slot, GpuParams, GpuState, EMPTY, FLAGS};
 use super::shaders::{ContactCode, DriveCode, MachineCode};
 use crate::model::{Contact, Drive, Instance, Machine, Supply};
 use crate::sweep::Timing;
@@ -414,23 +414,19 @@ pub fn initial_state(inst: &Instance) -> GpuState {
 impl GpuState {
     /// Zero state with every range empty and every running maximum at its floor.
     pub fn zeroed_state() -> GpuState {
-        let mut s: GpuState = bytemuck::Zeroable::zeroed();
-        for name in ["X", "Y", "S", "CX", "CY", "CD", "DA", "TD_X", "TD_Y"] {
-            s.acc[layout::ACC
-                .iter()
-                .find(|(n, _)| *n == format!("{name}_LO"))
-                .unwrap()
-                .1] = EMPTY;
-            s.acc[layout::ACC
-                .iter()
-                .find(|(n, _)| *n == format!("{name}_HI"))
-                .unwrap()
-                .1] = -EMPTY;
-        }
-        s.acc[acc("MAX_NEG_AY")] = -EMPTY;
-        s.acc[acc("MAX_LIFT")] = -EMPTY;
-        s.acc[acc("TD_AMP")] = -1.0;
-        s
+        // The same for every lane: built once (it looks the accumulators up by name).
+        static ZEROED: std::sync::OnceLock<GpuState> = std::sync::OnceLock::new();
+        *ZEROED.get_or_init(|| {
+            let mut s: GpuState = bytemuck::Zeroable::zeroed();
+            for name in ["X", "Y", "S", "CX", "CY", "CD", "DA", "TD_X", "TD_Y"] {
+                s.acc[acc(&format!("{name}_LO"))] = EMPTY;
+                s.acc[acc(&format!("{name}_HI"))] = -EMPTY;
+            }
+            s.acc[acc("MAX_NEG_AY")] = -EMPTY;
+            s.acc[acc("MAX_LIFT")] = -EMPTY;
+            s.acc[acc("TD_AMP")] = -1.0;
+            s
+        })
     }
 }
 

@@ -13,7 +13,8 @@ use crate::metrics::{Cell, Metrics, METRIC_COLUMNS};
 pub struct CsvSink {
     path: PathBuf,
     writer: csv::Writer<BufWriter<File>>,
-    record: Vec<String>,
+    line: String,
+    ends: Vec<usize>,
     rows: u64,
 }
 
@@ -44,21 +45,35 @@ pub fn cell_text(c: &Cell) -> String {
 /// Format one metric cell the way every sink writes it: reals to the row's precision
 /// ([`format_in`]), counts as integers, flags as 0/1, categories as words (NaN when absent).
 pub fn cell_text_in(c: &Cell, precision: Precision) -> String {
+    let mut out = String::new();
+    push_cell(&mut out, c, precision);
+    out
+}
+
+/// [`cell_text_in`], appended to `out` (the sink's hot path: no allocation per cell).
+pub fn push_cell(out: &mut String, c: &Cell, precision: Precision) {
+    use std::fmt::Write;
     match c {
-        Cell::Real(v) => format_in(*v, precision),
-        Cell::Int(v) => v.to_string(),
-        Cell::Flag(b) => (if *b { "1" } else { "0" }).to_string(),
-        Cell::Text(Some(s)) => (*s).to_string(),
-        Cell::Text(None) => "NaN".to_string(),
+        Cell::Real(v) => push_in(out, *v, precision),
+        Cell::Int(v) => write!(out, "{v}").expect("writing to a String"),
+        Cell::Flag(b) => out.push_str(if *b { "1" } else { "0" }),
+        Cell::Text(Some(s)) => out.push_str(s),
+        Cell::Text(None) => out.push_str("NaN"),
     }
 }
 
 /// A real number to the precision of its row: [`format_real`] for f64, [`format_f32`] of the
 /// value rounded to f32 for f32.
 pub fn format_in(v: f64, precision: Precision) -> String {
+    let mut out = String::new();
+    push_in(&mut out, v, precision);
+    out
+}
+
+fn push_in(out: &mut String, v: f64, precision: Precision) {
     match precision {
-        Precision::F64 => format_real(v),
-        Precision::F32 => format_f32(v as f32),
+        Precision::F64 => push_real(out, v),
+        Precision::F32 => push_f32(out, v as f32),
     }
 }
 
@@ -67,32 +82,142 @@ pub fn format_in(v: f64, precision: Precision) -> String {
 /// (plain on a tie); NaN and infinities spelled `NaN`, `inf`, `-inf`. Both forms parse in
 /// Rust, Python/pandas, R and spreadsheets.
 pub fn format_real(v: f64) -> String {
-    if v.is_nan() {
-        "NaN".to_string()
-    } else if v.is_infinite() {
-        (if v > 0.0 { "inf" } else { "-inf" }).to_string()
-    } else {
-        shorter(format!("{v}"), format!("{v:e}"))
-    }
+    let mut out = String::new();
+    push_real(&mut out, v);
+    out
 }
 
 /// [`format_real`] for an f32: the shortest text that reads back, as an f32, to `v`.
 pub fn format_f32(v: f32) -> String {
+    let mut out = String::new();
+    push_f32(&mut out, v);
+    out
+}
+
+/// [`format_real`], appended to `out`.
+pub fn push_real(out: &mut String, v: f64) {
     if v.is_nan() {
-        "NaN".to_string()
+        out.push_str("NaN");
     } else if v.is_infinite() {
-        (if v > 0.0 { "inf" } else { "-inf" }).to_string()
+        out.push_str(if v > 0.0 { "inf" } else { "-inf" });
     } else {
-        shorter(format!("{v}"), format!("{v:e}"))
+        push_shortest(out, Scratch::exp_form(format_args!("{v:e}")));
     }
 }
 
-/// The exponent form where it is strictly shorter, else the plain decimal.
-fn shorter(plain: String, exp: String) -> String {
-    if exp.len() < plain.len() {
-        exp
+/// [`format_f32`], appended to `out`.
+pub fn push_f32(out: &mut String, v: f32) {
+    if v.is_nan() {
+        out.push_str("NaN");
+    } else if v.is_infinite() {
+        out.push_str(if v > 0.0 { "inf" } else { "-inf" });
     } else {
-        plain
+        push_shortest(out, Scratch::exp_form(format_args!("{v:e}")));
+    }
+}
+
+use std::fmt::Write as _;
+
+/// A float's exponent form on the stack: the sink formats each float once (std's `{:e}`,
+/// whose shortest digits are those of `{}`) and lays the digits out itself, where writing
+/// both forms to compare them took a third of a GPU run's host time.
+struct Scratch {
+    bytes: [u8; 64],
+    len: usize,
+}
+
+impl std::fmt::Write for Scratch {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        let end = self.len + s.len();
+        self.bytes
+            .get_mut(self.len..end)
+            .ok_or(std::fmt::Error)?
+            .copy_from_slice(s.as_bytes());
+        self.len = end;
+        Ok(())
+    }
+}
+
+impl Scratch {
+    fn exp_form(args: std::fmt::Arguments) -> Scratch {
+        let mut s = Scratch {
+            bytes: [0; 64],
+            len: 0,
+        };
+        s.write_fmt(args).expect("a float's exponent form fits 64 bytes");
+        s
+    }
+
+    fn as_str(&self) -> &str {
+        std::str::from_utf8(&self.bytes[..self.len]).expect("std writes UTF-8")
+    }
+}
+
+/// Lays out the shortest round-trip digits of a float's exponent form (`exp`, std's
+/// `{:e}`) as std's plain decimal `{}`, or keeps the exponent form where it is strictly
+/// shorter.
+fn push_shortest(out: &mut String, exp: Scratch) {
+    let text = exp.as_str();
+    let (negative, body) = match text.strip_prefix('-') {
+        Some(b) => (true, b),
+        None => (false, text),
+    };
+    let (mantissa, exp10) = match body.split_once(['e', 'E']) {
+        Some((m, e)) => (m, e.parse::<i32>().expect("std writes an integer exponent")),
+        None => (body, 0),
+    };
+    let (int_part, frac_part) = mantissa.split_once('.').unwrap_or((mantissa, ""));
+    // The value is 0.DIGITS x 10^point.
+    let mut point = int_part.len() as i32 + exp10;
+    let mut digits = [0u8; 48];
+    let mut n = 0;
+    for &d in int_part.as_bytes().iter().chain(frac_part.as_bytes()) {
+        if n == 0 && d == b'0' {
+            point -= 1;
+        } else {
+            digits[n] = d;
+            n += 1;
+        }
+    }
+    while n > 0 && digits[n - 1] == b'0' {
+        n -= 1;
+    }
+    if negative {
+        out.push('-');
+    }
+    if n == 0 {
+        out.push('0');
+        return;
+    }
+    let digits = std::str::from_utf8(&digits[..n]).expect("ASCII digits");
+    let plain_len = if point <= 0 {
+        2 + (-point) as usize + n
+    } else if point as usize >= n {
+        point as usize
+    } else {
+        n + 1
+    };
+    let exponent = point - 1;
+    let exp_digits = if exponent < 0 { 1 } else { 0 } + exponent.unsigned_abs().to_string().len();
+    let exp_len = n + usize::from(n > 1) + 1 + exp_digits;
+    if exp_len < plain_len {
+        out.push_str(&digits[..1]);
+        if n > 1 {
+            out.push('.');
+            out.push_str(&digits[1..]);
+        }
+        write!(out, "e{exponent}").expect("writing to a String");
+    } else if point <= 0 {
+        out.push_str("0.");
+        out.extend(std::iter::repeat_n('0', (-point) as usize));
+        out.push_str(digits);
+    } else if point as usize >= n {
+        out.push_str(digits);
+        out.extend(std::iter::repeat_n('0', point as usize - n));
+    } else {
+        out.push_str(&digits[..point as usize]);
+        out.push('.');
+        out.push_str(&digits[point as usize..]);
     }
 }
 
@@ -114,7 +239,8 @@ impl CsvSink {
         Ok(CsvSink {
             path: path.to_path_buf(),
             writer,
-            record: Vec::with_capacity(header.len()),
+            line: String::with_capacity(64 * header.len()),
+            ends: Vec::with_capacity(header.len()),
             rows: 0,
         })
     }
@@ -128,13 +254,30 @@ impl CsvSink {
         m: &Metrics,
         precision: Precision,
     ) -> Result<()> {
-        self.record.clear();
-        self.record.push(instance.to_string());
-        self.record.extend(swept.iter().map(|v| format_real(*v)));
-        self.record
-            .extend(m.cells().iter().map(|c| cell_text_in(c, precision)));
+        // One line buffer and the end of each field in it: no allocation per cell.
+        self.line.clear();
+        self.ends.clear();
+        write!(self.line, "{instance}").expect("writing to a String");
+        self.ends.push(self.line.len());
+        for v in swept {
+            push_real(&mut self.line, *v);
+            self.ends.push(self.line.len());
+        }
+        for c in m.cells() {
+            push_cell(&mut self.line, &c, precision);
+            self.ends.push(self.line.len());
+        }
+        let line = self.line.as_bytes();
+        let fields = self
+            .ends
+            .iter()
+            .scan(0, |from, &end| {
+                let field = &line[*from..end];
+                *from = end;
+                Some(field)
+            });
         self.writer
-            .write_record(&self.record)
+            .write_record(fields)
             .map_err(|cause| Error::Csv {
                 path: self.path.clone(),
                 cause,
