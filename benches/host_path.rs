@@ -53,7 +53,9 @@ linspace = [5.0, 85.0, 10]
 fn bench(c: &mut Criterion) {
     let sweep = Sweep::from_toml(SHORT_RUNS, Path::new("short_runs.toml")).expect("sweep");
     let n = sweep.instance_count();
-    let batch: Vec<(Instance, Timing)> = (0..n).map(|i| sweep.instance(i).expect("instance")).collect();
+    let batch: Vec<(Instance, Timing)> = (0..n)
+        .map(|i| sweep.instance(i).expect("instance"))
+        .collect();
     let mut group = c.benchmark_group("host_path");
     group.throughput(Throughput::Elements(n));
     group.sample_size(10);
@@ -88,7 +90,10 @@ fn bench(c: &mut Criterion) {
         Err(e) => {
             // Lanes as they start: finish still walks every accumulator.
             eprintln!("host_path: no GPU adapter ({e}): metrics from initial states");
-            batch.iter().map(|(inst, _)| prepare::initial_state(inst)).collect()
+            batch
+                .iter()
+                .map(|(inst, _)| prepare::initial_state(inst))
+                .collect()
         }
     };
     group.bench_function("metrics from lane", |b| {

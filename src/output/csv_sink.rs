@@ -144,7 +144,8 @@ impl Scratch {
             bytes: [0; 64],
             len: 0,
         };
-        s.write_fmt(args).expect("a float's exponent form fits 64 bytes");
+        s.write_fmt(args)
+            .expect("a float's exponent form fits 64 bytes");
         s
     }
 
@@ -268,14 +269,11 @@ impl CsvSink {
             self.ends.push(self.line.len());
         }
         let line = self.line.as_bytes();
-        let fields = self
-            .ends
-            .iter()
-            .scan(0, |from, &end| {
-                let field = &line[*from..end];
-                *from = end;
-                Some(field)
-            });
+        let fields = self.ends.iter().scan(0, |from, &end| {
+            let field = &line[*from..end];
+            *from = end;
+            Some(field)
+        });
         self.writer
             .write_record(fields)
             .map_err(|cause| Error::Csv {
