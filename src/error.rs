@@ -38,6 +38,15 @@ pub enum Error {
         /// The cause (in the message, not chained).
         cause: std::io::Error,
     },
+    /// Writing an output (results, their record, a merge) failed: an unwritable path, a full
+    /// disk, a file size limit. The user's path or disk is at fault: exit code 2.
+    #[error("{path}: cannot write: {cause}{hint}", path = .path.display(), hint = output_hint(.cause))]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// The cause (in the message, not chained).
+        cause: std::io::Error,
+    },
     /// Writing CSV failed.
     #[error("{path}: {cause}", path = .path.display())]
     Csv {
@@ -56,8 +65,23 @@ impl Error {
     pub fn is_bad_input(&self) -> bool {
         matches!(
             self,
-            Error::Sweep { .. } | Error::Instance { .. } | Error::Usage(_)
+            Error::Sweep { .. } | Error::Instance { .. } | Error::Usage(_) | Error::Output { .. }
         )
+    }
+}
+
+/// What to do about an output error the message alone may not make plain.
+fn output_hint(cause: &std::io::Error) -> &'static str {
+    use std::io::ErrorKind as K;
+    match cause.kind() {
+        K::StorageFull | K::QuotaExceeded => {
+            " (the disk is full: free space, or write elsewhere with --out)"
+        }
+        K::FileTooLarge => " (a file size limit was reached: see `ulimit -f`)",
+        K::PermissionDenied | K::ReadOnlyFilesystem => {
+            " (no permission to write there: give --out a writable path)"
+        }
+        _ => "",
     }
 }
 

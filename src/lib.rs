@@ -11,6 +11,7 @@ pub mod metrics;
 pub mod model;
 pub mod output;
 pub mod runner;
+pub mod shard;
 pub mod study;
 pub mod sweep;
 pub mod trace;

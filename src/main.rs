@@ -64,6 +64,32 @@ enum Command {
         /// Worker threads for the CPU backend (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
+        /// Replace an existing output: the run writes beside it (OUT.new) and renames over
+        /// it only when it completes.
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
+        /// Continue the run recorded in OUT.meta.toml (after Ctrl-C, kill or a crash) from
+        /// its last committed batch; starts the run when there is none.
+        #[arg(long)]
+        resume: bool,
+        /// Run part K of N of the grid (K from 0); `slurm`: K and N of the Slurm array job;
+        /// `index/N`: K from JOB_COMPLETION_INDEX (a Kubernetes indexed job).
+        #[arg(long, value_name = "K/N|slurm|index/N")]
+        shard: Option<String>,
+        /// Instances per committed batch (default: the backend's batch).
+        #[arg(long, value_name = "N")]
+        batch: Option<u64>,
+        /// Refuse to run more instances than this.
+        #[arg(long, value_name = "N", default_value_t = study::DEFAULT_MAX_INSTANCES)]
+        max_instances: u64,
+    },
+    /// Join the complete shards of one sweep (`run --shard`) into the CSV one whole run writes.
+    Merge {
+        /// The merged CSV.
+        out: PathBuf,
+        /// The shards' CSVs (each with its .meta.toml), in any order.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
         /// Overwrite an existing output file.
         #[arg(long)]
         force: bool,
@@ -83,6 +109,10 @@ enum Command {
         /// Worker threads for the CPU backend (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
+        /// Above this many instances, check an even sample of them (and warn that `run`
+        /// refuses the sweep without --max-instances).
+        #[arg(long, value_name = "N", default_value_t = study::DEFAULT_MAX_INSTANCES)]
+        max_instances: u64,
     },
     /// Write the time series of one instance as CSV (the paper's oscillograms).
     #[command(after_help = vibrosweep::output::trace::columns_help())]
@@ -154,6 +184,12 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // A file size limit (`ulimit -f`) makes write fail with EFBIG instead of killing the
+    // process, so that the error is reported and the run record written.
+    let _ = signal_hook::flag::register(
+        signal_hook::consts::SIGXFSZ,
+        std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+    );
     match run(cli) {
         Ok(code) => code,
         Err(err) => {
@@ -250,82 +286,69 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             out,
             threads,
             force,
+            resume,
+            shard,
+            batch,
+            max_instances,
         } => {
             check_threads("run", threads)?;
+            if batch == Some(0) {
+                return Err(Error::Usage(
+                    "run: --batch 0: must be a whole number >= 1 (instances per committed batch)".into(),
+                )
+                .into());
+            }
+            let shard = shard
+                .map(|s| vibrosweep::shard::Shard::parse(&s, &|k| std::env::var(k).ok()))
+                .transpose()?;
             let opts = study::RunOptions {
-                sweep: sweep.clone(),
-                backend: backend.into(),
                 adapter,
                 out,
                 threads,
                 force,
+                resume,
+                shard,
+                batch,
+                max_instances,
+                stop: Some(stop_on_signals()?),
                 command_line: std::env::args().collect::<Vec<_>>().join(" "),
+                ..study::RunOptions::new(sweep.clone(), backend.into())
             };
-            let mut bar: Option<ProgressBar> = None;
-            let started = Instant::now();
-            let result = study::run(&opts, |event| match event {
-                StudyEvent::Note(line) => eprintln!("vibrosweep: {line}"),
-                StudyEvent::Started {
-                    instances,
-                    backend,
-                    device,
-                    ..
-                } => {
-                    eprintln!(
-                        "vibrosweep: {instances} instances of {} on {backend} ({device})",
-                        sweep.display()
-                    );
-                    bar = Some(progress_bar(instances));
-                }
-                StudyEvent::Progress(done, _) => {
-                    if let Some(bar) = &bar {
-                        if started.elapsed() > Duration::from_secs(1)
-                            && bar.is_hidden()
-                            && std::io::stderr().is_terminal()
-                        {
-                            bar.set_draw_target(ProgressDrawTarget::stderr());
-                        }
-                        bar.set_position(done);
-                    }
-                }
-                StudyEvent::Setup(e) => {
-                    if let Some(line) = setup_line(&e) {
-                        match &bar {
-                            Some(bar) => bar.suspend(|| eprintln!("{line}")),
-                            None => eprintln!("{line}"),
-                        }
-                    }
-                }
-            });
-            if let Some(bar) = &bar {
-                bar.finish_and_clear();
-            }
-            match result {
-                Ok(done) => {
-                    print_run_summary(&done.report, &done.out);
-                    Ok(ExitCode::SUCCESS)
-                }
-                Err(study::RunFailure {
-                    error,
-                    written: None,
-                }) => Err(error.into()),
-                Err(study::RunFailure {
-                    error,
-                    written: Some((rows, out)),
-                }) => Err(anyhow::Error::new(error)
-                    .context(format!("after {rows} rows (kept in {})", out.display()))),
-            }
+            run_study(&opts, &sweep)
+        }
+        Command::Merge { out, shards, force } => {
+            let m = vibrosweep::shard::merge(&out, &shards, force)?;
+            eprintln!(
+                "vibrosweep: merged {} shards, {} rows -> {}",
+                m.shards,
+                human::grouped(m.rows),
+                out.display()
+            );
+            Ok(ExitCode::SUCCESS)
         }
         Command::Validate {
             sweep,
             backend,
             adapter,
             threads,
+            max_instances,
         } => {
             check_threads("validate", threads)?;
-            let (sw, summary) = study::load(&sweep)?;
+            let (sw, summary) = study::load_within(&sweep, max_instances)?;
             let n = summary.instances;
-            println!("{}: valid", sweep.display());
+            if summary.checked < n {
+                println!(
+                    "{}: valid as far as a sample of {} instances shows ({} of them: above \
+                     --max-instances {}, `run` refuses it unless given a larger one; the counts \
+                     below are estimates)",
+                    sweep.display(),
+                    human::grouped(summary.checked),
+                    human::count(n as f64),
+                    human::grouped(max_instances)
+                );
+            } else {
+                println!("{}: valid", sweep.display());
+            }
             let shape = if summary.kinematic_lump == n {
                 " (every one a kinematic tray with a lump)".to_string()
             } else if summary.kinematic_lump > 0 {
@@ -587,6 +610,108 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+    }
+}
+
+/// Stop requests: the first SIGINT or SIGTERM sets the flag (the run stops after the batch
+/// in flight, recorded `interrupted`); a second one ends the process at once (exit 130; the
+/// committed batches stay, `--resume` continues).
+fn stop_on_signals() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(sig, 130, stop.clone())
+            .context("installing a signal handler")?;
+        signal_hook::flag::register(sig, stop.clone()).context("installing a signal handler")?;
+    }
+    Ok(stop)
+}
+
+/// `run`: the study with a progress bar, its summary, exit 130 when interrupted.
+fn run_study(opts: &study::RunOptions, sweep: &Path) -> anyhow::Result<ExitCode> {
+    let mut bar: Option<ProgressBar> = None;
+    let started = Instant::now();
+    let result = study::run(opts, |event| match event {
+        StudyEvent::Note(line) => match &bar {
+            Some(bar) => bar.suspend(|| eprintln!("vibrosweep: {line}")),
+            None => eprintln!("vibrosweep: {line}"),
+        },
+        StudyEvent::Started {
+            instances,
+            resumed,
+            steps,
+            backend,
+            device,
+            ..
+        } => {
+            let part = match opts.shard {
+                Some(s) => format!(" (shard {s})"),
+                None => String::new(),
+            };
+            let resuming = if resumed > 0 {
+                format!(", resuming after {} committed rows", human::grouped(resumed))
+            } else {
+                String::new()
+            };
+            eprintln!(
+                "vibrosweep: {} instances{part} of {}, {} steps, on {backend} ({device}){resuming}",
+                human::grouped(instances),
+                sweep.display(),
+                human::count(steps)
+            );
+            let b = progress_bar(instances);
+            b.set_position(resumed);
+            bar = Some(b);
+        }
+        StudyEvent::Progress(done, _) => {
+            if let Some(bar) = &bar {
+                if started.elapsed() > Duration::from_secs(1)
+                    && bar.is_hidden()
+                    && std::io::stderr().is_terminal()
+                {
+                    bar.set_draw_target(ProgressDrawTarget::stderr());
+                }
+                bar.set_position(done);
+            }
+        }
+        StudyEvent::Setup(e) => {
+            if let Some(line) = setup_line(&e) {
+                match &bar {
+                    Some(bar) => bar.suspend(|| eprintln!("{line}")),
+                    None => eprintln!("{line}"),
+                }
+            }
+        }
+    });
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    match result {
+        Ok(done) if done.report.interrupted => {
+            eprintln!(
+                "vibrosweep: interrupted: {} of {} rows committed in {}; the same command with \
+                 --resume continues",
+                human::grouped(done.rows),
+                human::grouped(done.of),
+                done.out.display()
+            );
+            Ok(ExitCode::from(130))
+        }
+        Ok(done) => {
+            if done.report.instances > 0 {
+                print_run_summary(&done.report, &done.out);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(study::RunFailure {
+            error,
+            written: None,
+        }) => Err(error.into()),
+        Err(study::RunFailure {
+            error,
+            written: Some((rows, out)),
+        }) => Err(anyhow::Error::new(error)
+            .context(format!("after {rows} rows (kept in {})", out.display()))),
     }
 }
 

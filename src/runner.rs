@@ -11,7 +11,7 @@ use crate::output::CsvSink;
 use crate::sweep::Sweep;
 
 /// How a run went.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct RunReport {
     /// Instances written.
     pub instances: u64,
@@ -28,6 +28,8 @@ pub struct RunReport {
     pub regimes: Vec<(String, u64)>,
     /// Rows with each flag column set, in column order (every 0/1 column of the metrics).
     pub flags: Vec<(&'static str, u64)>,
+    /// True when the run stopped before its end (SIGINT, SIGTERM) after a committed batch.
+    pub interrupted: bool,
 }
 
 impl RunReport {
@@ -76,6 +78,24 @@ pub enum Event {
     Setup(SetupEvent),
 }
 
+/// What the hook after each batch wants next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Flow {
+    /// Run the next batch.
+    Continue,
+    /// Stop here (an interrupt): the batches so far are committed.
+    Stop,
+}
+
+/// Which instances a run computes and how it commits them.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    /// The instances, in order (a whole grid, a shard, what a resumed run has left).
+    pub range: std::ops::Range<u64>,
+    /// Instances per batch (each batch is one commit).
+    pub batch: u64,
+}
+
 /// Run every instance of `sweep` on `backend`, writing rows to `sink` in instance order.
 /// `on_event` hears each batch's progress and each piece of setup (timed apart from the rate).
 /// The sweep must have passed [`Sweep::validate_all`]; rows already written stay in the file
@@ -84,10 +104,29 @@ pub fn run_sweep(
     sweep: &Sweep,
     backend: &mut dyn Backend,
     sink: &mut CsvSink,
+    on_event: impl FnMut(Event),
+) -> Result<RunReport> {
+    let plan = Plan {
+        range: 0..sweep.instance_count(),
+        batch: backend.preferred_batch().max(1) as u64,
+    };
+    run_plan(sweep, backend, sink, &plan, |s, _| s.flush().map(|_| Flow::Continue), on_event)
+}
+
+/// Run the instances of `plan` on `backend` into `sink` in order, batch by batch; after each
+/// batch's rows are written, `after_batch(sink, next)` commits them (`next`: the first
+/// instance not yet written) and says whether to go on. The report's `interrupted` is set when
+/// it said stop before the end. The instances must have been validated.
+pub fn run_plan(
+    sweep: &Sweep,
+    backend: &mut dyn Backend,
+    sink: &mut CsvSink,
+    plan: &Plan,
+    mut after_batch: impl FnMut(&mut CsvSink, u64) -> Result<Flow>,
     mut on_event: impl FnMut(Event),
 ) -> Result<RunReport> {
-    let total = sweep.instance_count();
-    let batch_len = backend.preferred_batch().max(1) as u64;
+    let total = plan.range.end;
+    let batch_len = plan.batch.max(1);
     let precision = backend.precision();
     let start = Instant::now();
     let mut report = RunReport {
@@ -98,11 +137,12 @@ pub fn run_sweep(
         instance_steps: 0.0,
         regimes: Vec::new(),
         flags: Vec::new(),
+        interrupted: false,
     };
-    let mut first = 0u64;
-    let mut batch = Vec::with_capacity(batch_len as usize);
+    let mut first = plan.range.start;
+    let mut batch = Vec::with_capacity(batch_len.min(1 << 20) as usize);
     while first < total {
-        let last = (first + batch_len).min(total);
+        let last = first.saturating_add(batch_len).min(total);
         batch.clear();
         for i in first..last {
             batch.push(sweep.instance(i)?);
@@ -119,10 +159,14 @@ pub fn run_sweep(
             let (_, timing) = &batch[k];
             report.instance_steps += timing.t_end / timing.dt;
         }
-        sink.flush()?;
-        report.instances = last;
+        let flow = after_batch(sink, last)?;
+        report.instances += last - first;
         first = last;
         on_event(Event::Progress(first, total));
+        if flow == Flow::Stop && first < total {
+            report.interrupted = true;
+            break;
+        }
     }
     report.wall = start.elapsed();
     Ok(report)

@@ -2,15 +2,19 @@
 //! choose the backend (`--backend auto`), write the metadata, stream the sweep through the
 //! backend into the CSV, and report what happened. The only module that knows both backends.
 
+use std::cell::Cell;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 use crate::backend::{Backend, SetupEvent};
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
 use crate::gpu::GpuBackend;
-use crate::output::{csv_sink, CsvSink, RunMeta};
-use crate::runner::{Event, RunReport};
+use crate::output::{csv_sink, human, meta, CsvSink, RunMeta};
+use crate::runner::{run_plan, Event, Flow, Plan, RunReport};
+use crate::shard::Shard;
 use crate::sweep::{Summary, Sweep};
 
 /// Which backend a run asks for (`--backend`).
@@ -29,6 +33,18 @@ pub enum BackendChoice {
 pub fn load(path: &Path) -> Result<(Sweep, Summary)> {
     let sweep = Sweep::load(path)?;
     let summary = sweep.validate_all()?;
+    Ok((sweep, summary))
+}
+
+/// Load a sweep and validate every instance, or, above `max` instances, an even sample of
+/// 100,000 of them ([`Sweep::validate_sample`]: the summary's `checked` says which).
+pub fn load_within(path: &Path, max: u64) -> Result<(Sweep, Summary)> {
+    let sweep = Sweep::load(path)?;
+    let summary = if sweep.instance_count() > max {
+        sweep.validate_sample(100_000)?
+    } else {
+        sweep.validate_all()?
+    };
     Ok((sweep, summary))
 }
 
@@ -93,6 +109,10 @@ pub fn make_backend(
     }
 }
 
+/// The most instances one `run` computes unless `--max-instances` says more: about a week
+/// of the CPU reference at bench.toml's 25,000 steps each, or 30 GB of CSV at 10^8.
+pub const DEFAULT_MAX_INSTANCES: u64 = 100_000_000;
+
 /// What `run` is asked to do.
 #[derive(Clone, Debug)]
 pub struct RunOptions {
@@ -102,14 +122,44 @@ pub struct RunOptions {
     pub backend: BackendChoice,
     /// A GPU adapter by name.
     pub adapter: Option<String>,
-    /// The output CSV (None: [`default_output`]).
+    /// The output CSV (None: [`default_output`], for a shard [`Shard::output_for`] of it).
     pub out: Option<PathBuf>,
     /// Worker threads of the CPU reference (None: one per core).
     pub threads: Option<usize>,
-    /// Overwrite an existing output.
+    /// Replace an existing output (written aside, renamed over it when the run succeeds).
     pub force: bool,
+    /// Continue the run recorded beside the output (or start it when there is none).
+    pub resume: bool,
+    /// Run this part of the grid only.
+    pub shard: Option<Shard>,
+    /// Instances per committed batch (None: the backend's preferred batch).
+    pub batch: Option<u64>,
+    /// Refuse a run of more instances than this ([`DEFAULT_MAX_INSTANCES`]).
+    pub max_instances: u64,
+    /// Set (by a signal handler) to stop after the batch in flight, recorded `interrupted`.
+    pub stop: Option<Arc<AtomicBool>>,
     /// The command line, for the metadata.
     pub command_line: String,
+}
+
+impl RunOptions {
+    /// Options for running `sweep` on `backend` with the defaults of the command line.
+    pub fn new(sweep: PathBuf, backend: BackendChoice) -> RunOptions {
+        RunOptions {
+            sweep,
+            backend,
+            adapter: None,
+            out: None,
+            threads: None,
+            force: false,
+            resume: false,
+            shard: None,
+            batch: None,
+            max_instances: DEFAULT_MAX_INSTANCES,
+            stop: None,
+            command_line: String::new(),
+        }
+    }
 }
 
 /// What a run tells its caller as it goes.
@@ -119,8 +169,12 @@ pub enum StudyEvent {
     Note(String),
     /// The run starts: instances, on which backend and device, to which file.
     Started {
-        /// Instances in the sweep.
+        /// Instances this run's file holds when done (the grid, or a shard of it).
         instances: u64,
+        /// Of them, rows already committed by an earlier run (`--resume`).
+        resumed: u64,
+        /// Nominal steps of those instances, in all.
+        steps: f64,
         /// The backend's name.
         backend: &'static str,
         /// The backend's device.
@@ -134,13 +188,18 @@ pub enum StudyEvent {
     Setup(SetupEvent),
 }
 
-/// A finished run: what happened and where the rows are.
+/// A finished or interrupted run: what happened and where the rows are.
 #[derive(Clone, Debug)]
 pub struct RunOutcome {
-    /// The runner's report (counts, times, rate, regimes and flags).
+    /// The runner's report of this process's part (counts, times, rate, regimes and flags;
+    /// `interrupted` when a signal stopped it).
     pub report: RunReport,
     /// The output CSV.
     pub out: PathBuf,
+    /// Rows in it (committed), of `of`.
+    pub rows: u64,
+    /// Rows it holds when complete.
+    pub of: u64,
 }
 
 /// A run that failed; `written` says how many rows were kept and where, once the output existed.
@@ -161,16 +220,143 @@ impl From<Error> for RunFailure {
     }
 }
 
-/// `vibrosweep run`: load and validate the sweep, resolve the output, choose the backend,
-/// write the metadata (`running`, then `complete` or `failed: ...`), stream every instance
-/// into the CSV.
+/// Where a run that replaces an existing output (`--force`) writes until it succeeds.
+pub fn aside_path(out: &Path) -> PathBuf {
+    let mut s = out.as_os_str().to_owned();
+    s.push(".new");
+    PathBuf::from(s)
+}
+
+/// The refusal of a run above `--max-instances`, with the work a sample of the grid predicts.
+fn too_many(sw: &Sweep, instances: u64, max: u64) -> Error {
+    let work = match sw.validate_sample(256) {
+        Ok(s) => format!(
+            ", about {} steps",
+            human::count(s.total_steps * instances as f64 / s.instances.max(1) as f64)
+        ),
+        Err(e) => return e,
+    };
+    Error::Usage(format!(
+        "{}: {} instances to run{work}, above the limit of {} (--max-instances): raise it with \
+         --max-instances N, or split the grid with --shard K/N (`vibrosweep validate` estimates \
+         the time and the output size)",
+        sw.path.display(),
+        human::count(instances as f64),
+        human::grouped(max)
+    ))
+}
+
+/// Which file a run writes and the record of the run it continues, if any.
+fn choose_target(opts: &RunOptions, out: &Path) -> Result<(PathBuf, Option<RunMeta>)> {
+    let aside = aside_path(out);
+    if opts.resume {
+        if let Some(m) = RunMeta::read(&aside)? {
+            return Ok((aside, Some(m)));
+        }
+        if let Some(m) = RunMeta::read(out)? {
+            return Ok((out.to_path_buf(), Some(m)));
+        }
+        if out.exists() {
+            return Err(Error::Usage(format!(
+                "{}: --resume: the file has no run record beside it ({}); cannot resume it",
+                out.display(),
+                RunMeta::path_for(out).display()
+            )));
+        }
+        csv_sink::prepare_output(out, false)?;
+        return Ok((out.to_path_buf(), None));
+    }
+    let exists = out.exists() || RunMeta::path_for(out).exists();
+    if exists && opts.force {
+        csv_sink::prepare_output(&aside, true)?;
+        return Ok((aside, None));
+    }
+    csv_sink::prepare_output(out, false)?;
+    if exists {
+        return Err(Error::Usage(format!(
+            "{}: a run record exists; pass --resume to continue it or --force to replace it",
+            RunMeta::path_for(out).display()
+        )));
+    }
+    Ok((out.to_path_buf(), None))
+}
+
+/// Refuse to continue a run recorded by another sweep, version, backend or shard.
+fn check_resumable(
+    m: &RunMeta,
+    sw: &Sweep,
+    backend: &str,
+    range: &std::ops::Range<u64>,
+    target: &Path,
+) -> Result<()> {
+    let refuse = |what: String| {
+        Error::Usage(format!(
+            "{}: --resume: {what}; start afresh with --force",
+            RunMeta::path_for(target).display()
+        ))
+    };
+    if m.sweep_sha256 != sw.source_hash {
+        return Err(refuse(format!(
+            "the sweep file changed since the run began (SHA-256 {} then, {} now)",
+            &m.sweep_sha256[..m.sweep_sha256.len().min(12)],
+            &sw.source_hash[..12]
+        )));
+    }
+    if m.tool != "vibrosweep" || m.version != env!("CARGO_PKG_VERSION") {
+        return Err(refuse(format!(
+            "written by {} {}, this is vibrosweep {}",
+            m.tool,
+            m.version,
+            env!("CARGO_PKG_VERSION")
+        )));
+    }
+    if m.backend != backend {
+        return Err(refuse(format!(
+            "run on backend {}, not {backend} (give --backend {})",
+            m.backend, m.backend
+        )));
+    }
+    if (m.first_instance, m.end_instance) != (range.start, range.end) {
+        return Err(refuse(format!(
+            "it holds instances {}..{} ({}), this run asks for {}..{}",
+            m.first_instance,
+            m.end_instance,
+            m.shard.as_deref().unwrap_or("the whole grid"),
+            range.start,
+            range.end
+        )));
+    }
+    if m.completed > range.end - range.start {
+        return Err(refuse(format!("it records {} rows, more than its instances", m.completed)));
+    }
+    Ok(())
+}
+
+/// `vibrosweep run`: load the sweep, refuse it above the instance limit, validate the
+/// instances it runs, choose the file (aside with `--force`, the recorded one with
+/// `--resume`) and the backend, stream every instance into the CSV, committing each batch
+/// (rows synced, then the record rewritten), and record `complete`, `interrupted` (a stop
+/// request) or `failed` and why.
 pub fn run(
     opts: &RunOptions,
     mut on_event: impl FnMut(StudyEvent),
 ) -> std::result::Result<RunOutcome, RunFailure> {
-    let (sw, summary) = load(&opts.sweep)?;
-    let out = opts.out.clone().unwrap_or_else(|| default_output(&sw));
-    csv_sink::prepare_output(&out, opts.force)?;
+    let sw = Sweep::load(&opts.sweep)?;
+    let n = sw.instance_count();
+    let range = opts.shard.map(|s| s.range(n)).unwrap_or(0..n);
+    let len = range.end - range.start;
+    if len > opts.max_instances {
+        return Err(too_many(&sw, len, opts.max_instances).into());
+    }
+    let summary = sw.validate_range(range.clone())?;
+    let out = match &opts.out {
+        Some(p) => p.clone(),
+        None => {
+            let whole = default_output(&sw);
+            opts.shard.map(|s| s.output_for(&whole)).unwrap_or(whole)
+        }
+    };
+    let (target, previous) = choose_target(opts, &out)?;
     let mut be = make_backend(
         opts.backend,
         opts.threads,
@@ -178,57 +364,181 @@ pub fn run(
         &summary,
         &mut |line| on_event(StudyEvent::Note(line)),
     )?;
-    let mut meta = RunMeta {
-        tool: "vibrosweep".into(),
-        version: env!("CARGO_PKG_VERSION").into(),
-        sweep: opts.sweep.display().to_string(),
-        sweep_sha256: sw.source_hash.clone(),
-        backend: be.name().into(),
-        device: be.device(),
-        command_line: opts.command_line.clone(),
-        started_unix: std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_secs())
-            .unwrap_or(0),
-        instances: sw.instance_count(),
-        completed: 0,
-        status: "running".into(),
-        wall_s: 0.0,
-        instance_steps_per_s: 0.0,
-        setup_s: 0.0,
+    if let Some(m) = &previous {
+        check_resumable(m, &sw, be.name(), &range, &target)?;
+    }
+    let mut meta = match previous.clone() {
+        Some(m) => RunMeta {
+            device: be.device(),
+            status: meta::RUNNING.into(),
+            error: None,
+            ..m
+        },
+        None => RunMeta {
+            tool: "vibrosweep".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            sweep: opts.sweep.display().to_string(),
+            sweep_sha256: sw.source_hash.clone(),
+            backend: be.name().into(),
+            device: be.device(),
+            command_line: opts.command_line.clone(),
+            started_unix: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0),
+            instances: n,
+            first_instance: range.start,
+            end_instance: range.end,
+            shard: opts.shard.map(|s| s.to_string()),
+            completed: 0,
+            committed_bytes: 0,
+            status: meta::RUNNING.into(),
+            error: None,
+            wall_s: 0.0,
+            instance_steps_per_s: 0.0,
+            setup_s: 0.0,
+        },
     };
-    meta.write(&out)?;
+    let resumed = meta.completed;
+    if previous.as_ref().is_some_and(|m| m.status == meta::COMPLETE) && resumed == len {
+        on_event(StudyEvent::Note(format!(
+            "{}: already complete ({resumed} rows): nothing to run",
+            target.display()
+        )));
+        finish_aside(&target, &out)?;
+        return Ok(RunOutcome {
+            report: RunReport::default(),
+            out,
+            rows: resumed,
+            of: len,
+        });
+    }
+    meta.write(&target)?;
+    let mut sink = if resumed > 0 {
+        CsvSink::reopen(&target, meta.committed_bytes, resumed)?
+    } else {
+        CsvSink::create(&target, &sw.columns())?
+    };
     on_event(StudyEvent::Started {
-        instances: sw.instance_count(),
+        instances: len,
+        resumed,
+        steps: summary.total_steps,
         backend: be.name(),
         device: be.device(),
         out: out.clone(),
     });
-    let mut sink = CsvSink::create(&out, &sw.columns())?;
+    let plan = Plan {
+        range: range.start + resumed..range.end,
+        batch: opts.batch.unwrap_or(be.preferred_batch() as u64).max(1),
+    };
+    stream(&sw, be.as_mut(), &mut sink, &plan, &mut meta, opts, &target, &out, on_event)
+}
+
+/// Run `plan` into `sink`, committing each batch to `meta`, and record the end.
+#[allow(clippy::too_many_arguments)]
+fn stream(
+    sw: &Sweep,
+    be: &mut dyn Backend,
+    sink: &mut CsvSink,
+    plan: &Plan,
+    meta: &mut RunMeta,
+    opts: &RunOptions,
+    target: &Path,
+    out: &Path,
+    mut on_event: impl FnMut(StudyEvent),
+) -> std::result::Result<RunOutcome, RunFailure> {
     let started = Instant::now();
-    let result = crate::runner::run_sweep(&sw, be.as_mut(), &mut sink, |event| match event {
-        Event::Progress(done, total) => on_event(StudyEvent::Progress(done, total)),
-        Event::Setup(e) => on_event(StudyEvent::Setup(e)),
-    });
-    meta.completed = sink.rows();
-    meta.wall_s = started.elapsed().as_secs_f64();
+    let (wall_before, setup_before) = (meta.wall_s, meta.setup_s);
+    let first = meta.first_instance;
+    let len = meta.end_instance - meta.first_instance;
+    let size_note: Cell<Option<String>> = Cell::new(None);
+    let header_bytes = sink.committed();
+    let result = run_plan(
+        sw,
+        be,
+        sink,
+        plan,
+        |sink, next| {
+            let bytes = sink.commit()?;
+            meta.completed = next - first;
+            meta.committed_bytes = bytes;
+            meta.wall_s = wall_before + started.elapsed().as_secs_f64();
+            meta.write(target)?;
+            if next == plan.range.start + plan.batch.min(len) && next < meta.end_instance {
+                let done = next - plan.range.start;
+                let per_row = (bytes - header_bytes) as f64 / done.max(1) as f64;
+                size_note.set(Some(format!(
+                    "output: about {} at {} bytes per row (as measured on the first batch)",
+                    human::bytes(bytes as f64 + per_row * (meta.end_instance - next) as f64),
+                    per_row.round()
+                )));
+            }
+            let stop = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+            Ok(if stop { Flow::Stop } else { Flow::Continue })
+        },
+        |event| match event {
+            Event::Progress(done, _) => {
+                if let Some(line) = size_note.take() {
+                    on_event(StudyEvent::Note(line));
+                }
+                on_event(StudyEvent::Progress(done - first, len))
+            }
+            Event::Setup(e) => on_event(StudyEvent::Setup(e)),
+        },
+    );
+    meta.wall_s = wall_before + started.elapsed().as_secs_f64();
     match result {
         Ok(report) => {
-            meta.status = "complete".into();
+            meta.setup_s = setup_before + report.setup.as_secs_f64();
             meta.instance_steps_per_s = report.rate();
-            meta.setup_s = report.setup.as_secs_f64();
-            meta.write(&out)?;
-            Ok(RunOutcome { report, out })
+            meta.status = if report.interrupted {
+                meta::INTERRUPTED
+            } else {
+                meta::COMPLETE
+            }
+            .into();
+            meta.write(target)?;
+            if !report.interrupted {
+                finish_aside(target, out)?;
+            }
+            Ok(RunOutcome {
+                report,
+                out: if meta.status == meta::COMPLETE { out.to_path_buf() } else { target.to_path_buf() },
+                rows: meta.completed,
+                of: len,
+            })
         }
         Err(error) => {
-            meta.status = format!("failed: {error}");
-            let _ = meta.write(&out);
+            // Cut off the rows of the batch that failed (nothing half-written stays).
+            let committed = meta.committed_bytes.max(sink.committed());
+            let _ = sink.flush();
+            if let Ok(f) = std::fs::OpenOptions::new().write(true).open(target) {
+                let _ = f.set_len(committed).and_then(|_| f.sync_data());
+            }
+            meta.status = meta::FAILED.into();
+            meta.error = Some(error.to_string());
+            let _ = meta.write(target);
             Err(RunFailure {
                 error,
-                written: Some((sink.rows(), out)),
+                written: Some((meta.completed, target.to_path_buf())),
             })
         }
     }
+}
+
+/// A run written aside (`--force`) that is complete replaces the old output: the CSV, then
+/// its record, renamed into place.
+fn finish_aside(target: &Path, out: &Path) -> Result<()> {
+    if target == out {
+        return Ok(());
+    }
+    let rename = |from: PathBuf, to: PathBuf| {
+        std::fs::rename(&from, &to).map_err(|cause| Error::Output { path: to, cause })
+    };
+    rename(target.to_path_buf(), out.to_path_buf())?;
+    rename(RunMeta::path_for(target), RunMeta::path_for(out))?;
+    meta::sync_parent(out);
+    Ok(())
 }
 
 /// Integrate one instance (the f64 reference) and write its trace as CSV to `out`.

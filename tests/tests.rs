@@ -5,4 +5,5 @@ mod check;
 mod cli;
 mod common;
 mod physics;
+mod studies;
 mod sweep_input;

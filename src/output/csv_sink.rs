@@ -1,8 +1,10 @@
 //! The results CSV: one row per instance, written in instance order and flushed per batch,
-//! so that a long run never holds its rows in memory and an interrupted run keeps them.
+//! so that a long run never holds its rows in memory and an interrupted run keeps them. A
+//! commit ([`CsvSink::commit`]) flushes and syncs the rows and says how long the file is, for
+//! the run's record; [`CsvSink::reopen`] cuts a file back to such a length and appends.
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use crate::backend::Precision;
@@ -15,6 +17,21 @@ pub struct CsvSink {
     writer: csv::Writer<BufWriter<File>>,
     record: Vec<String>,
     rows: u64,
+    committed: u64,
+}
+
+/// A CSV writing error: an I/O cause as [`Error::Output`] (exit 2: the path or disk).
+fn csv_error(path: &Path, cause: csv::Error) -> Error {
+    if let csv::ErrorKind::Io(e) = cause.kind() {
+        return Error::Output {
+            path: path.to_path_buf(),
+            cause: std::io::Error::new(e.kind(), e.to_string()),
+        };
+    }
+    Error::Csv {
+        path: path.to_path_buf(),
+        cause,
+    }
 }
 
 /// Refuse to overwrite an existing file unless forced; create missing parent folders.
@@ -27,7 +44,7 @@ pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
     }
     if let Some(dir) = path.parent() {
         if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
+            std::fs::create_dir_all(dir).map_err(|cause| Error::Output {
                 path: dir.to_path_buf(),
                 cause,
             })?;
@@ -99,24 +116,55 @@ fn shorter(plain: String, exp: String) -> String {
 impl CsvSink {
     /// Create the file and write the header: `instance`, the swept columns, the metrics.
     pub fn create(path: &Path, swept: &[String]) -> Result<CsvSink> {
-        let file = File::create(path).map_err(|cause| Error::Io {
+        let file = File::create(path).map_err(|cause| Error::Output {
             path: path.to_path_buf(),
             cause,
         })?;
-        let mut writer = csv::Writer::from_writer(BufWriter::new(file));
+        let mut sink = CsvSink::over(path, file, 0);
         let mut header = vec!["instance".to_string()];
         header.extend(swept.iter().cloned());
         header.extend(METRIC_COLUMNS.iter().map(|c| c.0.to_string()));
-        writer.write_record(&header).map_err(|cause| Error::Csv {
+        sink.writer
+            .write_record(&header)
+            .map_err(|cause| csv_error(path, cause))?;
+        Ok(sink)
+    }
+
+    /// Open a CSV written before, cut it to its committed length `bytes` (a partial batch
+    /// after it goes) and append after it; `rows` is how many rows that length holds.
+    pub fn reopen(path: &Path, bytes: u64, rows: u64) -> Result<CsvSink> {
+        let io = |cause| Error::Output {
             path: path.to_path_buf(),
             cause,
-        })?;
-        Ok(CsvSink {
+        };
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(path)
+            .map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        if len < bytes {
+            return Err(Error::Usage(format!(
+                "{}: {len} bytes, shorter than the {bytes} its record says were committed: the \
+                 file was cut or replaced; cannot resume it (start afresh with --force)",
+                path.display()
+            )));
+        }
+        file.set_len(bytes).map_err(io)?;
+        file.seek(SeekFrom::Start(bytes)).map_err(io)?;
+        let mut sink = CsvSink::over(path, file, rows);
+        sink.committed = bytes;
+        Ok(sink)
+    }
+
+    fn over(path: &Path, file: File, rows: u64) -> CsvSink {
+        CsvSink {
             path: path.to_path_buf(),
-            writer,
-            record: Vec::with_capacity(header.len()),
-            rows: 0,
-        })
+            writer: csv::Writer::from_writer(BufWriter::with_capacity(1 << 16, file)),
+            record: Vec::new(),
+            rows,
+            committed: 0,
+        }
     }
 
     /// Append one instance's row. `precision` is what the row's metrics carry (the backend's
@@ -135,20 +183,37 @@ impl CsvSink {
             .extend(m.cells().iter().map(|c| cell_text_in(c, precision)));
         self.writer
             .write_record(&self.record)
-            .map_err(|cause| Error::Csv {
-                path: self.path.clone(),
-                cause,
-            })?;
+            .map_err(|cause| csv_error(&self.path, cause))?;
         self.rows += 1;
         Ok(())
     }
 
     /// Push everything written so far to the file.
     pub fn flush(&mut self) -> Result<()> {
-        self.writer.flush().map_err(|cause| Error::Io {
+        self.writer.flush().map_err(|cause| Error::Output {
             path: self.path.clone(),
             cause,
         })
+    }
+
+    /// Make every row written so far durable (flushed and synced to the disk) and return the
+    /// file's length, which a run's record keeps as its committed length.
+    pub fn commit(&mut self) -> Result<u64> {
+        self.flush()?;
+        let io = |cause| Error::Output {
+            path: self.path.clone(),
+            cause,
+        };
+        let mut file: &File = self.writer.get_ref().get_ref();
+        file.sync_data().map_err(io)?;
+        let len = file.stream_position().map_err(io)?;
+        self.committed = len;
+        Ok(len)
+    }
+
+    /// The length of the file at the last commit (0 before the first).
+    pub fn committed(&self) -> u64 {
+        self.committed
     }
 
     /// Rows written.

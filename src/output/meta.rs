@@ -1,14 +1,26 @@
 //! The metadata file beside a results CSV: what produced it (tool version, sweep hash,
-//! backend and adapter, command line) and how far the run got.
+//! backend and adapter, command line, shard) and how far the run got. It is the run's
+//! checkpoint: rewritten atomically (a temporary file, synced, renamed over the old one) after
+//! every committed batch, so that it always describes rows that are on the disk.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+/// `status` while rows are still being written (or the process died without saying).
+pub const RUNNING: &str = "running";
+/// `status` of a run that wrote every row of its range.
+pub const COMPLETE: &str = "complete";
+/// `status` of a run stopped by SIGINT or SIGTERM after its last committed batch.
+pub const INTERRUPTED: &str = "interrupted";
+/// `status` of a run that failed; `error` says why.
+pub const FAILED: &str = "failed";
+
 /// Everything recorded about one run; written as TOML to `<csv>.meta.toml`.
-#[derive(Serialize, Clone, Debug)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct RunMeta {
     /// `vibrosweep`.
     pub tool: String,
@@ -28,11 +40,28 @@ pub struct RunMeta {
     pub started_unix: u64,
     /// Instances in the sweep.
     pub instances: u64,
-    /// Instances whose rows are in the CSV.
+    /// The part of the grid this file holds: instances `first_instance..end_instance`
+    /// (the whole grid unless the run is a shard).
+    #[serde(default)]
+    pub first_instance: u64,
+    /// End (exclusive) of the part of the grid this file holds.
+    #[serde(default)]
+    pub end_instance: u64,
+    /// `K/N` for shard K (from 0) of N, absent for a whole run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<String>,
+    /// Rows committed to the CSV (flushed and synced), from `first_instance` on.
     pub completed: u64,
-    /// `running`, `complete` or `failed: ...`.
+    /// Length of the CSV in bytes up to the last committed row (header included); anything
+    /// after it is a batch that was being written and is cut off on `--resume`.
+    #[serde(default)]
+    pub committed_bytes: u64,
+    /// `running`, `complete`, `interrupted` or `failed`.
     pub status: String,
-    /// Wall time so far, s.
+    /// Why the run failed (with `status = "failed"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Wall time so far, s (over every process that worked on the file, when resumed).
     pub wall_s: f64,
     /// Nominal instance-steps per second, setup excluded.
     pub instance_steps_per_s: f64,
@@ -48,10 +77,60 @@ impl RunMeta {
         PathBuf::from(s)
     }
 
-    /// Write (or rewrite) the file.
+    /// Write (or rewrite) the file atomically: a temporary file beside it, synced, renamed
+    /// over the old one; a crash leaves the old record or the new one, never half of one.
     pub fn write(&self, csv: &Path) -> Result<()> {
         let path = Self::path_for(csv);
         let text = toml::to_string(self).map_err(|e| Error::Run(format!("metadata: {e}")))?;
-        std::fs::write(&path, text).map_err(|cause| Error::Io { path, cause })
+        write_atomically(&path, text.as_bytes())
+    }
+
+    /// Read the record beside a CSV; None when there is none.
+    pub fn read(csv: &Path) -> Result<Option<RunMeta>> {
+        let path = Self::path_for(csv);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(cause) => return Err(Error::Output { path, cause }),
+        };
+        toml::from_str(&text).map(Some).map_err(|e| {
+            Error::Usage(format!(
+                "{}: not a vibrosweep run record: {}",
+                path.display(),
+                e.message()
+            ))
+        })
+    }
+}
+
+/// Replace `path` with `bytes` atomically (temporary file beside it, synced, renamed; the
+/// folder synced so that the rename survives a power cut).
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let io = |cause| Error::Output {
+        path: path.to_path_buf(),
+        cause,
+    };
+    let mut f = std::fs::File::create(&tmp).map_err(io)?;
+    let written = f.write_all(bytes).and_then(|_| f.sync_data());
+    if let Err(cause) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(cause));
+    }
+    std::fs::rename(&tmp, path).map_err(io)?;
+    sync_parent(path);
+    Ok(())
+}
+
+/// Sync the folder holding `path` (a rename's durability); best effort.
+pub fn sync_parent(path: &Path) {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
     }
 }

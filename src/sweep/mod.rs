@@ -80,6 +80,9 @@ pub struct Summary {
     pub shortest_settle: Option<(u64, f64, f64)>,
     /// Instances that are a kinematic tray carrying a lump (material.layers = 1, mass > 0).
     pub kinematic_lump: u64,
+    /// Instances actually derived and checked: all of them, or the sample of
+    /// [`Sweep::validate_sample`] (then the other counts are estimates).
+    pub checked: u64,
 }
 
 /// Whole cycles of the excitation inside a measurement window (cycle boundaries at n/f).
@@ -130,6 +133,7 @@ impl Summary {
         self.unresolved += s.unresolved;
         self.refined += s.refined;
         self.kinematic_lump += s.kinematic_lump;
+        self.checked += s.checked;
         if let Some((i, c)) = s.fewest_cycles {
             if self.fewest_cycles.is_none_or(|(_, mine)| c < mine) {
                 self.fewest_cycles = Some((i, c));
@@ -334,46 +338,88 @@ impl Sweep {
     /// Derive every instance (in parallel) and sum up their steps; the error is the one at
     /// the lowest failing index, whatever the thread count.
     pub fn validate_all(&self) -> Result<Summary> {
-        let chunks = self.count.div_ceil(VALIDATE_CHUNK);
+        self.validate_range(0..self.count)
+    }
+
+    /// [`Self::validate_all`] for the instances `range` only (a shard). Memory stays bounded
+    /// whatever the range's length: chunks are validated in groups, folded in order.
+    pub fn validate_range(&self, range: std::ops::Range<u64>) -> Result<Summary> {
+        const GROUP: u64 = 256;
+        let end = range.end.min(self.count);
+        let chunks = end.saturating_sub(range.start).div_ceil(VALIDATE_CHUNK);
         let first_fail = AtomicU64::new(u64::MAX);
-        let parts: Vec<std::result::Result<Summary, (u64, Error)>> = (0..chunks)
-            .into_par_iter()
-            .map(|c| {
-                let start = c * VALIDATE_CHUNK;
-                let end = (start + VALIDATE_CHUNK).min(self.count);
-                let mut s = Summary::default();
-                for i in start..end {
-                    if i > first_fail.load(Ordering::Relaxed) {
-                        // A lower index already failed: this chunk cannot hold the first error.
-                        break;
+        let mut total = Summary::default();
+        let mut group = 0;
+        while group < chunks {
+            let parts: Vec<std::result::Result<Summary, (u64, Error)>> = (group
+                ..(group + GROUP).min(chunks))
+                .into_par_iter()
+                .map(|c| {
+                    let start = range.start + c * VALIDATE_CHUNK;
+                    let stop = (start + VALIDATE_CHUNK).min(end);
+                    let mut s = Summary::default();
+                    for i in start..stop {
+                        if i > first_fail.load(Ordering::Relaxed) {
+                            // A lower index already failed: this chunk cannot hold the first error.
+                            break;
+                        }
+                        match self.instance_detail(i) {
+                            Ok((inst, t, refined)) => s.add(i, &inst, &t, refined),
+                            Err(e) => {
+                                first_fail.fetch_min(i, Ordering::Relaxed);
+                                return Err((i, e));
+                            }
+                        }
                     }
-                    match self.instance_detail(i) {
-                        Ok((inst, t, refined)) => s.add(i, &inst, &t, refined),
-                        Err(e) => {
-                            first_fail.fetch_min(i, Ordering::Relaxed);
-                            return Err((i, e));
+                    Ok(s)
+                })
+                .collect();
+            let mut failure: Option<(u64, Error)> = None;
+            for part in parts {
+                match part {
+                    Ok(s) => total.merge(s),
+                    Err((i, e)) => {
+                        if failure.as_ref().is_none_or(|(j, _)| i < *j) {
+                            failure = Some((i, e));
                         }
                     }
                 }
-                Ok(s)
-            })
-            .collect();
-        let mut total = Summary::default();
-        let mut failure: Option<(u64, Error)> = None;
-        for part in parts {
-            match part {
-                Ok(s) => total.merge(s),
-                Err((i, e)) => {
-                    if failure.as_ref().is_none_or(|(j, _)| i < *j) {
-                        failure = Some((i, e));
-                    }
-                }
             }
+            if let Some((_, e)) = failure {
+                return Err(e);
+            }
+            group += GROUP;
         }
-        match failure {
-            Some((_, e)) => Err(e),
-            None => Ok(total),
+        total.checked = total.instances;
+        Ok(total)
+    }
+
+    /// Validate `k` instances spread evenly over the grid (the first and the last among them)
+    /// and estimate the whole grid from them: `instances` is the grid's count, `checked` is
+    /// `k`, and the sums and counts are scaled up by `instances / k`. For grids too large to
+    /// check one by one; a run still checks every instance it computes.
+    pub fn validate_sample(&self, k: u64) -> Result<Summary> {
+        let n = self.count;
+        let k = k.clamp(1, n.max(1)).min(n);
+        let mut s = Summary::default();
+        for j in 0..k {
+            let i = if k > 1 {
+                (j as u128 * (n - 1) as u128 / (k - 1) as u128) as u64
+            } else {
+                0
+            };
+            let (inst, t, refined) = self.instance_detail(i)?;
+            s.add(i, &inst, &t, refined);
         }
+        let scale = n as f64 / k.max(1) as f64;
+        let up = |c: u64| (c as f64 * scale).round() as u64;
+        s.checked = k;
+        s.instances = n;
+        s.total_steps *= scale;
+        s.unresolved = up(s.unresolved);
+        s.refined = up(s.refined);
+        s.kinematic_lump = up(s.kinematic_lump);
+        Ok(s)
     }
 }
 

@@ -1,0 +1,349 @@
+//! Large studies that lose nothing, end to end on the CPU backend: the run record after a
+//! signal, kill -9 and resume to the same bytes, `--force` that keeps the old results when
+//! the new run fails, shards and their merge, a full disk, and a grid too large to run.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use rand::{Rng, SeedableRng};
+use vibrosweep::output::RunMeta;
+
+use crate::common::{bin, run_in, stderr, temp_with, SMALL};
+
+/// 1,200 instances of 10,000 steps (a rigid lump on a kinematic tray): about a second on the
+/// reference, 75 batches of 16.
+const MANY: &str = r#"
+[run]
+settle_cycles = 20
+measure_cycles = 20
+steps_per_cycle = 250
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.2
+[material.friction]
+static = 0.5
+sliding = 0.4
+[[axis]]
+key = "machine.amplitude"
+linspace = [0.1e-3, 2e-3, 30]
+[[axis]]
+key = "drive.frequency"
+linspace = [20.0, 80.0, 40]
+"#;
+
+fn record(csv: &Path) -> RunMeta {
+    RunMeta::read(csv)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap_or_else(|| panic!("no record beside {}", csv.display()))
+}
+
+fn spawn(dir: &Path, args: &[&str]) -> Child {
+    bin()
+        .current_dir(dir)
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts")
+}
+
+fn signal(child: &Child, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .expect("kill runs")
+        .success();
+    assert!(ok, "kill {sig}");
+}
+
+/// A one-line refusal with exit code 2 whose message contains `needle`.
+fn refused(o: &Output, needle: &str) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "one line: {e}");
+    assert!(e.contains(needle), "{needle:?} not in: {e}");
+}
+
+/// The CSV holds whole rows only: exactly `rows` after the header, each ending in a newline,
+/// and its length is the committed one.
+/// A run that failed on the way: exit code 2 and one error line containing `needle`.
+fn failed_with(o: &Output, needle: &str) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    let errors: Vec<&str> = e.lines().filter(|l| l.contains("error")).collect();
+    assert_eq!(errors.len(), 1, "one error line: {e}");
+    assert!(errors[0].starts_with("vibrosweep: error: ") && errors[0].contains(needle), "{needle:?} not in: {e}");
+}
+
+fn whole_rows(csv: &Path, m: &RunMeta) {
+    let bytes = std::fs::read(csv).unwrap();
+    assert_eq!(bytes.len() as u64, m.committed_bytes, "{}", csv.display());
+    assert!(bytes.ends_with(b"\n"));
+    let lines = bytes.iter().filter(|&&b| b == b'\n').count() as u64;
+    assert_eq!(lines, m.completed + 1, "header and {} rows", m.completed);
+}
+
+#[test]
+fn sigterm_and_sigint_stop_after_a_committed_batch_recorded_interrupted() {
+    let (dir, _) = temp_with("many.toml", MANY);
+    for sig in ["-TERM", "-INT"] {
+        let out = dir.path().join(format!("r{sig}.csv"));
+        let out_s = out.to_str().unwrap();
+        let mut child = spawn(dir.path(), &["run", "many.toml", "--out", out_s, "--batch", "8"]);
+        // Wait for the first committed batch, then ask it to stop.
+        let t0 = Instant::now();
+        while RunMeta::read(&out).ok().flatten().is_none_or(|m| m.completed == 0) {
+            assert!(t0.elapsed() < Duration::from_secs(60), "no batch committed");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        signal(&child, sig);
+        let status = child.wait().unwrap();
+        let mut err = String::new();
+        std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+        assert_eq!(status.code(), Some(130), "{err}");
+        assert!(err.contains("interrupted") && err.contains("--resume"), "{err}");
+        let m = record(&out);
+        assert_eq!(m.status, "interrupted");
+        assert!(m.completed > 0 && m.completed < 1200, "{}", m.completed);
+        assert!(m.wall_s > 0.0);
+        whole_rows(&out, &m);
+    }
+}
+
+#[test]
+fn kill_9_at_20_moments_then_resume_gives_the_bytes_of_an_uninterrupted_run() {
+    let (dir, _) = temp_with("many.toml", MANY);
+    let args = |out: &str| -> Vec<String> {
+        ["run", "many.toml", "--out", out, "--batch", "16", "--resume"]
+            .map(String::from)
+            .to_vec()
+    };
+    let t0 = Instant::now();
+    let whole = run_in(dir.path(), &["run", "many.toml", "--out", "whole.csv", "--batch", "16"]);
+    assert!(whole.status.success(), "{}", stderr(&whole));
+    let t_whole = t0.elapsed().as_secs_f64();
+    let reference = std::fs::read(dir.path().join("whole.csv")).unwrap();
+    let out = dir.path().join("killed.csv");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20);
+    let (mut kills, mut partial) = (0, 0);
+    for _ in 0..20 {
+        let a = args("killed.csv");
+        let mut child = spawn(dir.path(), &a.iter().map(String::as_str).collect::<Vec<_>>());
+        // Moments spread so that 20 of them span about one uninterrupted run.
+        let delay = rng.gen_range(0.0..2.0 * t_whole / 20.0);
+        std::thread::sleep(Duration::from_secs_f64(delay));
+        if child.try_wait().unwrap().is_some() {
+            break; // it finished before this moment
+        }
+        signal(&child, "-KILL");
+        child.wait().unwrap();
+        kills += 1;
+        if let Some(m) = RunMeta::read(&out).unwrap() {
+            if m.completed > 0 && m.completed < 1200 {
+                partial += 1;
+            }
+            // Whatever the record says is committed is the uninterrupted run's prefix.
+            let now = std::fs::read(&out).unwrap_or_default();
+            let c = m.committed_bytes as usize;
+            assert!(now.len() >= c, "the file is shorter than its record");
+            assert_eq!(&now[..c], &reference[..c], "committed prefix after kill {kills}");
+        }
+    }
+    let last = run_in(dir.path(), &args("killed.csv").iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(last.status.success(), "{}", stderr(&last));
+    assert!(std::fs::read(&out).unwrap() == reference, "resumed CSV differs from the whole run");
+    let m = record(&out);
+    assert_eq!((m.status.as_str(), m.completed), ("complete", 1200));
+    assert!(kills >= 10 && partial >= 3, "kills {kills}, of them mid-run {partial}");
+}
+
+#[test]
+fn resume_refuses_a_changed_sweep_another_backend_or_version() {
+    let (dir, sweep) = temp_with("many.toml", MANY);
+    let out = dir.path().join("r.csv");
+    let mut child = spawn(dir.path(), &["run", "many.toml", "--out", "r.csv", "--batch", "8"]);
+    while RunMeta::read(&out).ok().flatten().is_none_or(|m| m.completed == 0) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    signal(&child, "-TERM");
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+    let resume = || run_in(dir.path(), &["run", "many.toml", "--out", "r.csv", "--resume"]);
+    let meta_path = RunMeta::path_for(&out);
+    let meta = std::fs::read_to_string(&meta_path).unwrap();
+    for (from, to, needle) in [
+        ("backend = \"cpu\"", "backend = \"gpu\"", "backend gpu"),
+        ("version = \"", "version = \"0.0.0-", "written by vibrosweep 0.0.0-"),
+    ] {
+        assert!(meta.contains(from));
+        std::fs::write(&meta_path, meta.replacen(from, to, 1)).unwrap();
+        refused(&resume(), needle);
+    }
+    std::fs::write(&meta_path, &meta).unwrap();
+    std::fs::write(&sweep, format!("{MANY}# changed\n")).unwrap();
+    refused(&resume(), "the sweep file changed");
+    // A plain run over a recorded one, without --resume or --force, is refused too.
+    refused(
+        &run_in(dir.path(), &["run", "many.toml", "--out", "r.csv"]),
+        "--force",
+    );
+}
+
+/// Runs `bin ARGS` under a file size limit of `kb` KiB (RLIMIT_FSIZE).
+fn run_limited(dir: &Path, kb: u64, args: &[&str]) -> Output {
+    let exe = env!("CARGO_BIN_EXE_vibrosweep");
+    Command::new("sh")
+        .current_dir(dir)
+        .arg("-c")
+        .arg(format!("ulimit -f {kb} && exec \"$0\" \"$@\""))
+        .arg(exe)
+        .args(args)
+        .output()
+        .expect("sh runs")
+}
+
+#[test]
+fn a_failed_forced_run_keeps_the_old_results_and_a_full_disk_is_one_line_exit_2() {
+    let (dir, _) = temp_with("many.toml", MANY);
+    let out = dir.path().join("r.csv");
+    let small = run_in(dir.path(), &["run", "many.toml", "--out", "r.csv"]);
+    assert!(small.status.success(), "{}", stderr(&small));
+    let old = std::fs::read(&out).unwrap();
+    let old_meta = std::fs::read(RunMeta::path_for(&out)).unwrap();
+    // 64 KiB of file: the new run fails writing its 200th row or so.
+    let o = run_limited(
+        dir.path(),
+        64,
+        &["run", "many.toml", "--out", "r.csv", "--force", "--batch", "16"],
+    );
+    failed_with(&o, "a file size limit was reached");
+    assert!(stderr(&o).contains("r.csv.new"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&out).unwrap(), old, "the old results are kept");
+    assert_eq!(std::fs::read(RunMeta::path_for(&out)).unwrap(), old_meta);
+    let aside = dir.path().join("r.csv.new");
+    let m = record(&aside);
+    assert_eq!(m.status, "failed");
+    assert!(m.error.as_deref().is_some_and(|e| e.contains("File too large")), "{m:?}");
+    whole_rows(&aside, &m);
+    assert_eq!(&old[..m.committed_bytes as usize], &std::fs::read(&aside).unwrap()[..]);
+    // The same limit on a first run: one line, exit 2, whole rows, recorded failed.
+    let o = run_limited(dir.path(), 64, &["run", "many.toml", "--out", "first.csv", "--batch", "16"]);
+    failed_with(&o, "first.csv: cannot write");
+    let first = dir.path().join("first.csv");
+    let m = record(&first);
+    assert_eq!(m.status, "failed");
+    whole_rows(&first, &m);
+    // An output whose folder cannot be made: exit 2, one line (also when run as root).
+    let o = run_in(dir.path(), &["run", "many.toml", "--out", "r.csv/x.csv"]);
+    refused(&o, "cannot write");
+}
+
+fn shard_run(dir: &Path, sweep: &str, k: u64, n: u64) -> PathBuf {
+    let out = format!("{sweep}.{k}-of-{n}.csv");
+    let spec = format!("{k}/{n}");
+    let o = run_in(dir, &["run", sweep, "--out", &out, "--shard", &spec, "--batch", "64"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    dir.join(out)
+}
+
+#[test]
+fn shards_merge_into_the_bytes_of_one_run_and_bad_sets_are_refused() {
+    let (dir, _) = temp_with("many.toml", MANY);
+    let d = dir.path();
+    let o = run_in(d, &["run", "many.toml", "--out", "whole.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let whole = std::fs::read(d.join("whole.csv")).unwrap();
+    // Shards from flags, from a Slurm array job (ids 1..=3) and from an indexed job.
+    let s0 = shard_run(d, "many.toml", 0, 3);
+    let slurm = bin()
+        .current_dir(d)
+        .args(["run", "many.toml", "--shard", "slurm", "--out", "s1.csv"])
+        .env("SLURM_ARRAY_TASK_ID", "2")
+        .env("SLURM_ARRAY_TASK_MIN", "1")
+        .env("SLURM_ARRAY_TASK_COUNT", "3")
+        .output()
+        .unwrap();
+    assert!(slurm.status.success(), "{}", stderr(&slurm));
+    let indexed = bin()
+        .current_dir(d)
+        .args(["run", "many.toml", "--shard", "index/3", "--out", "s2.csv"])
+        .env("JOB_COMPLETION_INDEX", "2")
+        .output()
+        .unwrap();
+    assert!(indexed.status.success(), "{}", stderr(&indexed));
+    let (s1, s2) = (d.join("s1.csv"), d.join("s2.csv"));
+    assert_eq!(record(&s1).shard.as_deref(), Some("1/3"));
+    assert_eq!(record(&s2).shard.as_deref(), Some("2/3"));
+    let p = |p: &PathBuf| p.to_str().unwrap().to_string();
+    let merge = |out: &str, parts: &[String]| {
+        let mut a = vec!["merge".to_string(), out.to_string()];
+        a.extend(parts.iter().cloned());
+        run_in(d, &a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let o = merge("merged.csv", &[p(&s2), p(&s0), p(&s1)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::read(d.join("merged.csv")).unwrap() == whole, "merged != whole run");
+    let m = record(&d.join("merged.csv"));
+    assert_eq!((m.status.as_str(), m.completed, m.shard), ("complete", 1200, None));
+    // Missing, duplicated, foreign (another sweep file), and an unfinished shard.
+    refused(&merge("m2.csv", &[p(&s0), p(&s2)]), "shards missing of 3: 1");
+    refused(&merge("m2.csv", &[p(&s0), p(&s1), p(&s1), p(&s2)]), "shard 1/3 given twice");
+    std::fs::write(d.join("other.toml"), format!("{MANY}# another sweep\n")).unwrap();
+    let foreign = shard_run(d, "other.toml", 1, 3);
+    refused(&merge("m2.csv", &[p(&s0), p(&foreign), p(&s2)]), "a foreign shard: sweep SHA-256");
+    let four = shard_run(d, "many.toml", 1, 4);
+    refused(&merge("m2.csv", &[p(&s0), p(&four), p(&s2)]), "a foreign shard: shard count");
+    refused(&merge("m2.csv", &[p(&s0), "whole.csv".into(), p(&s2)]), "a whole run, not a shard");
+    let meta = std::fs::read_to_string(RunMeta::path_for(&s1)).unwrap();
+    std::fs::write(RunMeta::path_for(&s1), meta.replace("\"complete\"", "\"interrupted\"")).unwrap();
+    refused(&merge("m2.csv", &[p(&s0), p(&s1), p(&s2)]), "shard 1/3 is interrupted");
+    assert!(!d.join("m2.csv").exists(), "a refused merge writes nothing");
+    refused(
+        &run_in(d, &["run", "many.toml", "--shard", "3/3"]),
+        "--shard 3/3: shard 3 of 3",
+    );
+}
+
+/// Five axes of 1,000 values: 10^15 instances.
+fn huge() -> String {
+    let mut s = SMALL.replace("[[axis]]\nkey = \"machine.amplitude\"\nlinspace = [0.1e-3, 2e-3, 3]\n[[axis]]\nkey = \"drive.frequency\"\nvalues = [25.0, 50.0]\n", "");
+    for (key, lo, hi) in [
+        ("machine.amplitude", 0.1e-3, 2e-3),
+        ("drive.frequency", 10.0, 90.0),
+        ("machine.vibration_angle", 10.0, 60.0),
+        ("material.friction.sliding", 0.1, 0.4),
+        ("tray.inclination", -5.0, 5.0),
+    ] {
+        s.push_str(&format!("[[axis]]\nkey = \"{key}\"\nlinspace = [{lo}, {hi}, 1000]\n"));
+    }
+    s
+}
+
+#[test]
+fn a_sweep_of_1e15_instances_is_refused_in_one_line_and_validate_samples_it() {
+    let (dir, _) = temp_with("huge.toml", &huge());
+    let o = run_in(dir.path(), &["run", "huge.toml"]);
+    refused(&o, "1,000,000,000,000,000) instances to run, about");
+    assert!(stderr(&o).contains("--max-instances"), "{}", stderr(&o));
+    assert!(!dir.path().join("out").exists(), "nothing written");
+    // validate checks an even sample, within 1 GiB of address space.
+    let exe = env!("CARGO_BIN_EXE_vibrosweep");
+    let v = Command::new("sh")
+        .current_dir(dir.path())
+        .arg("-c")
+        .arg("ulimit -v 1048576 && exec \"$0\" validate huge.toml --threads 1")
+        .arg(exe)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&v.stdout);
+    assert!(v.status.success(), "{}{}", text, stderr(&v));
+    assert!(text.contains("a sample of 100,000 instances"), "{text}");
+    assert!(text.contains("instances:      1,000,000,000,000,000"), "{text}");
+    assert!(text.contains("output:"), "{text}");
+}
