@@ -8,7 +8,7 @@ use crate::model::ParamError;
 #[derive(thiserror::Error, Debug)]
 pub enum Error {
     /// The sweep file is malformed or refers to something that does not exist.
-    #[error("{path}: {reason}", path = .path.display())]
+    #[error("{path}: {reason}", path = one_line(&.path.display().to_string()), reason = one_line(.reason))]
     Sweep {
         /// The sweep file.
         path: PathBuf,
@@ -28,7 +28,7 @@ pub enum Error {
         problem: Box<ParamError>,
     },
     /// Bad command-line usage (e.g. an output file that exists without `--force`).
-    #[error("{0}")]
+    #[error("{}", one_line(.0))]
     Usage(String),
     /// Reading or writing a file failed.
     #[error("{path}: {cause}", path = .path.display())]
@@ -68,6 +68,24 @@ impl Error {
             Error::Sweep { .. } | Error::Instance { .. } | Error::Usage(_) | Error::Output { .. }
         )
     }
+}
+
+/// A message on one line whatever text of the user's it quotes: control characters (a
+/// newline in a key, say) written as escapes (`\n`).
+fn one_line(s: &str) -> std::borrow::Cow<'_, str> {
+    if !s.chars().any(char::is_control) {
+        return s.into();
+    }
+    s.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_debug().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect::<String>()
+        .into()
 }
 
 /// What to do about an output error the message alone may not make plain.

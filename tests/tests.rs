@@ -4,6 +4,7 @@
 mod check;
 mod cli;
 mod common;
+mod fuzz_sweep;
 mod physics;
 mod studies;
 mod sweep_input;

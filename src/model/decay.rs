@@ -9,6 +9,10 @@ use super::{Drive, Instance, Machine};
 /// two_mass machine without suspension: never excited from rest, so not a transient).
 const NO_MODE: f64 = 1e-12;
 
+/// Iterations of the Schur decomposition of a two_mass machine's 4x4 system before giving up
+/// (a few dozen suffice for any physical machine).
+const SCHUR_ITERATIONS: usize = 1000;
+
 impl Instance {
     /// Time constant of the slowest-decaying free mode, s: the largest `1/sigma` over the
     /// machine's modes (`sigma = zeta omega_n` for an underdamped mode, the slow root for an
@@ -43,13 +47,17 @@ impl Instance {
                     -k[(0, 0)], -k[(0, 1)], -d[(0, 0)], -d[(0, 1)],
                     -k[(1, 0)], -k[(1, 1)], -d[(1, 0)], -d[(1, 1)],
                 );
-                let sigma = a
-                    .complex_eigenvalues()
-                    .iter()
-                    .filter(|l| l.norm() > NO_MODE)
-                    .map(|l| -l.re)
-                    .fold(f64::INFINITY, f64::min);
-                Some(sigma.max(0.0))
+                // Bounded iterations: a matrix of extreme (or non-finite) entries may never
+                // converge; then there is no estimate (and no settling warning).
+                nalgebra::linalg::Schur::try_new(a, f64::EPSILON, SCHUR_ITERATIONS).map(|schur| {
+                    let sigma = schur
+                        .complex_eigenvalues()
+                        .iter()
+                        .filter(|l| l.norm() > NO_MODE)
+                        .map(|l| -l.re)
+                        .fold(f64::INFINITY, f64::min);
+                    sigma.max(0.0)
+                })
             }
         };
         let magnet = match self.drive {

@@ -165,20 +165,28 @@ impl RunSpec {
             return Ok((timing, false));
         }
         // The finer step that would do: whole steps per cycle, or the fixed step split in k.
-        let (key, value, finer) = match self.step {
-            StepSpec::PerCycle(n) => {
-                let mut m = (1.0 / (f * hmax)).ceil().max(n as f64 + 1.0);
-                while !fits(1.0 / (f * m)) {
-                    m += 1.0;
+        // The first guess fits but for rounding; a few bumps at most (bounded: past 2^53 a
+        // bump of one is lost, and a NaN bound never fits). `resolvable`: it fits within
+        // u32::MAX steps per cycle or splits of the fixed step.
+        let bump = |x: f64| (x + 1.0).max(x * (1.0 + 4.0 * f64::EPSILON));
+        let settle = |mut x: f64, step: &dyn Fn(f64) -> f64| {
+            for _ in 0..16 {
+                if fits(step(x)) {
+                    break;
                 }
-                ("run.steps_per_cycle", n.to_string(), Finer::PerCycle(m))
+                x = bump(x);
+            }
+            (x, fits(step(x)) && x <= u32::MAX as f64)
+        };
+        let (key, value, finer, resolvable) = match self.step {
+            StepSpec::PerCycle(n) => {
+                let m0 = (1.0 / (f * hmax)).ceil().max(n as f64 + 1.0);
+                let (m, ok) = settle(m0, &|m| 1.0 / (f * m));
+                ("run.steps_per_cycle", n.to_string(), Finer::PerCycle(m), ok)
             }
             StepSpec::Fixed(dt) => {
-                let mut k = (dt / hmax).ceil().max(2.0);
-                while !fits(dt / k) {
-                    k += 1.0;
-                }
-                ("run.dt", sig(dt), Finer::Fixed(dt / k))
+                let (k, ok) = settle((dt / hmax).ceil().max(2.0), &|k| dt / k);
+                ("run.dt", sig(dt), Finer::Fixed(dt / k), ok)
             }
         };
         let refuse = |advice: String| {
@@ -193,7 +201,8 @@ impl RunSpec {
         }
         };
         let advice = match finer {
-            Finer::PerCycle(m) => format!("use steps_per_cycle >= {m}"),
+            Finer::PerCycle(m) if m < 1e15 => format!("use steps_per_cycle >= {m}"),
+            Finer::PerCycle(m) => format!("use steps_per_cycle >= {}", sig(m)),
             Finer::Fixed(_) => format!("use dt <= {}", sig(hmax)),
         };
         match self.step_check {
@@ -203,14 +212,14 @@ impl RunSpec {
                 Ok((timing, false))
             }
             StepCheck::Refine => {
+                if !resolvable {
+                    return Err(refuse(format!(
+                        "refining needs more than {} steps per cycle (or splits of run.dt)",
+                        u32::MAX
+                    )));
+                }
                 timing.dt = match finer {
-                    Finer::PerCycle(m) if m <= u32::MAX as f64 => 1.0 / (f * m),
-                    Finer::PerCycle(_) => {
-                        return Err(refuse(format!(
-                            "refining needs more than {} steps per cycle",
-                            u32::MAX
-                        )))
-                    }
+                    Finer::PerCycle(m) => 1.0 / (f * m),
                     Finer::Fixed(dt) => dt,
                 };
                 Ok((timing, true))
