@@ -8,7 +8,7 @@ use crate::model::ParamError;
 #[derive(thiserror::Error, Debug)]
 pub enum Error {
     /// The sweep file is malformed or refers to something that does not exist.
-    #[error("{path}: {reason}", path = .path.display())]
+    #[error("{path}: {reason}", path = one_line(&.path.display().to_string()), reason = one_line(.reason))]
     Sweep {
         /// The sweep file.
         path: PathBuf,
@@ -28,11 +28,20 @@ pub enum Error {
         problem: Box<ParamError>,
     },
     /// Bad command-line usage (e.g. an output file that exists without `--force`).
-    #[error("{0}")]
+    #[error("{}", one_line(.0))]
     Usage(String),
     /// Reading or writing a file failed.
     #[error("{path}: {cause}", path = .path.display())]
     Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause (in the message, not chained).
+        cause: std::io::Error,
+    },
+    /// Writing an output (results, their record, a merge) failed: an unwritable path, a full
+    /// disk, a file size limit. The user's path or disk is at fault: exit code 2.
+    #[error("{path}: cannot write: {cause}{hint}", path = .path.display(), hint = output_hint(.cause))]
+    Output {
         /// The file.
         path: PathBuf,
         /// The cause (in the message, not chained).
@@ -56,8 +65,41 @@ impl Error {
     pub fn is_bad_input(&self) -> bool {
         matches!(
             self,
-            Error::Sweep { .. } | Error::Instance { .. } | Error::Usage(_)
+            Error::Sweep { .. } | Error::Instance { .. } | Error::Usage(_) | Error::Output { .. }
         )
+    }
+}
+
+/// A message on one line whatever text of the user's it quotes: control characters (a
+/// newline in a key, say) written as escapes (`\n`).
+fn one_line(s: &str) -> std::borrow::Cow<'_, str> {
+    if !s.chars().any(char::is_control) {
+        return s.into();
+    }
+    s.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_debug().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect::<String>()
+        .into()
+}
+
+/// What to do about an output error the message alone may not make plain.
+fn output_hint(cause: &std::io::Error) -> &'static str {
+    use std::io::ErrorKind as K;
+    match cause.kind() {
+        K::StorageFull | K::QuotaExceeded => {
+            " (the disk is full: free space, or write elsewhere with --out)"
+        }
+        K::FileTooLarge => " (a file size limit was reached: see `ulimit -f`)",
+        K::PermissionDenied | K::ReadOnlyFilesystem => {
+            " (no permission to write there: give --out a writable path)"
+        }
+        _ => "",
     }
 }
 
