@@ -101,6 +101,21 @@ enum Command {
         /// Overwrite an existing output file.
         #[arg(long)]
         force: bool,
+        /// Also draw chosen cycles as an oscillogram (PNG or SVG): tray x and y, material u
+        /// and w, velocities, normal and friction force, stick/slide/flight shaded, the
+        /// measured window marked. Without --out, no CSV is written.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// With --plot: how many whole cycles to draw.
+        #[arg(long, default_value_t = 3)]
+        cycles: u64,
+        /// With --plot: the first cycle drawn (from 0 at t = 0; default: the run's last ones).
+        #[arg(long)]
+        from_cycle: Option<u64>,
+        /// With --plot: phase portraits (tray y against y'; layer 1 relative to the tray)
+        /// instead of the time series.
+        #[arg(long)]
+        portrait: bool,
     },
     /// Run a sample of a sweep on a backend and on the f64 reference (as an ensemble of
     /// perturbed runs per instance) and judge their agreement; exit code 1 when a verdict fails.
@@ -146,10 +161,134 @@ enum Command {
         #[arg(long, default_value_t = vibrosweep::check::CheckOptions::default().ensemble)]
         ensemble: usize,
     },
+    /// Draw a metric of a results CSV: a map over two swept axes (colour bar, the
+    /// transport_speed = 0 contour; regime and direction as categories), small multiples over
+    /// a third (--facet), or a line plot over one axis. PNG or SVG by --out's extension.
+    Plot(PlotArgs),
+    /// The unstable regions of a results CSV (MODEL.md section 8) as parameter boxes, printed
+    /// and written as CSV; with --target-speed, the robust operating windows that reach it.
+    Regions(RegionsArgs),
     /// List the metric columns with their units.
     Metrics,
     /// List the GPU adapters wgpu finds (name, backend, device type, the limits that matter).
     Adapters,
+}
+
+#[derive(clap::Args)]
+struct PlotArgs {
+    /// The results CSV of `vibrosweep run`.
+    result: PathBuf,
+    /// The metric column drawn (see `vibrosweep metrics`).
+    #[arg(long, default_value = "transport_speed")]
+    metric: String,
+    /// heatmap (two axes), line (one axis), or auto: a heatmap where two axes vary.
+    #[arg(long, default_value = "auto")]
+    kind: String,
+    /// The horizontal axis (a swept key; default: the first that varies).
+    #[arg(long)]
+    x: Option<String>,
+    /// The vertical axis of a heatmap (default: the next that varies).
+    #[arg(long)]
+    y: Option<String>,
+    /// A third axis: one panel per value (heatmap) or one line per value (line).
+    #[arg(long)]
+    facet: Option<String>,
+    /// Fix an axis at one of its values: KEY=VALUE (repeatable).
+    #[arg(long = "where", value_name = "KEY=VALUE")]
+    conditions: Vec<String>,
+    /// The title (default: the file's name and the metric).
+    #[arg(long)]
+    title: Option<String>,
+    /// The image, .png or .svg (default: beside the CSV, <stem>-<metric>.png).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Overwrite an existing image.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(clap::Args)]
+struct RegionsArgs {
+    /// The results CSV of `vibrosweep run`.
+    result: PathBuf,
+    /// The criteria, comma-separated (default: all): period, aperiodic, unsettled,
+    /// attractors, sensitive, lyapunov, jump, hysteresis, stopped, amp_spread. One whose
+    /// column the file lacks is skipped with a note.
+    #[arg(long)]
+    criteria: Option<String>,
+    /// The regions' CSV (default: beside the results, <stem>.regions.csv).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also list the robust operating windows reaching this transport speed (m/s; negative:
+    /// reverse), ranked by their distance in grid steps to the nearest unstable region.
+    #[arg(long, allow_hyphen_values = true)]
+    target_speed: Option<f64>,
+    /// Overwrite an existing regions CSV.
+    #[arg(long)]
+    force: bool,
+}
+
+/// `<dir>/<stem><suffix>` beside a results CSV.
+fn beside(result: &Path, suffix: &str) -> PathBuf {
+    let stem = result
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "results".into());
+    result.with_file_name(format!("{stem}{suffix}"))
+}
+
+fn plot_command(a: PlotArgs) -> anyhow::Result<ExitCode> {
+    let kind = vibrosweep::plot::PlotKind::parse(&a.kind).ok_or_else(|| {
+        Error::Usage(format!(
+            "plot: --kind {}: allowed: {}",
+            a.kind,
+            vibrosweep::plot::PlotKind::NAMES
+        ))
+    })?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| beside(&a.result, &format!("-{}.png", a.metric)));
+    let table = vibrosweep::results::Table::load(&a.result)?;
+    let req = vibrosweep::plot::PlotRequest {
+        metric: a.metric,
+        kind,
+        x: a.x,
+        y: a.y,
+        facet: a.facet,
+        conditions: a.conditions,
+        title: a.title,
+    };
+    vibrosweep::plot::ImageFormatCheck::check(&out)?;
+    csv_sink::prepare_output(&out, a.force)?;
+    let done = vibrosweep::plot::plot(&table, &req, &out)?;
+    eprintln!("vibrosweep: {}", done.describe());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn regions_command(a: RegionsArgs) -> anyhow::Result<ExitCode> {
+    let criteria = vibrosweep::regions::parse_criteria(a.criteria.as_deref())?;
+    let table = vibrosweep::results::Table::load(&a.result)?;
+    let out = a.out.clone().unwrap_or_else(|| beside(&a.result, ".regions.csv"));
+    csv_sink::prepare_output(&out, a.force)?;
+    let found = vibrosweep::regions::find(&table, &criteria);
+    let windows = match a.target_speed {
+        Some(v) if !v.is_finite() => {
+            return Err(Error::Usage(format!("regions: --target-speed {v}: must be a finite speed in m/s")).into())
+        }
+        Some(v) => Some((v, vibrosweep::regions::windows(&table, &found, v)?)),
+        None => None,
+    };
+    vibrosweep::regions::write_csv(&found, &out)?;
+    let mut stdout = std::io::stdout().lock();
+    vibrosweep::regions::print_summary(
+        &mut stdout,
+        &table,
+        &found,
+        windows.as_ref().map(|(v, w)| (*v, w.as_slice())),
+    )?;
+    eprintln!("vibrosweep: regions -> {}", out.display());
+    Ok(ExitCode::SUCCESS)
 }
 
 fn main() -> ExitCode {
@@ -403,12 +542,18 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Plot(a) => plot_command(a),
+        Command::Regions(a) => regions_command(a),
         Command::Trace {
             sweep,
             instance,
             out,
             every,
             force,
+            plot,
+            cycles,
+            from_cycle,
+            portrait,
         } => {
             if every == 0 {
                 return Err(Error::Usage(
@@ -427,6 +572,39 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .into());
             }
             let (inst, timing) = sw.instance(instance)?;
+            if let Some(image) = plot {
+                let span = vibrosweep::plot::oscillogram::cycle_span(
+                    inst.frequency,
+                    timing.t_end,
+                    from_cycle,
+                    cycles,
+                )?;
+                vibrosweep::plot::ImageFormatCheck::check(&image)?;
+                csv_sink::prepare_output(&image, force)?;
+                if let Some(path) = &out {
+                    csv_sink::prepare_output(path, force)?;
+                }
+                let title = format!("{} instance {instance}: {}", sweep.display(), sw.point(instance));
+                let m = vibrosweep::study::plot_trace(
+                    &inst,
+                    &timing,
+                    every,
+                    span,
+                    out.as_deref(),
+                    &image,
+                    &title,
+                    portrait,
+                )?;
+                eprintln!(
+                    "vibrosweep: trace of instance {instance} ({}) -> {}{}: transport_speed {} m/s, regime {}",
+                    sw.point(instance),
+                    image.display(),
+                    out.as_ref().map(|p| format!(" and {}", p.display())).unwrap_or_default(),
+                    csv_sink::format_real(m.transport_speed),
+                    m.regime.map(|r| r.as_str()).unwrap_or("NaN")
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
             let label = out
                 .as_ref()
                 .map(|p| p.display().to_string())

@@ -247,6 +247,40 @@ pub fn write_trace<W: std::io::Write>(
     Ok(m)
 }
 
+/// Integrate one instance (the f64 reference) and hand its trace to a recorder of the cycles
+/// in `span` (s), drawn to `image` (an oscillogram, or phase portraits with `portrait`), and
+/// to a CSV at `csv` when given.
+#[allow(clippy::too_many_arguments)]
+pub fn plot_trace(
+    inst: &crate::model::Instance,
+    timing: &crate::sweep::Timing,
+    every: u64,
+    span: (f64, f64),
+    csv: Option<&Path>,
+    image: &Path,
+    title: &str,
+    portrait: bool,
+) -> crate::Result<crate::metrics::Metrics> {
+    use crate::plot::oscillogram::{draw_trace, Tee, TraceRecorder};
+    let mut rec = TraceRecorder::new(span);
+    let m = match csv {
+        Some(path) => {
+            let f = std::fs::File::create(path).map_err(|cause| Error::Io {
+                path: path.to_path_buf(),
+                cause,
+            })?;
+            let label = path.display().to_string();
+            let mut sink = crate::output::trace::TraceCsv::new(std::io::BufWriter::new(f), &label);
+            let m = crate::trace(inst, timing, every, &mut Tee(&mut sink, &mut rec));
+            sink.finish()?;
+            m
+        }
+        None => crate::trace(inst, timing, every, &mut rec),
+    };
+    draw_trace(&rec, title, portrait, image)?;
+    Ok(m)
+}
+
 /// What `--backend auto` takes for a sweep, and why (one line for the user).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum AutoChoice {

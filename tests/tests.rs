@@ -4,5 +4,6 @@
 mod check;
 mod cli;
 mod common;
+mod maps;
 mod physics;
 mod sweep_input;

@@ -1,0 +1,312 @@
+//! A results CSV read back for the consumers downstream of the sink (`plot`, `regions`,
+//! `report`): its columns, the swept axes recovered from the rows (grid values sorted, zipped
+//! keys folded onto their axis), and each row's position on the grid.
+//!
+//! A column is a swept key when the sweep file could sweep it ([`crate::model::params::SCALAR_KEYS`])
+//! or it is `initial` (several initial states per point); every other column except `instance`
+//! is a metric. Units come from the one definition of each: the sweep keys' table and
+//! [`crate::metrics::METRIC_COLUMNS`] ([`unit_of`]).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::metrics::METRIC_COLUMNS;
+use crate::model::params::scalar_key;
+
+/// One swept axis of a results table: its key, its sorted distinct values, and the other keys
+/// that vary together with it (a zipped axis), with their values at the same positions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GridAxis {
+    /// The axis's first key (the column it is named by).
+    pub key: String,
+    /// Distinct values, ascending.
+    pub values: Vec<f64>,
+    /// Zipped keys and their value at each position of `values`.
+    pub zipped: Vec<(String, Vec<f64>)>,
+}
+
+impl GridAxis {
+    /// Number of positions.
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    /// True without positions.
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+
+    /// The position of `v` (within 1e-9 relative of a grid value).
+    pub fn position(&self, v: f64) -> Option<usize> {
+        self.values
+            .iter()
+            .position(|&g| g == v || (g - v).abs() <= 1e-9 * g.abs().max(v.abs()))
+    }
+
+    /// True when the values are geometric (at least 3, all > 0, constant ratio within 1e-6)
+    /// and span more than a factor 10: a logspace axis, drawn on a log scale.
+    pub fn is_geometric(&self) -> bool {
+        let v = &self.values;
+        if v.len() < 3 || v[0] <= 0.0 || v[v.len() - 1] / v[0] <= 10.0 {
+            return false;
+        }
+        let r = (v[1] / v[0]).ln();
+        v.windows(2)
+            .all(|w| ((w[1] / w[0]).ln() - r).abs() <= 1e-6 * r.abs())
+    }
+}
+
+/// A results CSV in memory.
+#[derive(Clone, Debug)]
+pub struct Table {
+    /// The file (for messages).
+    pub path: PathBuf,
+    /// Column names in file order.
+    pub columns: Vec<String>,
+    /// The cells, row by row, as text.
+    pub rows: Vec<Vec<String>>,
+    /// The swept axes (without `initial`), in column order.
+    pub axes: Vec<GridAxis>,
+    /// Per row, its position on each axis of `axes`.
+    pub positions: Vec<Vec<usize>>,
+}
+
+/// The unit of a column: a sweep key's from the parameter table, a metric's from
+/// [`METRIC_COLUMNS`], `1` for `initial`; None for a column neither knows.
+pub fn unit_of(column: &str) -> Option<&'static str> {
+    if let Some(k) = scalar_key(column) {
+        return Some(k.unit);
+    }
+    if column == "initial" {
+        return Some("1");
+    }
+    METRIC_COLUMNS
+        .iter()
+        .find(|(n, _, _)| *n == column)
+        .map(|(_, u, _)| *u)
+}
+
+/// True for a column that holds a swept key.
+pub fn is_swept(column: &str) -> bool {
+    scalar_key(column).is_some()
+}
+
+/// A cell as a number: NaN for `NaN`, an empty cell or a word.
+pub fn number(cell: &str) -> f64 {
+    cell.trim().parse().unwrap_or(f64::NAN)
+}
+
+impl Table {
+    /// Read a results CSV: every row, the axes and each row's grid position.
+    pub fn load(path: &Path) -> Result<Table> {
+        let bad = |reason: String| Error::Usage(format!("{}: {reason}", path.display()));
+        let mut reader = csv::Reader::from_path(path).map_err(|e| match e.kind() {
+            csv::ErrorKind::Io(_) => bad("cannot read the results file".into()),
+            _ => bad(format!("not a results CSV: {e}")),
+        })?;
+        let columns: Vec<String> = reader
+            .headers()
+            .map_err(|e| bad(format!("not a results CSV: {e}")))?
+            .iter()
+            .map(str::to_string)
+            .collect();
+        if columns.first().map(String::as_str) != Some("instance") {
+            return Err(bad(
+                "not a results CSV of `vibrosweep run` (its first column is not `instance`)".into(),
+            ));
+        }
+        let mut rows = Vec::new();
+        for (i, rec) in reader.records().enumerate() {
+            let rec = rec.map_err(|e| bad(format!("row {}: {e}", i + 1)))?;
+            rows.push(rec.iter().map(str::to_string).collect::<Vec<_>>());
+        }
+        if rows.is_empty() {
+            return Err(bad("the results file has no rows".into()));
+        }
+        let (axes, positions) = grid_of(&columns, &rows);
+        Ok(Table {
+            path: path.to_path_buf(),
+            columns,
+            rows,
+            axes,
+            positions,
+        })
+    }
+
+    /// The index of a column.
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.columns.iter().position(|c| c == name)
+    }
+
+    /// The metric columns (neither `instance` nor swept nor `initial`).
+    pub fn metric_columns(&self) -> Vec<&str> {
+        self.columns
+            .iter()
+            .skip(1)
+            .filter(|c| !is_swept(c) && c.as_str() != "initial")
+            .map(String::as_str)
+            .collect()
+    }
+
+    /// The index of a metric column, or a one-line error listing the metrics this file has.
+    pub fn metric(&self, name: &str) -> Result<usize> {
+        match self.column(name) {
+            Some(k) if self.metric_columns().contains(&name) => Ok(k),
+            _ => Err(Error::Usage(format!(
+                "{}: unknown metric {name:?}; this file has: {}",
+                self.path.display(),
+                self.metric_columns().join(", ")
+            ))),
+        }
+    }
+
+    /// The index in `axes` of an axis by any of its keys, or a one-line error naming the axes.
+    pub fn axis(&self, key: &str) -> Result<usize> {
+        self.axes
+            .iter()
+            .position(|a| a.key == key || a.zipped.iter().any(|(k, _)| k == key))
+            .ok_or_else(|| {
+                Error::Usage(format!(
+                    "{}: {key:?} is not a swept axis of this file; its axes: {}",
+                    self.path.display(),
+                    self.axis_names()
+                ))
+            })
+    }
+
+    /// `key (n values), ...` of every axis.
+    pub fn axis_names(&self) -> String {
+        if self.axes.is_empty() {
+            return "none".into();
+        }
+        self.axes
+            .iter()
+            .map(|a| format!("{} ({} values)", a.key, a.len()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// A numeric column's values, row by row (NaN for words and `NaN`).
+    pub fn numbers(&self, col: usize) -> Vec<f64> {
+        self.rows.iter().map(|r| number(&r[col])).collect()
+    }
+
+    /// True when every non-`NaN` cell of a column is a number (a category column is not).
+    pub fn is_numeric(&self, col: usize) -> bool {
+        self.rows
+            .iter()
+            .all(|r| r[col] == "NaN" || r[col].is_empty() || r[col].parse::<f64>().is_ok())
+    }
+
+    /// `KEY=VALUE` conditions parsed and checked against the axes: (axis index, position).
+    /// A one-line error names the key or value and what this file allows.
+    pub fn conditions(&self, given: &[String]) -> Result<Vec<(usize, usize)>> {
+        let mut out = Vec::new();
+        for cond in given {
+            let Some((key, value)) = cond.split_once('=') else {
+                return Err(Error::Usage(format!(
+                    "--where {cond:?}: must be KEY=VALUE (a swept key and one of its values)"
+                )));
+            };
+            let (key, value) = (key.trim(), value.trim());
+            let a = self.axis(key).map_err(|e| Error::Usage(format!("--where {cond}: {e}")))?;
+            let axis = &self.axes[a];
+            let vals = if axis.key == key {
+                &axis.values
+            } else {
+                &axis.zipped.iter().find(|(k, _)| k == key).expect("found above").1
+            };
+            let pos = value.parse::<f64>().ok().and_then(|v| {
+                vals.iter()
+                    .position(|&g| g == v || (g - v).abs() <= 1e-9 * g.abs().max(v.abs()))
+            });
+            match pos {
+                Some(p) => out.push((a, p)),
+                None => {
+                    return Err(Error::Usage(format!(
+                        "--where {cond}: {value:?} is not a value of {key}; it takes: {}",
+                        value_list(vals)
+                    )))
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// At most 12 values, shortest text, `...` between when there are more.
+pub fn value_list(v: &[f64]) -> String {
+    let f = |x: &f64| crate::output::csv_sink::format_real(*x);
+    if v.len() <= 12 {
+        v.iter().map(f).collect::<Vec<_>>().join(", ")
+    } else {
+        let head: Vec<String> = v[..6].iter().map(f).collect();
+        let tail: Vec<String> = v[v.len() - 3..].iter().map(f).collect();
+        format!("{}, ..., {} ({} values)", head.join(", "), tail.join(", "), v.len())
+    }
+}
+
+/// The axes of the swept columns and each row's position: distinct sorted values per column;
+/// a column whose positions are a one-to-one image of an earlier axis's is zipped onto it.
+fn grid_of(columns: &[String], rows: &[Vec<String>]) -> (Vec<GridAxis>, Vec<Vec<usize>>) {
+    let mut axes: Vec<GridAxis> = Vec::new();
+    let mut pos: Vec<Vec<usize>> = Vec::new(); // per axis, per row
+    for (c, name) in columns.iter().enumerate() {
+        if !is_swept(name) {
+            continue;
+        }
+        let vals: Vec<f64> = rows.iter().map(|r| number(&r[c])).collect();
+        let mut distinct: Vec<f64> = vals.iter().copied().filter(|v| v.is_finite()).collect();
+        distinct.sort_by(f64::total_cmp);
+        distinct.dedup();
+        let p: Vec<usize> = vals
+            .iter()
+            .map(|v| distinct.partition_point(|g| g < v))
+            .collect();
+        let zipped_onto = axes.iter().enumerate().find_map(|(a, axis)| {
+            (axis.len() == distinct.len() && one_to_one(&pos[a], &p, distinct.len())).then_some(a)
+        });
+        match zipped_onto {
+            Some(a) => {
+                // Values at the axis's positions (the zipped key need not ascend with it).
+                let mut at = vec![f64::NAN; distinct.len()];
+                for (row, &k) in pos[a].iter().enumerate() {
+                    at[k] = vals[row];
+                }
+                axes[a].zipped.push((name.clone(), at));
+            }
+            None => {
+                axes.push(GridAxis {
+                    key: name.clone(),
+                    values: distinct,
+                    zipped: Vec::new(),
+                });
+                pos.push(p);
+            }
+        }
+    }
+    let positions = (0..rows.len())
+        .map(|r| pos.iter().map(|p| p[r]).collect())
+        .collect();
+    (axes, positions)
+}
+
+/// True when positions `b` are a one-to-one function of positions `a` over the rows.
+fn one_to_one(a: &[usize], b: &[usize], n: usize) -> bool {
+    let mut fwd: HashMap<usize, usize> = HashMap::with_capacity(n);
+    let mut back: HashMap<usize, usize> = HashMap::with_capacity(n);
+    a.iter().zip(b).all(|(&x, &y)| {
+        *fwd.entry(x).or_insert(y) == y && *back.entry(y).or_insert(x) == x
+    })
+}
+
+/// The value shown for a number on a plot axis or in a table: up to 4 significant digits,
+/// shortest text.
+pub fn short_number(x: f64) -> String {
+    if !x.is_finite() {
+        return crate::output::csv_sink::format_real(x);
+    }
+    let rounded: f64 = format!("{x:.3e}").parse().unwrap_or(x);
+    crate::output::csv_sink::format_real(rounded)
+}
