@@ -218,6 +218,18 @@ pub fn run(
             meta.instance_steps_per_s = report.rate();
             meta.setup_s = report.setup.as_secs_f64();
             meta.write(&out)?;
+            // The figures the sweep file declares ([[plot]]), beside the CSV.
+            match crate::plot::draw_declared(&sw.plots, &out) {
+                Ok(done) => done
+                    .iter()
+                    .for_each(|d| on_event(StudyEvent::Note(format!("figure: {}", d.describe())))),
+                Err(error) => {
+                    return Err(RunFailure {
+                        error,
+                        written: Some((sink.rows(), out)),
+                    })
+                }
+            }
             Ok(RunOutcome { report, out })
         }
         Err(error) => {

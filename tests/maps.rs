@@ -378,3 +378,60 @@ fn regions_command_on_a_bundled_sweep_covers_every_unstable_row() {
     }
     assert!(unstable > 0, "the bundled sweep has unstable points");
 }
+
+#[test]
+fn declared_figures_are_drawn_beside_the_csv() {
+    let text = format!(
+        "{SMALL}
+[[plot]]
+kind = \"heatmap\"
+metric = \"transport_speed\"
+axes = [\"drive.frequency\", \"machine.amplitude\"]
+file = \"figs/speed.svg\"
+title = \"<script>alert('x')</script> & co\"
+
+[[plot]]
+kind = \"line\"
+metric = \"regime\"
+axes = [\"machine.amplitude\"]
+where = {{ \"drive.frequency\" = 50 }}
+
+[[plot]]
+metric = \"direction\"
+file = \"direction.png\"
+"
+    );
+    let (dir, sweep) = temp_with("figs.toml", &text);
+    let o = run_in(dir.path(), &["run", sweep.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert_eq!(e.matches("figure: ").count(), 3, "{e}");
+    let svg = std::fs::read_to_string(dir.path().join("out/figs/speed.svg")).unwrap();
+    assert!(svg.contains("&lt;script&gt;alert(&apos;x&apos;)&lt;/script&gt; &amp; co"), "escaped");
+    assert!(!svg.contains("<script"));
+    png_size(&dir.path().join("out/small-regime.png"));
+    png_size(&dir.path().join("out/direction.png"));
+}
+
+#[test]
+fn bad_plot_tables_are_refused_in_one_line() {
+    for (table, needle) in [
+        ("kind = \"pie\"\nmetric = \"regime\"", "plot 1.kind = \"pie\": allowed: auto, heatmap, line"),
+        ("metric = \"speed\"", "plot 1.metric = \"speed\": not a metric column"),
+        ("kind = \"line\"", "plot 1: give metric"),
+        ("metric = \"regime\"\naxes = [\"drive.freq\"]", "plot 1.axes = \"drive.freq\": not a swept key of this sweep"),
+        ("kind = \"line\"\nmetric = \"regime\"\naxes = [\"drive.frequency\", \"machine.amplitude\"]", "a line plot takes one axis"),
+        ("metric = \"regime\"\nwhere = { \"drive.frequency\" = 30 }", "plot 1.where.drive.frequency = 30: not a value of the axis; it takes: 25, 50"),
+        ("metric = \"regime\"\nfile = \"../up.png\"", "must be a relative path inside the CSV's folder"),
+        ("metric = \"regime\"\nfile = \"x.jpg\"", "must end in .png or .svg"),
+        ("metric = \"regime\"\ncolour = \"red\"", "plot 1.colour = \"red\": unknown key; allowed: kind, metric, axes, facet, file, title, where"),
+        ("metric = \"regime\"\naxes = [\"drive.frequency\"]\nfacet = \"drive.frequency\"", "one axis is named twice"),
+    ] {
+        let (dir, sweep) = temp_with("bad.toml", &format!("{SMALL}\n[[plot]]\n{table}\n"));
+        let o = run_in(dir.path(), &["validate", sweep.to_str().unwrap()]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{table}: {e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{table}: {e}");
+        assert!(e.contains(needle), "{table}: {e}");
+    }
+}

@@ -207,6 +207,12 @@ pub(crate) struct Figure {
 pub fn plot(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome> {
     let format = ImageFormat::of(out)?;
     let fig = select(table, req)?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
+            path: dir.to_path_buf(),
+            cause,
+        })?;
+    }
     register_font();
     let drawn = draw::figure(&fig, out, format)
         .map_err(|e| Error::Run(format!("{}: drawing the plot: {e}", out.display())))?;
@@ -420,4 +426,50 @@ impl PlotOutcome {
             self.file.display()
         )
     }
+}
+
+/// The request a `[[plot]]` table makes.
+pub fn request_of(d: &crate::sweep::PlotDecl) -> PlotRequest {
+    PlotRequest {
+        metric: d.metric.clone(),
+        kind: PlotKind::parse(&d.kind).unwrap_or(PlotKind::Auto),
+        x: d.axes.first().cloned(),
+        y: d.axes.get(1).cloned(),
+        facet: d.facet.clone(),
+        conditions: d
+            .conditions
+            .iter()
+            .map(|(k, v)| format!("{k}={}", crate::output::csv_sink::format_real(*v)))
+            .collect(),
+        title: d.title.clone(),
+    }
+}
+
+/// Where a declared figure of the results `csv` goes: its `file` in the CSV's folder, else
+/// `<csv stem>-<metric>.png` there.
+pub fn figure_path(d: &crate::sweep::PlotDecl, csv: &Path) -> PathBuf {
+    let dir = csv.parent().unwrap_or(Path::new(""));
+    match &d.file {
+        Some(f) => dir.join(f),
+        None => {
+            let stem = csv
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "results".into());
+            dir.join(format!("{stem}-{}.png", d.metric))
+        }
+    }
+}
+
+/// Draw every declared figure of a finished run from its CSV (overwriting: they belong to
+/// the rows just written).
+pub fn draw_declared(decls: &[crate::sweep::PlotDecl], csv: &Path) -> Result<Vec<PlotOutcome>> {
+    if decls.is_empty() {
+        return Ok(Vec::new());
+    }
+    let table = Table::load(csv)?;
+    decls
+        .iter()
+        .map(|d| plot(&table, &request_of(d), &figure_path(d, csv)))
+        .collect()
 }

@@ -59,6 +59,23 @@ pub(crate) struct SweepFile {
     /// `[[axis]]` in file order.
     #[serde(default)]
     pub axis: Vec<AxisFile>,
+    /// `[[plot]]`: the figures a run draws beside its CSV (checked in `super::plots`).
+    #[serde(default)]
+    pub plot: Vec<PlotFile>,
+}
+
+/// One `[[plot]]` as written.
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PlotFile {
+    pub kind: Option<String>,
+    pub metric: Option<String>,
+    pub axes: Option<Vec<String>>,
+    pub facet: Option<String>,
+    pub file: Option<String>,
+    pub title: Option<String>,
+    #[serde(rename = "where")]
+    pub conditions: Option<toml::Table>,
 }
 
 /// `[run]` as written; numbers are read as f64 so that `50.0` and `50.5` get key-named messages.

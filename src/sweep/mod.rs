@@ -20,6 +20,7 @@
 
 mod axis;
 mod file;
+mod plots;
 mod run;
 mod text;
 
@@ -35,6 +36,7 @@ use crate::model::{Instance, ParamError, Params};
 
 pub use axis::{linspace, logspace, Axis, MAX_AXIS_LEN};
 pub use file::StepCheck;
+pub use plots::PlotDecl;
 pub use run::{RunSpec, Span, StepSpec, Timing};
 
 /// A loaded and validated sweep: the base parameters, the axes and the initial states.
@@ -52,6 +54,8 @@ pub struct Sweep {
     pub run: RunSpec,
     /// The axes in file order (the first is the slowest).
     pub axes: Vec<Axis>,
+    /// `[[plot]]`: the figures a run draws beside its CSV.
+    pub plots: Vec<PlotDecl>,
     /// The sections as written, with the first initial state.
     base: Params,
     /// The initial states (at least one).
@@ -182,6 +186,7 @@ impl Sweep {
             Some(file::Initials(v)) => v,
         };
         let (axes, count) = axis::build(&raw.axis, initials.len()).map_err(fail)?;
+        let plots = plots::build(&raw.plot, &axes).map_err(fail)?;
         let output = match raw.output {
             Some(o) if o.trim().is_empty() => {
                 return Err(fail(format!("output = {o:?}: must be a file path")))
@@ -203,6 +208,7 @@ impl Sweep {
             output,
             run,
             axes,
+            plots,
             base,
             initials,
             count,

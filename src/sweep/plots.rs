@@ -1,0 +1,144 @@
+//! `[[plot]]` tables: the figures a sweep file declares, drawn by `run` beside its CSV. Each
+//! names a `kind` (auto, heatmap, line), a `metric`, optionally the `axes` (x, then y of a
+//! heatmap), a `facet` axis, `where = { key = value }` fixing other axes, a `title`, and the
+//! `file` (.png or .svg, relative to the CSV's folder; default `<csv stem>-<metric>.png`).
+
+use std::path::{Component, Path, PathBuf};
+
+use super::axis::Axis;
+use super::file::PlotFile;
+use super::text::closest;
+use crate::metrics::METRIC_COLUMNS;
+
+/// The figure kinds a `[[plot]]` may name (`crate::plot::PlotKind` draws them).
+pub const PLOT_KINDS: [&str; 3] = ["auto", "heatmap", "line"];
+
+/// One declared figure, checked against the sweep's axes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlotDecl {
+    /// auto, heatmap or line.
+    pub kind: String,
+    /// The metric column.
+    pub metric: String,
+    /// The x axis (and a heatmap's y), as swept keys; empty: the defaults.
+    pub axes: Vec<String>,
+    /// An axis drawn as small multiples (or one line per value).
+    pub facet: Option<String>,
+    /// Axes fixed at one of their values.
+    pub conditions: Vec<(String, f64)>,
+    /// The title (None: the default).
+    pub title: Option<String>,
+    /// The image file, relative to the CSV's folder (None: `<csv stem>-<metric>.png`).
+    pub file: Option<PathBuf>,
+}
+
+/// Check every `[[plot]]`; the error names the table (from 1), the key, the value and what
+/// is allowed.
+pub(crate) fn build(raw: &[PlotFile], axes: &[Axis]) -> Result<Vec<PlotDecl>, String> {
+    raw.iter()
+        .enumerate()
+        .map(|(i, p)| one(i + 1, p, axes))
+        .collect()
+}
+
+fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
+    let at = |key: &str| format!("plot {n}.{key}");
+    let swept: Vec<&str> = axes.iter().flat_map(|a| a.keys()).collect();
+    let axis_of = |k: &str| axes.iter().position(|a| a.keys().any(|x| x == k));
+    let check_key = |key: &str, k: &str| -> Result<usize, String> {
+        axis_of(k).ok_or_else(|| {
+            let mut m = format!(
+                "{} = {k:?}: not a swept key of this sweep; its axes: {}",
+                at(key),
+                if swept.is_empty() { "none".to_string() } else { swept.join(", ") }
+            );
+            let close = closest(k, swept.iter().copied());
+            if !close.is_empty() {
+                m.push_str(&format!(" (did you mean {}?)", close.join(" or ")));
+            }
+            m
+        })
+    };
+    let kind = p.kind.clone().unwrap_or_else(|| "auto".into());
+    if !PLOT_KINDS.contains(&kind.as_str()) {
+        return Err(format!("{} = {kind:?}: allowed: {}", at("kind"), PLOT_KINDS.join(", ")));
+    }
+    let metric = p
+        .metric
+        .clone()
+        .ok_or_else(|| format!("plot {n}: give metric = \"...\" (a metric column, e.g. transport_speed)"))?;
+    if !METRIC_COLUMNS.iter().any(|(m, _, _)| *m == metric) {
+        let names: Vec<&str> = METRIC_COLUMNS.iter().map(|(m, _, _)| *m).collect();
+        let close = closest(&metric, names.iter().copied());
+        let hint = if close.is_empty() { String::new() } else { format!(" (did you mean {}?)", close.join(" or ")) };
+        return Err(format!("{} = {metric:?}: not a metric column{hint}; see `vibrosweep metrics`", at("metric")));
+    }
+    let given = p.axes.clone().unwrap_or_default();
+    let most = if kind == "line" { 1 } else { 2 };
+    if given.len() > most || (kind == "heatmap" && given.len() == 1) {
+        return Err(format!(
+            "{} = {given:?}: a {kind} plot takes {} (x{})",
+            at("axes"),
+            if kind == "line" { "one axis" } else if kind == "heatmap" { "two axes" } else { "one or two axes" },
+            if kind == "line" { "" } else { ", y" }
+        ));
+    }
+    let mut used = Vec::new();
+    for k in &given {
+        used.push(check_key("axes", k)?);
+    }
+    if let Some(f) = &p.facet {
+        used.push(check_key("facet", f)?);
+    }
+    let mut conditions = Vec::new();
+    for (k, v) in p.conditions.iter().flatten() {
+        let a = check_key(&format!("where.{k}"), k)?;
+        let value = v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).ok_or_else(|| {
+            format!("{} = {v}: must be a number (one of the axis's values)", at(&format!("where.{k}")))
+        })?;
+        let values = &axes[a].columns.iter().find(|(c, _)| c.key == k).expect("found").1;
+        if !values.iter().any(|&g| g == value || (g - value).abs() <= 1e-9 * g.abs().max(value.abs())) {
+            return Err(format!(
+                "{} = {value}: not a value of the axis; it takes: {}",
+                at(&format!("where.{k}")),
+                crate::results::value_list(values)
+            ));
+        }
+        used.push(a);
+        conditions.push((k.clone(), value));
+    }
+    let mut sorted = used.clone();
+    sorted.sort_unstable();
+    sorted.dedup();
+    if sorted.len() != used.len() {
+        return Err(format!("plot {n}: one axis is named twice among axes, facet and where"));
+    }
+    let file = match &p.file {
+        None => None,
+        Some(f) => Some(check_file(&at("file"), f)?),
+    };
+    Ok(PlotDecl {
+        kind,
+        metric,
+        axes: given,
+        facet: p.facet.clone(),
+        conditions,
+        title: p.title.clone(),
+        file,
+    })
+}
+
+/// A figure's file: relative, inside the CSV's folder, `.png` or `.svg`.
+fn check_file(at: &str, f: &str) -> Result<PathBuf, String> {
+    let path = Path::new(f);
+    let inside = path.components().all(|c| matches!(c, Component::Normal(_)));
+    if f.trim().is_empty() || !inside {
+        return Err(format!(
+            "{at} = {f:?}: must be a relative path inside the CSV's folder (no `..`, not absolute)"
+        ));
+    }
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase) {
+        Some(e) if e == "png" || e == "svg" => Ok(path.to_path_buf()),
+        _ => Err(format!("{at} = {f:?}: must end in .png or .svg")),
+    }
+}
