@@ -12,6 +12,7 @@ pub mod model;
 pub mod output;
 pub mod plot;
 pub mod regions;
+pub mod report;
 pub mod results;
 pub mod runner;
 pub mod study;

@@ -168,6 +168,18 @@ enum Command {
     /// The unstable regions of a results CSV (MODEL.md section 8) as parameter boxes, printed
     /// and written as CSV; with --target-speed, the robust operating windows that reach it.
     Regions(RegionsArgs),
+    /// A self-contained HTML page of a results CSV: the sweep file, the run's metadata, the
+    /// maps, the unstable regions and the declared figures (images embedded; nothing fetched).
+    Report {
+        /// The results CSV of `vibrosweep run`.
+        result: PathBuf,
+        /// The page (default: beside the results, <stem>.report.html).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Overwrite an existing page.
+        #[arg(long)]
+        force: bool,
+    },
     /// List the metric columns with their units.
     Metrics,
     /// List the GPU adapters wgpu finds (name, backend, device type, the limits that matter).
@@ -544,6 +556,21 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Plot(a) => plot_command(a),
         Command::Regions(a) => regions_command(a),
+        Command::Report { result, out, force } => {
+            let out = out.unwrap_or_else(|| beside(&result, ".report.html"));
+            csv_sink::prepare_output(&out, force)?;
+            let done = vibrosweep::report::write(&result, &out)?;
+            for n in &done.notes {
+                eprintln!("vibrosweep: note: {n}");
+            }
+            eprintln!(
+                "vibrosweep: report with {} images and {} unstable regions -> {}",
+                done.images,
+                done.regions,
+                done.file.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Trace {
             sweep,
             instance,

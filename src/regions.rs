@@ -402,26 +402,34 @@ pub fn criteria_text(c: &[(&str, usize)]) -> String {
     c.iter().map(|(n, k)| format!("{n} {k}")).collect::<Vec<_>>().join("; ")
 }
 
-/// The regions as CSV: `region,points,criteria`, then `<axis>_min,<axis>_max` per axis.
-pub fn write_csv(r: &Regions, path: &Path) -> Result<()> {
-    let io = |cause| Error::Io { path: path.to_path_buf(), cause };
-    let mut w = csv::Writer::from_path(path).map_err(|cause| Error::Csv { path: path.to_path_buf(), cause })?;
+/// The regions as CSV records, the header first: `region,points,criteria`, then
+/// `<axis>_min,<axis>_max` per axis (what [`write_csv`] writes and the report shows).
+pub fn csv_records(r: &Regions) -> Vec<Vec<String>> {
     let mut header = vec!["region".to_string(), "points".into(), "criteria".into()];
     for (k, _) in &r.axes {
         header.push(format!("{k}_min"));
         header.push(format!("{k}_max"));
     }
-    let csv_err = |cause| Error::Csv { path: path.to_path_buf(), cause };
-    w.write_record(&header).map_err(csv_err)?;
+    let mut out = vec![header];
     for g in &r.regions {
         let mut rec = vec![g.id.to_string(), g.points.to_string(), criteria_text(&g.criteria)];
         for (lo, hi) in g.lo.iter().zip(&g.hi) {
             rec.push(crate::output::csv_sink::format_real(*lo));
             rec.push(crate::output::csv_sink::format_real(*hi));
         }
+        out.push(rec);
+    }
+    out
+}
+
+/// Write [`csv_records`] to `path`.
+pub fn write_csv(r: &Regions, path: &Path) -> Result<()> {
+    let csv_err = |cause| Error::Csv { path: path.to_path_buf(), cause };
+    let mut w = csv::Writer::from_path(path).map_err(csv_err)?;
+    for rec in csv_records(r) {
         w.write_record(&rec).map_err(csv_err)?;
     }
-    w.flush().map_err(io)
+    w.flush().map_err(|cause| Error::Io { path: path.to_path_buf(), cause })
 }
 
 /// A box as text: `key lo..hi unit` per axis (one value where lo = hi), joined by `, `.

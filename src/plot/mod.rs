@@ -473,3 +473,23 @@ pub fn draw_declared(decls: &[crate::sweep::PlotDecl], csv: &Path) -> Result<Vec
         .map(|d| plot(&table, &request_of(d), &figure_path(d, csv)))
         .collect()
 }
+
+/// A request that draws `metric` over a whole table: the first two axes that vary as x and
+/// y, a third as panels (up to 16 values), every further one fixed at its first value.
+pub fn overview_request(table: &Table, metric: &str) -> PlotRequest {
+    let mut req = PlotRequest::new(metric);
+    let free: Vec<&GridAxis> = table.axes.iter().filter(|a| a.len() > 1).collect();
+    for (k, a) in free.iter().enumerate() {
+        match k {
+            0 => req.x = Some(a.key.clone()),
+            1 => req.y = Some(a.key.clone()),
+            2 if a.len() <= 16 => req.facet = Some(a.key.clone()),
+            _ => req.conditions.push(format!(
+                "{}={}",
+                a.key,
+                crate::output::csv_sink::format_real(a.values[0])
+            )),
+        }
+    }
+    req
+}

@@ -368,6 +368,10 @@ fn portrait_panels<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rec: &Trac
                 PathElement::new(vec![q[0], q[1]], path_colour(w[1].contact).stroke_width(2))
             }))
             .map_err(err)?;
+        // A state without relative motion (a layer resting on the tray) is a point.
+        chart
+            .draw_series(rec.points.iter().zip(&pts).map(|(p, &q)| Circle::new(q, 2, path_colour(p.contact).filled())))
+            .map_err(err)?;
     }
     Ok(())
 }
