@@ -281,12 +281,18 @@ fn plot_command(a: PlotArgs) -> anyhow::Result<ExitCode> {
 fn regions_command(a: RegionsArgs) -> anyhow::Result<ExitCode> {
     let criteria = vibrosweep::regions::parse_criteria(a.criteria.as_deref())?;
     let table = vibrosweep::results::Table::load(&a.result)?;
-    let out = a.out.clone().unwrap_or_else(|| beside(&a.result, ".regions.csv"));
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| beside(&a.result, ".regions.csv"));
     csv_sink::prepare_output(&out, a.force)?;
     let found = vibrosweep::regions::find(&table, &criteria);
     let windows = match a.target_speed {
         Some(v) if !v.is_finite() => {
-            return Err(Error::Usage(format!("regions: --target-speed {v}: must be a finite speed in m/s")).into())
+            return Err(Error::Usage(format!(
+                "regions: --target-speed {v}: must be a finite speed in m/s"
+            ))
+            .into())
         }
         Some(v) => Some((v, vibrosweep::regions::windows(&table, &found, v)?)),
         None => None,
@@ -611,7 +617,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 if let Some(path) = &out {
                     csv_sink::prepare_output(path, force)?;
                 }
-                let title = format!("{} instance {instance}: {}", sweep.display(), sw.point(instance));
+                let title = format!(
+                    "{} instance {instance}: {}",
+                    sweep.display(),
+                    sw.point(instance)
+                );
                 let m = vibrosweep::study::plot_trace(
                     &inst,
                     &timing,

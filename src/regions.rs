@@ -149,7 +149,11 @@ pub struct Regions {
 
 /// The criterion names, for messages.
 pub fn criterion_names() -> String {
-    CRITERIA.iter().map(|c| c.name).collect::<Vec<_>>().join(", ")
+    CRITERIA
+        .iter()
+        .map(|c| c.name)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// Parse `--criteria a,b,...` (None or empty: all); a one-line error for an unknown name.
@@ -250,7 +254,11 @@ pub fn find(table: &Table, criteria: &[&'static Criterion]) -> Regions {
                 tests.push((c, cols));
             }
             None => {
-                let missing = c.columns.iter().find(|k| table.column(k).is_none()).expect("one is missing");
+                let missing = c
+                    .columns
+                    .iter()
+                    .find(|k| table.column(k).is_none())
+                    .expect("one is missing");
                 skipped.push((c.name, *missing));
             }
         }
@@ -277,14 +285,30 @@ pub fn find(table: &Table, criteria: &[&'static Criterion]) -> Regions {
             let criteria = used
                 .iter()
                 .enumerate()
-                .map(|(k, name)| (*name, comp.iter().filter(|&&p| flags[p].unwrap_or(0) & (1 << k) != 0).count()))
+                .map(|(k, name)| {
+                    (
+                        *name,
+                        comp.iter()
+                            .filter(|&&p| flags[p].unwrap_or(0) & (1 << k) != 0)
+                            .count(),
+                    )
+                })
                 .filter(|(_, c)| *c > 0)
                 .collect();
-            Region { id: i + 1, points: comp.len(), lo, hi, criteria }
+            Region {
+                id: i + 1,
+                points: comp.len(),
+                lo,
+                hi,
+                criteria,
+            }
         })
         .collect();
     Regions {
-        axes: axis_index.iter().map(|&a| (table.axes[a].key.clone(), table.axes[a].len())).collect(),
+        axes: axis_index
+            .iter()
+            .map(|&a| (table.axes[a].key.clone(), table.axes[a].len()))
+            .collect(),
         used,
         skipped,
         grid_points: flags.iter().filter(|f| f.is_some()).count(),
@@ -296,7 +320,12 @@ pub fn find(table: &Table, criteria: &[&'static Criterion]) -> Regions {
 }
 
 /// The box of a set of grid points: per axis the smallest and largest value.
-fn bounds(table: &Table, axis_index: &[usize], dims: &[usize], points: &[usize]) -> (Vec<f64>, Vec<f64>) {
+fn bounds(
+    table: &Table,
+    axis_index: &[usize],
+    dims: &[usize],
+    points: &[usize],
+) -> (Vec<f64>, Vec<f64>) {
     let mut lo = vec![usize::MAX; dims.len()];
     let mut hi = vec![0; dims.len()];
     for &p in points {
@@ -320,7 +349,10 @@ fn bounds(table: &Table, axis_index: &[usize], dims: &[usize], points: &[usize])
 pub fn windows(table: &Table, regions: &Regions, target: f64) -> Result<Vec<Window>> {
     let need = |k: &str| {
         table.column(k).ok_or_else(|| {
-            Error::Usage(format!("{}: --target-speed needs the column {k}", table.path.display()))
+            Error::Usage(format!(
+                "{}: --target-speed needs the column {k}",
+                table.path.display()
+            ))
         })
     };
     let (speed, period) = (need("transport_speed")?, need("period")?);
@@ -335,12 +367,22 @@ pub fn windows(table: &Table, regions: &Regions, target: f64) -> Result<Vec<Wind
     for (r, row) in table.rows.iter().enumerate() {
         let p = point_of(table, r, &regions.axis_index);
         let v = number(&row[speed]);
-        let reaches = if target >= 0.0 { v >= target } else { v <= target };
+        let reaches = if target >= 0.0 {
+            v >= target
+        } else {
+            v <= target
+        };
         let ok = reaches
             && number(&row[period]) == 1.0
             && optional.iter().all(|&c| number(&row[c]) != 1.0);
         robust[p] &= ok;
-        speed_at[p] = if speed_at[p].is_nan() { v } else if target >= 0.0 { speed_at[p].min(v) } else { speed_at[p].max(v) };
+        speed_at[p] = if speed_at[p].is_nan() {
+            v
+        } else if target >= 0.0 {
+            speed_at[p].min(v)
+        } else {
+            speed_at[p].max(v)
+        };
     }
     let member = |p: usize| regions.flags[p] == Some(0) && robust[p];
     let dist = distances(n, &dims, |p| regions.flags[p].is_some_and(|b| b != 0));
@@ -399,7 +441,10 @@ fn distances(n: usize, dims: &[usize], source: impl Fn(usize) -> bool) -> Vec<us
 
 /// `criteria` of a region as written in the CSV: `name count` joined by `; `.
 pub fn criteria_text(c: &[(&str, usize)]) -> String {
-    c.iter().map(|(n, k)| format!("{n} {k}")).collect::<Vec<_>>().join("; ")
+    c.iter()
+        .map(|(n, k)| format!("{n} {k}"))
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// The regions as CSV records, the header first: `region,points,criteria`, then
@@ -412,7 +457,11 @@ pub fn csv_records(r: &Regions) -> Vec<Vec<String>> {
     }
     let mut out = vec![header];
     for g in &r.regions {
-        let mut rec = vec![g.id.to_string(), g.points.to_string(), criteria_text(&g.criteria)];
+        let mut rec = vec![
+            g.id.to_string(),
+            g.points.to_string(),
+            criteria_text(&g.criteria),
+        ];
         for (lo, hi) in g.lo.iter().zip(&g.hi) {
             rec.push(crate::output::csv_sink::format_real(*lo));
             rec.push(crate::output::csv_sink::format_real(*hi));
@@ -424,12 +473,18 @@ pub fn csv_records(r: &Regions) -> Vec<Vec<String>> {
 
 /// Write [`csv_records`] to `path`.
 pub fn write_csv(r: &Regions, path: &Path) -> Result<()> {
-    let csv_err = |cause| Error::Csv { path: path.to_path_buf(), cause };
+    let csv_err = |cause| Error::Csv {
+        path: path.to_path_buf(),
+        cause,
+    };
     let mut w = csv::Writer::from_path(path).map_err(csv_err)?;
     for rec in csv_records(r) {
         w.write_record(&rec).map_err(csv_err)?;
     }
-    w.flush().map_err(|cause| Error::Io { path: path.to_path_buf(), cause })
+    w.flush().map_err(|cause| Error::Io {
+        path: path.to_path_buf(),
+        cause,
+    })
 }
 
 /// A box as text: `key lo..hi unit` per axis (one value where lo = hi), joined by `, `.
@@ -439,7 +494,11 @@ pub fn box_text(axes: &[(String, usize)], lo: &[f64], hi: &[f64]) -> String {
         .map(|((k, _), (&a, &b))| {
             let max = a.abs().max(b.abs());
             let (f, u) = crate::plot::display_unit(unit_of(k).unwrap_or(""), max);
-            let u = if u == "1" || u.is_empty() { String::new() } else { format!(" {u}") };
+            let u = if u == "1" || u.is_empty() {
+                String::new()
+            } else {
+                format!(" {u}")
+            };
             if a == b {
                 format!("{k} {}{u}", short_number(a * f))
             } else {
@@ -451,27 +510,83 @@ pub fn box_text(axes: &[(String, usize)], lo: &[f64], hi: &[f64]) -> String {
 }
 
 /// The human summary of the regions (and windows), as `regions` prints it.
-pub fn print_summary(out: &mut dyn Write, table: &Table, r: &Regions, windows: Option<(f64, &[Window])>) -> std::io::Result<()> {
-    let axes = r.axes.iter().map(|(k, n)| format!("{k} ({n})")).collect::<Vec<_>>().join(" x ");
-    writeln!(out, "{}: {} grid points over {}", table.path.display(), r.grid_points, if axes.is_empty() { "no axis".into() } else { axes })?;
-    writeln!(out, "criteria: {}", if r.used.is_empty() { "none".into() } else { r.used.join(", ") })?;
+pub fn print_summary(
+    out: &mut dyn Write,
+    table: &Table,
+    r: &Regions,
+    windows: Option<(f64, &[Window])>,
+) -> std::io::Result<()> {
+    let axes = r
+        .axes
+        .iter()
+        .map(|(k, n)| format!("{k} ({n})"))
+        .collect::<Vec<_>>()
+        .join(" x ");
+    writeln!(
+        out,
+        "{}: {} grid points over {}",
+        table.path.display(),
+        r.grid_points,
+        if axes.is_empty() {
+            "no axis".into()
+        } else {
+            axes
+        }
+    )?;
+    writeln!(
+        out,
+        "criteria: {}",
+        if r.used.is_empty() {
+            "none".into()
+        } else {
+            r.used.join(", ")
+        }
+    )?;
     for (name, col) in &r.skipped {
-        writeln!(out, "note: criterion {name} skipped: the file has no column {col}")?;
+        writeln!(
+            out,
+            "note: criterion {name} skipped: the file has no column {col}"
+        )?;
     }
-    writeln!(out, "{} unstable points in {} regions", r.unstable_points, r.regions.len())?;
+    writeln!(
+        out,
+        "{} unstable points in {} regions",
+        r.unstable_points,
+        r.regions.len()
+    )?;
     for g in &r.regions {
-        writeln!(out, "region {}: {} points; {}; {}", g.id, g.points, box_text(&r.axes, &g.lo, &g.hi), criteria_text(&g.criteria))?;
+        writeln!(
+            out,
+            "region {}: {} points; {}; {}",
+            g.id,
+            g.points,
+            box_text(&r.axes, &g.lo, &g.hi),
+            criteria_text(&g.criteria)
+        )?;
     }
     if let Some((target, ws)) = windows {
         let (f, u) = crate::plot::display_unit("m/s", target.abs());
         writeln!(out, "{} robust windows reaching {} {u} (period 1, not sensitive, no jump or hysteresis, no criterion met):", ws.len(), short_number(target * f))?;
         for w in ws {
-            let margin = w.margin.map_or("no unstable point on the grid".to_string(), |m| format!("{m} grid steps from the nearest unstable point"));
-            let best: Vec<String> = r.axes.iter().zip(&w.best).map(|((k, _), v)| format!("{k}={}", short_number(*v))).collect();
+            let margin = w
+                .margin
+                .map_or("no unstable point on the grid".to_string(), |m| {
+                    format!("{m} grid steps from the nearest unstable point")
+                });
+            let best: Vec<String> = r
+                .axes
+                .iter()
+                .zip(&w.best)
+                .map(|((k, _), v)| format!("{k}={}", short_number(*v)))
+                .collect();
             writeln!(
                 out,
                 "window {}: {} points; {}; best point {} ({margin}; transport_speed {} m/s)",
-                w.rank, w.points, box_text(&r.axes, &w.lo, &w.hi), best.join(" "), short_number(w.best_speed)
+                w.rank,
+                w.points,
+                box_text(&r.axes, &w.lo, &w.hi),
+                best.join(" "),
+                short_number(w.best_speed)
             )?;
         }
     }

@@ -57,7 +57,9 @@ fn embed(table: &Table, req: &PlotRequest, out: &Path, k: usize, svg: bool) -> R
     let ext = if svg { "svg" } else { "png" };
     let tmp = out.with_file_name(format!(
         ".{}.{}.{k}.{ext}",
-        out.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+        out.file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default(),
         std::process::id()
     ));
     let drawn = plot::plot(table, req, &tmp);
@@ -94,16 +96,30 @@ pub fn write(csv: &Path, out: &Path) -> Result<ReportOutcome> {
     if meta.is_none() {
         notes.push(format!("no readable metadata file {}", meta_path.display()));
     }
-    let meta_str = |k: &str| meta.as_ref().and_then(|m| m.get(k)).and_then(|v| v.as_str()).map(str::to_string);
+    let meta_str = |k: &str| {
+        meta.as_ref()
+            .and_then(|m| m.get(k))
+            .and_then(|v| v.as_str())
+            .map(str::to_string)
+    };
     // The sweep file: its text (checked against the recorded hash) and its declared figures.
     let mut sweep_text = None;
     let mut declared = Vec::new();
     match meta_str("sweep").and_then(|s| find_sweep(&s, csv)) {
         Some(path) => {
-            let text = std::fs::read_to_string(&path).map_err(|cause| Error::Io { path: path.clone(), cause })?;
-            let hash: String = Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
+            let text = std::fs::read_to_string(&path).map_err(|cause| Error::Io {
+                path: path.clone(),
+                cause,
+            })?;
+            let hash: String = Sha256::digest(text.as_bytes())
+                .iter()
+                .map(|b| format!("{b:02x}"))
+                .collect();
             if meta_str("sweep_sha256").is_some_and(|h| h != hash) {
-                notes.push(format!("{} changed since the run (its SHA-256 differs from the metadata's)", path.display()));
+                notes.push(format!(
+                    "{} changed since the run (its SHA-256 differs from the metadata's)",
+                    path.display()
+                ));
             }
             match crate::sweep::Sweep::from_toml(&text, &path) {
                 Ok(sw) => declared = sw.plots.clone(),
@@ -120,24 +136,51 @@ pub fn write(csv: &Path, out: &Path) -> Result<ReportOutcome> {
             continue;
         }
         k += 1;
-        match embed(&table, &plot::overview_request(&table, metric), out, k, false) {
-            Ok(uri) => maps.push(Figure { caption: metric.into(), uri }),
+        match embed(
+            &table,
+            &plot::overview_request(&table, metric),
+            out,
+            k,
+            false,
+        ) {
+            Ok(uri) => maps.push(Figure {
+                caption: metric.into(),
+                uri,
+            }),
             Err(e) => notes.push(format!("map of {metric} not drawn: {e}")),
         }
     }
     let mut figures = Vec::new();
     for d in &declared {
         k += 1;
-        let svg = d.file.as_ref().and_then(|f| f.extension()).is_some_and(|e| e.eq_ignore_ascii_case("svg"));
-        let caption = d.title.clone().unwrap_or_else(|| format!("{} ({})", d.metric, d.kind));
+        let svg = d
+            .file
+            .as_ref()
+            .and_then(|f| f.extension())
+            .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
+        let caption = d
+            .title
+            .clone()
+            .unwrap_or_else(|| format!("{} ({})", d.metric, d.kind));
         match embed(&table, &plot::request_of(d), out, k, svg) {
             Ok(uri) => figures.push(Figure { caption, uri }),
             Err(e) => notes.push(format!("declared figure {caption} not drawn: {e}")),
         }
     }
     let found = regions::find(&table, &regions::parse_criteria(None)?);
-    let page = page(&table, meta.as_ref(), sweep_text.as_ref(), &maps, &found, &figures, &notes);
-    std::fs::write(out, page).map_err(|cause| Error::Io { path: out.to_path_buf(), cause })?;
+    let page = page(
+        &table,
+        meta.as_ref(),
+        sweep_text.as_ref(),
+        &maps,
+        &found,
+        &figures,
+        &notes,
+    );
+    std::fs::write(out, page).map_err(|cause| Error::Io {
+        path: out.to_path_buf(),
+        cause,
+    })?;
     Ok(ReportOutcome {
         file: out.to_path_buf(),
         images: maps.len() + figures.len(),
@@ -166,7 +209,11 @@ fn page(
     figures: &[Figure],
     notes: &[String],
 ) -> String {
-    let name = table.path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = table
+        .path
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let mut h = String::new();
     let _ = write!(
         h,
@@ -181,13 +228,21 @@ fn page(
     }
     h.push_str("<h2>Run</h2>\n<table id=\"meta\">\n");
     for (k, v) in meta.into_iter().flatten() {
-        let v = v.as_str().map(str::to_string).unwrap_or_else(|| v.to_string());
+        let v = v
+            .as_str()
+            .map(str::to_string)
+            .unwrap_or_else(|| v.to_string());
         let _ = writeln!(h, "<tr><th>{}</th><td>{}</td></tr>", escape(k), escape(&v));
     }
     h.push_str("</table>\n<h2>Sweep file</h2>\n");
     match sweep {
         Some((path, text)) => {
-            let _ = writeln!(h, "<p>{}</p>\n<pre id=\"sweep\">{}</pre>", escape(&path.display().to_string()), escape(text));
+            let _ = writeln!(
+                h,
+                "<p>{}</p>\n<pre id=\"sweep\">{}</pre>",
+                escape(&path.display().to_string()),
+                escape(text)
+            );
         }
         None => h.push_str("<p>not found</p>\n"),
     }
@@ -206,7 +261,14 @@ fn page(
         } else {
             format!(
                 "; skipped (no column): {}",
-                escape(&found.skipped.iter().map(|(c, _)| *c).collect::<Vec<_>>().join(", "))
+                escape(
+                    &found
+                        .skipped
+                        .iter()
+                        .map(|(c, _)| *c)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
             )
         }
     );
@@ -224,7 +286,10 @@ fn page(
         h.push_str("<p>none ([[plot]] tables in the sweep file declare them)</p>\n");
     }
     figures_html(&mut h, figures);
-    let _ = write!(h, "<p id=\"images-status\">images loading</p>\n<script>{SCRIPT}</script>\n</body></html>\n");
+    let _ = write!(
+        h,
+        "<p id=\"images-status\">images loading</p>\n<script>{SCRIPT}</script>\n</body></html>\n"
+    );
     h
 }
 

@@ -66,7 +66,8 @@ pub struct Table {
     pub columns: Vec<String>,
     /// The cells, row by row, as text.
     pub rows: Vec<Vec<String>>,
-    /// The swept axes (without `initial`), in column order.
+    /// The swept axes (`initial` among them where the file has several initial states), in
+    /// column order.
     pub axes: Vec<GridAxis>,
     /// Per row, its position on each axis of `axes`.
     pub positions: Vec<Vec<usize>>,
@@ -87,9 +88,9 @@ pub fn unit_of(column: &str) -> Option<&'static str> {
         .map(|(_, u, _)| *u)
 }
 
-/// True for a column that holds a swept key.
+/// True for a column that holds a swept key or the initial state's number.
 pub fn is_swept(column: &str) -> bool {
-    scalar_key(column).is_some()
+    scalar_key(column).is_some() || column == "initial"
 }
 
 /// A cell as a number: NaN for `NaN`, an empty cell or a word.
@@ -144,7 +145,7 @@ impl Table {
         self.columns
             .iter()
             .skip(1)
-            .filter(|c| !is_swept(c) && c.as_str() != "initial")
+            .filter(|c| !is_swept(c))
             .map(String::as_str)
             .collect()
     }
@@ -210,12 +211,19 @@ impl Table {
                 )));
             };
             let (key, value) = (key.trim(), value.trim());
-            let a = self.axis(key).map_err(|e| Error::Usage(format!("--where {cond}: {e}")))?;
+            let a = self
+                .axis(key)
+                .map_err(|e| Error::Usage(format!("--where {cond}: {e}")))?;
             let axis = &self.axes[a];
             let vals = if axis.key == key {
                 &axis.values
             } else {
-                &axis.zipped.iter().find(|(k, _)| k == key).expect("found above").1
+                &axis
+                    .zipped
+                    .iter()
+                    .find(|(k, _)| k == key)
+                    .expect("found above")
+                    .1
             };
             let pos = value.parse::<f64>().ok().and_then(|v| {
                 vals.iter()
@@ -243,7 +251,12 @@ pub fn value_list(v: &[f64]) -> String {
     } else {
         let head: Vec<String> = v[..6].iter().map(f).collect();
         let tail: Vec<String> = v[v.len() - 3..].iter().map(f).collect();
-        format!("{}, ..., {} ({} values)", head.join(", "), tail.join(", "), v.len())
+        format!(
+            "{}, ..., {} ({} values)",
+            head.join(", "),
+            tail.join(", "),
+            v.len()
+        )
     }
 }
 
@@ -296,9 +309,9 @@ fn grid_of(columns: &[String], rows: &[Vec<String>]) -> (Vec<GridAxis>, Vec<Vec<
 fn one_to_one(a: &[usize], b: &[usize], n: usize) -> bool {
     let mut fwd: HashMap<usize, usize> = HashMap::with_capacity(n);
     let mut back: HashMap<usize, usize> = HashMap::with_capacity(n);
-    a.iter().zip(b).all(|(&x, &y)| {
-        *fwd.entry(x).or_insert(y) == y && *back.entry(y).or_insert(x) == x
-    })
+    a.iter()
+        .zip(b)
+        .all(|(&x, &y)| *fwd.entry(x).or_insert(y) == y && *back.entry(y).or_insert(x) == x)
 }
 
 /// The value shown for a number on a plot axis or in a table: up to 4 significant digits,

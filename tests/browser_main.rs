@@ -40,7 +40,10 @@ fn table_rows(dom: &str, id: &str) -> Vec<Vec<String>> {
         .skip(1)
         .map(|row| {
             row.split(['<'])
-                .filter_map(|part| part.strip_prefix("td>").or_else(|| part.strip_prefix("th>")))
+                .filter_map(|part| {
+                    part.strip_prefix("td>")
+                        .or_else(|| part.strip_prefix("th>"))
+                })
                 .map(unescape)
                 .collect()
         })
@@ -66,7 +69,11 @@ fn report_in_chromium(browser: &str) {
     let page = dir.path().join("k.report.html");
     let dom = dump_dom(browser, &page);
     // 3 maps (speed, regime, direction) and the declared figure.
-    assert!(dom.contains("id=\"images-status\">all 4 images loaded<"), "images: {}", status_of(&dom));
+    assert!(
+        dom.contains("id=\"images-status\">all 4 images loaded<"),
+        "images: {}",
+        status_of(&dom)
+    );
     // The sweep file's markup is text: the only script is the page's own.
     assert_eq!(dom.matches("<script").count(), 1);
     assert!(dom.contains("&lt;script&gt;alert(1)&lt;/script&gt; &amp;"));
@@ -94,11 +101,21 @@ fn status_of(dom: &str) -> &str {
 fn dump_dom(browser: &str, page: &Path) -> String {
     let url = format!("file://{}", page.canonicalize().unwrap().display());
     let o = Command::new("timeout")
-        .args(["120", browser, "--headless", "--no-sandbox", "--disable-gpu"])
+        .args([
+            "120",
+            browser,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+        ])
         .args(["--virtual-time-budget=10000", "--dump-dom", &url])
         .output()
         .expect("chromium runs");
-    assert!(o.status.success(), "chromium: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "chromium: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     String::from_utf8(o.stdout).unwrap()
 }
 
@@ -109,13 +126,20 @@ fn main() {
     if ignore {
         common::say("no chromium: the browser test is ignored (apt-get install chromium; with CI set it fails instead)");
     }
-    let trial = libtest_mimic::Trial::test("report_renders_in_chromium_with_every_image_and_the_regions_table", move || {
-        let browser = browser.ok_or("chromium is not installed (Debian: apt-get install chromium)")?;
-        let t0 = std::time::Instant::now();
-        report_in_chromium(browser);
-        common::say(&format!("report in chromium: {:.1} s", t0.elapsed().as_secs_f64()));
-        Ok(())
-    })
+    let trial = libtest_mimic::Trial::test(
+        "report_renders_in_chromium_with_every_image_and_the_regions_table",
+        move || {
+            let browser =
+                browser.ok_or("chromium is not installed (Debian: apt-get install chromium)")?;
+            let t0 = std::time::Instant::now();
+            report_in_chromium(browser);
+            common::say(&format!(
+                "report in chromium: {:.1} s",
+                t0.elapsed().as_secs_f64()
+            ));
+            Ok(())
+        },
+    )
     .with_ignored_flag(ignore);
     libtest_mimic::run(&args, vec![trial]).exit()
 }

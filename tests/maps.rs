@@ -18,7 +18,11 @@ pub fn png_size(path: &Path) -> (u32, u32) {
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size()];
     let info = reader.next_frame(&mut buf).unwrap();
-    assert!(buf.iter().any(|&b| b != 255), "{}: all white", path.display());
+    assert!(
+        buf.iter().any(|&b| b != 255),
+        "{}: all white",
+        path.display()
+    );
     (info.width, info.height)
 }
 
@@ -41,14 +45,19 @@ fn contour_of_a_circle_lies_on_it_and_closes() {
             // Linear interpolation of x^2 across a unit step misplaces the crossing by at
             // most 1/(8 r) of a step.
             assert!((d - r).abs() <= 1.0 / (8.0 * r) + 1e-12, "{p:?} at {d}");
-            *ends.entry(((p.0 * 1e9).round() as i64, (p.1 * 1e9).round() as i64)).or_default() += 1;
+            *ends
+                .entry(((p.0 * 1e9).round() as i64, (p.1 * 1e9).round() as i64))
+                .or_default() += 1;
         }
         length += ((s[0].0 - s[1].0).powi(2) + (s[0].1 - s[1].1).powi(2)).sqrt();
     }
     // A closed curve: every end is shared by exactly two segments.
     assert!(ends.values().all(|&k| k == 2), "open ends");
     let circumference = 2.0 * std::f64::consts::PI * r;
-    assert!((length / circumference - 1.0).abs() < 0.01, "{length} vs {circumference}");
+    assert!(
+        (length / circumference - 1.0).abs() < 0.01,
+        "{length} vs {circumference}"
+    );
 }
 
 #[test]
@@ -66,7 +75,9 @@ fn contour_of_a_plane_is_its_line_and_skips_nan_cells() {
     assert_eq!(contour(&f, nx, ny, 0.0).len(), ny - 1 - 2);
     // The level is a parameter: x = 5.5 crosses between columns 5 and 6.
     let g: Vec<f64> = (0..nx * ny).map(|k| (k % nx) as f64).collect();
-    assert!(contour(&g, nx, ny, 5.5).iter().all(|s| s[0].0 == 5.5 && s[1].0 == 5.5));
+    assert!(contour(&g, nx, ny, 5.5)
+        .iter()
+        .all(|s| s[0].0 == 5.5 && s[1].0 == 5.5));
 }
 
 #[test]
@@ -88,7 +99,10 @@ fn contour_saddle_follows_the_centre() {
     assert_eq!(segs.len(), 2);
     for s in &segs {
         let mid = (0.5 * (s[0].0 + s[1].0), 0.5 * (s[0].1 + s[1].1));
-        assert!(mid.0 + mid.1 < 1.0 - 0.2 || mid.0 + mid.1 > 1.0 + 0.2, "{s:?}");
+        assert!(
+            mid.0 + mid.1 < 1.0 - 0.2 || mid.0 + mid.1 > 1.0 + 0.2,
+            "{s:?}"
+        );
     }
 }
 
@@ -132,7 +146,15 @@ fn reversing(i: usize, j: usize) -> Vec<String> {
         _ => "reverse",
     };
     let regime = if j < 2 { "slide" } else { "hop" };
-    vec![v.to_string(), "1".into(), regime.into(), dir.into(), "0".into(), "0".into(), "0".into()]
+    vec![
+        v.to_string(),
+        "1".into(),
+        regime.into(),
+        dir.into(),
+        "0".into(),
+        "0".into(),
+        "0".into(),
+    ]
 }
 
 #[test]
@@ -163,13 +185,29 @@ fn a_map_has_the_data_range_on_its_colour_bar_and_the_zero_contour_between_sense
         r
     });
     let table = Table::load(&csv).unwrap();
-    let done = plot(&table, &PlotRequest::new("transport_speed"), &dir.path().join("s2.svg")).unwrap();
+    let done = plot(
+        &table,
+        &PlotRequest::new("transport_speed"),
+        &dir.path().join("s2.svg"),
+    )
+    .unwrap();
     assert_eq!(done.contour_segments, 3, "one segment per row of cells");
     let svg = std::fs::read_to_string(dir.path().join("s2.svg")).unwrap();
-    assert!(svg.contains("transport_speed = 0") && svg.contains("mm/s"), "legend and unit");
+    assert!(
+        svg.contains("transport_speed = 0") && svg.contains("mm/s"),
+        "legend and unit"
+    );
     // Regime as categories with their counts.
-    let done = plot(&table, &PlotRequest::new("regime"), &dir.path().join("g.png")).unwrap();
-    assert_eq!(done.categories, vec![("slide".to_string(), 18), ("hop".to_string(), 18)]);
+    let done = plot(
+        &table,
+        &PlotRequest::new("regime"),
+        &dir.path().join("g.png"),
+    )
+    .unwrap();
+    assert_eq!(
+        done.categories,
+        vec![("slide".to_string(), 18), ("hop".to_string(), 18)]
+    );
 }
 
 #[test]
@@ -182,36 +220,85 @@ fn plot_writes_png_and_svg_for_two_axes_and_a_line_for_one() {
     assert!(o.status.success(), "{}", stderr(&o));
     let (w, h) = png_size(&dir.path().join("map.png"));
     assert!(w >= 600 && h >= 400, "{w} x {h}");
-    let o = run_in(dir.path(), &["plot", csv, "--metric", "regime", "--out", "regime.svg", "--title", "<b>&\"x\""]);
+    let o = run_in(
+        dir.path(),
+        &[
+            "plot",
+            csv,
+            "--metric",
+            "regime",
+            "--out",
+            "regime.svg",
+            "--title",
+            "<b>&\"x\"",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let svg = std::fs::read_to_string(dir.path().join("regime.svg")).unwrap();
     assert!(svg.starts_with("<svg"), "{}", &svg[..80]);
-    assert!(svg.contains("&lt;b&gt;&amp;&quot;x&quot;") && !svg.contains("<b>"), "escaped title");
+    assert!(
+        svg.contains("&lt;b&gt;&amp;&quot;x&quot;") && !svg.contains("<b>"),
+        "escaped title"
+    );
     assert!(svg.contains("machine.amplitude (mm)") && svg.contains("drive.frequency (Hz)"));
     // One axis fixed: a line plot; the default file name beside the CSV.
-    let o = run_in(dir.path(), &["plot", csv, "--where", "drive.frequency=25", "--metric", "amp_x"]);
+    let o = run_in(
+        dir.path(),
+        &[
+            "plot",
+            csv,
+            "--where",
+            "drive.frequency=25",
+            "--metric",
+            "amp_x",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("line plot"), "{}", stderr(&o));
     png_size(&dir.path().join("out/small-amp_x.png"));
     // Existing image: refused without --force.
-    let o = run_in(dir.path(), &["plot", csv, "--where", "drive.frequency=25", "--metric", "amp_x"]);
+    let o = run_in(
+        dir.path(),
+        &[
+            "plot",
+            csv,
+            "--where",
+            "drive.frequency=25",
+            "--metric",
+            "amp_x",
+        ],
+    );
     assert_eq!(o.status.code(), Some(2));
 }
 
 #[test]
 fn plot_refuses_bad_input_in_one_line() {
     let (dir, sweep) = temp_with("small.toml", SMALL);
-    assert!(run_in(dir.path(), &["run", sweep.to_str().unwrap()]).status.success());
+    assert!(run_in(dir.path(), &["run", sweep.to_str().unwrap()])
+        .status
+        .success());
     let csv = "out/small.csv";
     for (args, needle) in [
-        (vec!["--where", "drive.frequncy=25"], "\"drive.frequncy\" is not a swept axis"),
-        (vec!["--where", "drive.frequency=30"], "\"30\" is not a value of drive.frequency; it takes: 25, 50"),
+        (
+            vec!["--where", "drive.frequncy=25"],
+            "\"drive.frequncy\" is not a swept axis",
+        ),
+        (
+            vec!["--where", "drive.frequency=30"],
+            "\"30\" is not a value of drive.frequency; it takes: 25, 50",
+        ),
         (vec!["--where", "drive.frequency"], "must be KEY=VALUE"),
         (vec!["--metric", "speed"], "unknown metric \"speed\""),
         (vec!["--kind", "pie"], "allowed: auto, heatmap, line"),
-        (vec!["--kind", "line"], "axis drive.frequency has 2 values: fix it with --where"),
+        (
+            vec!["--kind", "line"],
+            "axis drive.frequency has 2 values: fix it with --where",
+        ),
         (vec!["--out", "map.jpg"], "written as .png or .svg"),
-        (vec!["--facet", "machine.amplitude", "--x", "machine.amplitude"], "already drawn"),
+        (
+            vec!["--facet", "machine.amplitude", "--x", "machine.amplitude"],
+            "already drawn",
+        ),
     ] {
         let mut all = vec!["plot", csv];
         all.extend(args.iter().copied());
@@ -229,10 +316,14 @@ fn small_multiples_over_a_third_axis() {
         "three.toml",
         &format!("{SMALL}[[axis]]\nkey = \"tray.inclination\"\nvalues = [0.0, 5.0, -5.0]\n"),
     );
-    assert!(run_in(dir.path(), &["run", sweep.to_str().unwrap()]).status.success());
+    assert!(run_in(dir.path(), &["run", sweep.to_str().unwrap()])
+        .status
+        .success());
     let table = Table::load(&dir.path().join("out/small.csv")).unwrap();
     let mut req = PlotRequest::new("transport_speed");
-    let err = plot(&table, &req, &dir.path().join("x.png")).unwrap_err().to_string();
+    let err = plot(&table, &req, &dir.path().join("x.png"))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("axis tray.inclination has 3 values"), "{err}");
     req.facet = Some("tray.inclination".into());
     let done = plot(&table, &req, &dir.path().join("facets.png")).unwrap();
@@ -244,26 +335,80 @@ fn small_multiples_over_a_third_axis() {
 fn trace_plot_writes_an_oscillogram_and_a_portrait() {
     let (dir, sweep) = temp_with("small.toml", SMALL);
     let s = sweep.to_str().unwrap();
-    let o = run_in(dir.path(), &["trace", s, "--instance", "5", "--plot", "osc.png", "--cycles", "2"]);
+    let o = run_in(
+        dir.path(),
+        &[
+            "trace",
+            s,
+            "--instance",
+            "5",
+            "--plot",
+            "osc.png",
+            "--cycles",
+            "2",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let (w, h) = png_size(&dir.path().join("osc.png"));
     assert!(h > w, "{w} x {h}: panels one above the other");
     // With the settling part: the window's start inside the cycles drawn; and a CSV too.
     let o = run_in(
         dir.path(),
-        &["trace", s, "--instance", "5", "--plot", "p.svg", "--from-cycle", "3", "--cycles", "4", "--out", "t.csv"],
+        &[
+            "trace",
+            s,
+            "--instance",
+            "5",
+            "--plot",
+            "p.svg",
+            "--from-cycle",
+            "3",
+            "--cycles",
+            "4",
+            "--out",
+            "t.csv",
+        ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let svg = std::fs::read_to_string(dir.path().join("p.svg")).unwrap();
     assert!(svg.contains("the measured window starts"), "window marked");
     assert!(svg.contains("normal force N1") && svg.contains("friction force F_t"));
-    assert!(std::fs::read_to_string(dir.path().join("t.csv")).unwrap().starts_with("t,x,y"));
-    let o = run_in(dir.path(), &["trace", s, "--instance", "5", "--plot", "pp.png", "--portrait"]);
+    assert!(std::fs::read_to_string(dir.path().join("t.csv"))
+        .unwrap()
+        .starts_with("t,x,y"));
+    let o = run_in(
+        dir.path(),
+        &[
+            "trace",
+            s,
+            "--instance",
+            "5",
+            "--plot",
+            "pp.png",
+            "--portrait",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     png_size(&dir.path().join("pp.png"));
-    let o = run_in(dir.path(), &["trace", s, "--instance", "5", "--plot", "q.png", "--cycles", "11"]);
+    let o = run_in(
+        dir.path(),
+        &[
+            "trace",
+            s,
+            "--instance",
+            "5",
+            "--plot",
+            "q.png",
+            "--cycles",
+            "11",
+        ],
+    );
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("--cycles 11: must be in 1..=10"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--cycles 11: must be in 1..=10"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// A 7 x 6 grid with two unstable regions that touch only diagonally, and one stopped point:
@@ -285,7 +430,15 @@ fn regions_row(i: usize, j: usize) -> Vec<String> {
         _ => ("1", "hop", "0"),
     };
     let speed = 0.01 * (i as f64 + 1.0);
-    vec![speed.to_string(), period.into(), regime.into(), "forward".into(), "0".into(), gap.into(), "0".into()]
+    vec![
+        speed.to_string(),
+        period.into(),
+        regime.into(),
+        "forward".into(),
+        "0".into(),
+        gap.into(),
+        "0".into(),
+    ]
 }
 
 #[test]
@@ -297,19 +450,31 @@ fn regions_are_connected_sets_with_their_boxes_and_criteria() {
     let r = regions::find(&table, &all);
     assert_eq!(r.grid_points, 42);
     assert_eq!(r.unstable_points, 6);
-    assert!(r.skipped.iter().any(|(c, col)| *c == "sensitive" && *col == "sensitive"));
+    assert!(r
+        .skipped
+        .iter()
+        .any(|(c, col)| *c == "sensitive" && *col == "sensitive"));
     let sizes: Vec<usize> = r.regions.iter().map(|g| g.points).collect();
     assert_eq!(sizes, vec![3, 2, 1]);
     let first = &r.regions[0];
-    assert_eq!((first.lo.clone(), first.hi.clone()), (vec![30.0, 2e-4], vec![40.0, 3e-4]));
+    assert_eq!(
+        (first.lo.clone(), first.hi.clone()),
+        (vec![30.0, 2e-4], vec![40.0, 3e-4])
+    );
     assert_eq!(first.criteria, vec![("period", 3), ("aperiodic", 2)]);
     assert_eq!(r.regions[1].criteria, vec![("period", 2)]);
-    assert_eq!((r.regions[1].lo.clone(), r.regions[1].hi.clone()), (vec![10.0, 1e-4], vec![20.0, 1e-4]));
+    assert_eq!(
+        (r.regions[1].lo.clone(), r.regions[1].hi.clone()),
+        (vec![10.0, 1e-4], vec![20.0, 1e-4])
+    );
     assert_eq!(r.regions[2].criteria, vec![("period", 1), ("stopped", 1)]);
     // Only aperiodic: one region of two points.
     let only = regions::parse_criteria(Some("aperiodic")).unwrap();
     let r2 = regions::find(&table, &only);
-    assert_eq!(r2.regions.iter().map(|g| g.points).collect::<Vec<_>>(), vec![2]);
+    assert_eq!(
+        r2.regions.iter().map(|g| g.points).collect::<Vec<_>>(),
+        vec![2]
+    );
     let Err(e) = regions::parse_criteria(Some("aperiodic,chaos")) else {
         panic!("chaos accepted")
     };
@@ -342,7 +507,10 @@ fn regions_command_on_a_bundled_sweep_covers_every_unstable_row() {
     let dir = tempfile::tempdir().unwrap();
     let root = crate::common::root();
     let sweep = root.join("sweeps/kinematic.toml");
-    let o = run_in(dir.path(), &["run", sweep.to_str().unwrap(), "--out", "k.csv"]);
+    let o = run_in(
+        dir.path(),
+        &["run", sweep.to_str().unwrap(), "--out", "k.csv"],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let o = run_in(dir.path(), &["regions", "k.csv", "--target-speed", "0.05"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -351,14 +519,23 @@ fn regions_command_on_a_bundled_sweep_covers_every_unstable_row() {
     let table = Table::load(&dir.path().join("k.csv")).unwrap();
     let mut rd = csv::Reader::from_path(dir.path().join("k.regions.csv")).unwrap();
     let header: Vec<String> = rd.headers().unwrap().iter().map(str::to_string).collect();
-    let boxes: Vec<Vec<String>> = rd.records().map(|r| r.unwrap().iter().map(str::to_string).collect()).collect();
+    let boxes: Vec<Vec<String>> = rd
+        .records()
+        .map(|r| r.unwrap().iter().map(str::to_string).collect())
+        .collect();
     // Every row that meets a criterion lies inside some region's box.
-    let (period, regime) = (table.column("period").unwrap(), table.column("regime").unwrap());
+    let (period, regime) = (
+        table.column("period").unwrap(),
+        table.column("regime").unwrap(),
+    );
     let keys: Vec<(usize, usize)> = table
         .axes
         .iter()
         .map(|a| {
-            let k = header.iter().position(|h| *h == format!("{}_min", a.key)).unwrap();
+            let k = header
+                .iter()
+                .position(|h| *h == format!("{}_min", a.key))
+                .unwrap();
             (table.column(&a.key).unwrap(), k)
         })
         .collect();
@@ -407,7 +584,10 @@ file = \"direction.png\"
     let e = stderr(&o);
     assert_eq!(e.matches("figure: ").count(), 3, "{e}");
     let svg = std::fs::read_to_string(dir.path().join("out/figs/speed.svg")).unwrap();
-    assert!(svg.contains("&lt;script&gt;alert(&apos;x&apos;)&lt;/script&gt; &amp; co"), "escaped");
+    assert!(
+        svg.contains("&lt;script&gt;alert(&apos;x&apos;)&lt;/script&gt; &amp; co"),
+        "escaped"
+    );
     assert!(!svg.contains("<script"));
     png_size(&dir.path().join("out/small-regime.png"));
     png_size(&dir.path().join("out/direction.png"));
@@ -434,4 +614,39 @@ fn bad_plot_tables_are_refused_in_one_line() {
         assert_eq!(e.trim_end().lines().count(), 1, "{table}: {e}");
         assert!(e.contains(needle), "{table}: {e}");
     }
+}
+
+#[test]
+fn several_initial_states_are_an_axis_of_a_plot_and_one_point_of_a_region() {
+    let text = format!("{SMALL}[[initial]]\nvelocity_u = 0.0\n[[initial]]\nvelocity_u = 0.05\n");
+    let (dir, sweep) = temp_with("init.toml", &text);
+    assert!(run_in(dir.path(), &["run", sweep.to_str().unwrap()])
+        .status
+        .success());
+    let table = Table::load(&dir.path().join("out/small.csv")).unwrap();
+    assert_eq!(
+        table
+            .axes
+            .iter()
+            .map(|a| a.key.as_str())
+            .collect::<Vec<_>>(),
+        ["machine.amplitude", "drive.frequency", "initial"]
+    );
+    assert!(!table.metric_columns().contains(&"initial"));
+    let err = plot(
+        &table,
+        &PlotRequest::new("regime"),
+        &dir.path().join("x.png"),
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("axis initial has 2 values"),
+        "{err}"
+    );
+    let mut req = PlotRequest::new("regime");
+    req.conditions = vec!["initial=1".into()];
+    plot(&table, &req, &dir.path().join("x.png")).unwrap();
+    let r = regions::find(&table, &regions::parse_criteria(None).unwrap());
+    assert_eq!(r.grid_points, 6);
+    assert_eq!(r.axes.len(), 2);
 }

@@ -33,7 +33,11 @@ const DIVERGING: [(u8, u8, u8); 7] = [
 pub const NO_VALUE: RGBColor = RGBColor(215, 215, 215);
 
 fn interpolate(stops: &[(u8, u8, u8)], t: f64) -> RGBColor {
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let x = t * (stops.len() - 1) as f64;
     let k = (x.floor() as usize).min(stops.len() - 2);
     let f = x - k as f64;
@@ -117,7 +121,14 @@ pub fn category_colour(name: &str, rank: usize) -> RGBColor {
 /// alphabetically, none (NaN) last.
 pub fn category_order(name: &str) -> (usize, String) {
     const KNOWN: [&str; 9] = [
-        "stick", "slide", "hop", "aperiodic", "unsettled", "stopped", "forward", "in_place",
+        "stick",
+        "slide",
+        "hop",
+        "aperiodic",
+        "unsettled",
+        "stopped",
+        "forward",
+        "in_place",
         "reverse",
     ];
     match KNOWN.iter().position(|k| *k == name) {

@@ -46,7 +46,8 @@ fn cell_segments(v: &[f64; 4], i: f64, j: f64, level: f64, out: &mut Vec<Segment
         let (pa, pb) = (corner[a], corner[b]);
         Some((pa.0 + t * (pb.0 - pa.0), pa.1 + t * (pb.1 - pa.1)))
     };
-    let edges: Vec<(usize, (f64, f64))> = (0..4).filter_map(|k| crossing(k).map(|p| (k, p))).collect();
+    let edges: Vec<(usize, (f64, f64))> =
+        (0..4).filter_map(|k| crossing(k).map(|p| (k, p))).collect();
     match edges.len() {
         2 => out.push([edges[0].1, edges[1].1]),
         4 => {

@@ -70,8 +70,12 @@ fn draw_on<DB: DrawingBackend>(
 ) -> DrawResult<Drawn> {
     root.fill(&WHITE).map_err(err)?;
     let (head, body) = root.split_vertically(70);
-    head.draw(&Text::new(fig.title.clone(), (16, 10), (FONT, 24).into_font()))
-        .map_err(err)?;
+    head.draw(&Text::new(
+        fig.title.clone(),
+        (16, 10),
+        (FONT, 24).into_font(),
+    ))
+    .map_err(err)?;
     if !fig.subtitle.is_empty() {
         head.draw(&Text::new(
             format!("where {}", fig.subtitle),
@@ -95,16 +99,17 @@ fn draw_on<DB: DrawingBackend>(
     let scale = if fig.categorical {
         None
     } else {
-        Scale::of(fig.panels.iter().flat_map(|p| cell_numbers(p)))
+        Scale::of(fig.panels.iter().flat_map(cell_numbers))
     };
     let areas = plots.split_evenly((rows, cols));
     for (panel, area) in fig.panels.iter().zip(&areas) {
         drawn.contour_segments += map_panel(area, fig, panel, scale.as_ref(), &cats)?;
     }
-    let any_nan = fig
-        .panels
-        .iter()
-        .any(|p| p.cells.iter().any(|c| c.as_deref().is_none_or(|s| number(s).is_nan())));
+    let any_nan = fig.panels.iter().any(|p| {
+        p.cells
+            .iter()
+            .any(|c| c.as_deref().is_none_or(|s| number(s).is_nan()))
+    });
     if fig.categorical {
         category_legend(&legend, &cats)?;
     } else if let Some(s) = &scale {
@@ -117,7 +122,9 @@ fn draw_on<DB: DrawingBackend>(
 
 /// The numbers of a panel's cells (NaN for a missing cell).
 fn cell_numbers(p: &Panel) -> impl Iterator<Item = f64> + '_ {
-    p.cells.iter().map(|c| c.as_deref().map_or(f64::NAN, number))
+    p.cells
+        .iter()
+        .map(|c| c.as_deref().map_or(f64::NAN, number))
 }
 
 /// A categorical figure's categories with their counts, in legend order (none as `NaN`).
@@ -203,12 +210,16 @@ fn map_panel<DB: DrawingBackend>(
         }
     };
     chart
-        .draw_series((0..ny).flat_map(|j| (0..nx).map(move |i| (i, j))).map(|(i, j)| {
-            Rectangle::new(
-                [(xe[i], ye[j]), (xe[i + 1], ye[j + 1])],
-                colour_of(&panel.cells[j * nx + i]).filled(),
-            )
-        }))
+        .draw_series(
+            (0..ny)
+                .flat_map(|j| (0..nx).map(move |i| (i, j)))
+                .map(|(i, j)| {
+                    Rectangle::new(
+                        [(xe[i], ye[j]), (xe[i + 1], ye[j + 1])],
+                        colour_of(&panel.cells[j * nx + i]).filled(),
+                    )
+                }),
+        )
         .map_err(err)?;
     let segments = contour(&panel.speed, nx, ny, 0.0);
     chart
@@ -236,7 +247,10 @@ fn colour_bar<DB: DrawingBackend>(
     let (lo, hi) = if s.max > s.min {
         (s.min, s.max)
     } else {
-        (s.min - 0.5 * s.min.abs().max(1e-30), s.max + 0.5 * s.max.abs().max(1e-30))
+        (
+            s.min - 0.5 * s.min.abs().max(1e-30),
+            s.max + 0.5 * s.max.abs().max(1e-30),
+        )
     };
     let (bar, notes) = area.split_vertically(area.dim_in_pixel().1.saturating_sub(90));
     let mut chart = ChartBuilder::on(&bar)
@@ -272,7 +286,10 @@ fn colour_bar<DB: DrawingBackend>(
     let note = (FONT, 14).into_font();
     if contour {
         notes
-            .draw(&PathElement::new(vec![(8, y + 8), (30, y + 8)], BLACK.stroke_width(3)))
+            .draw(&PathElement::new(
+                vec![(8, y + 8), (30, y + 8)],
+                BLACK.stroke_width(3),
+            ))
             .map_err(err)?;
         notes
             .draw(&Text::new("transport_speed = 0", (36, y), note.clone()))
@@ -303,11 +320,18 @@ fn category_legend<DB: DrawingBackend>(
             category_colour(name, k).filled(),
         ))
         .map_err(err)?;
-        area.draw(&Rectangle::new([(10, y), (32, y + 20)], BLACK.stroke_width(1)))
-            .map_err(err)?;
+        area.draw(&Rectangle::new(
+            [(10, y), (32, y + 20)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(err)?;
         let shown = if name == "NaN" { "none (NaN)" } else { name };
-        area.draw(&Text::new(format!("{shown} ({count})"), (40, y + 2), font.clone()))
-            .map_err(err)?;
+        area.draw(&Text::new(
+            format!("{shown} ({count})"),
+            (40, y + 2),
+            font.clone(),
+        ))
+        .map_err(err)?;
     }
     Ok(())
 }
@@ -348,7 +372,10 @@ fn line_plot<DB: DrawingBackend>(
             let pad = 0.05 * (s.max - s.min);
             (s.min - pad, s.max + pad)
         }
-        (Some(s), false) => (s.min - 0.5 * s.min.abs().max(1e-30), s.max + 0.5 * s.max.abs().max(1e-30)),
+        (Some(s), false) => (
+            s.min - 0.5 * s.min.abs().max(1e-30),
+            s.max + 0.5 * s.max.abs().max(1e-30),
+        ),
         (None, false) => (0.0, 1.0),
     };
     let xe = edges(&fig.x.coords);
@@ -384,7 +411,7 @@ fn line_plot<DB: DrawingBackend>(
         .y_label_formatter(&fy)
         .label_style((FONT, 14))
         .axis_desc_style((FONT, 15))
-        .light_line_style(RGBColor(235, 235, 235));
+        .light_line_style(RGBColor(244, 244, 244));
     if fig.categorical {
         mesh.y_labels(cats.len().max(1) * 4 + 1);
     }
@@ -429,6 +456,7 @@ fn line_plot<DB: DrawingBackend>(
     if fig.panels.len() > 1 {
         chart
             .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
             .label_font((FONT, 14))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)

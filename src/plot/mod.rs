@@ -133,7 +133,7 @@ impl AxisView {
         let log = axis.is_geometric();
         let max = axis.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let (factor, unit) = display_unit(unit_of(&axis.key).unwrap_or("?"), max);
-        let mut label = format!("{} ({unit})", axis.key);
+        let mut label = with_unit(&axis.key, &unit);
         for (k, _) in &axis.zipped {
             label.push_str(&format!(" with {k}"));
         }
@@ -152,8 +152,20 @@ impl AxisView {
     /// The tick label of a plot coordinate.
     pub fn tick(&self, c: f64) -> String {
         let span = self.coords.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let v = if self.log { 10f64.powf(c) } else { snap(c, span) };
+        let v = if self.log {
+            10f64.powf(c)
+        } else {
+            snap(c, span)
+        };
         short_number(v * self.factor)
+    }
+}
+
+/// `name (unit)`, or the name alone for a dimensionless quantity or a category.
+pub fn with_unit(name: &str, unit: &str) -> String {
+    match unit {
+        "1" | "-" | "" => name.to_string(),
+        u => format!("{name} ({u})"),
     }
 }
 
@@ -171,7 +183,7 @@ pub fn snap(v: f64, span: f64) -> f64 {
 /// (factor, unit shown): `m` of 3e-3 shows as 3 `mm`.
 pub fn display_unit(unit: &str, max_abs: f64) -> (f64, String) {
     const PREFIXED: [&str; 8] = ["m", "m/s", "m/s^2", "s", "W", "N", "N s", "V"];
-    if !PREFIXED.contains(&unit) || !(max_abs > 0.0) || max_abs >= 1.0 {
+    if !PREFIXED.contains(&unit) || max_abs.is_nan() || max_abs <= 0.0 || max_abs >= 1.0 {
         return (1.0, unit.to_string());
     }
     if max_abs >= 1e-3 {
@@ -241,7 +253,11 @@ pub(crate) enum ImageFormat {
 impl ImageFormat {
     /// By the file's extension; a one-line error for another.
     pub fn of(path: &Path) -> Result<ImageFormat> {
-        match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase) {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+        {
             Some(e) if e == "png" => Ok(ImageFormat::Png),
             Some(e) if e == "svg" => Ok(ImageFormat::Svg),
             _ => Err(Error::Usage(format!(
@@ -262,7 +278,9 @@ fn select(table: &Table, req: &PlotRequest) -> Result<Figure> {
         let Some(key) = given else { return Ok(None) };
         let a = table.axis(key)?;
         if is_fixed(a) {
-            return Err(usage(format!("--{flag} {key}: it is also fixed by --where")));
+            return Err(usage(format!(
+                "--{flag} {key}: it is also fixed by --where"
+            )));
         }
         if taken.contains(&a) {
             return Err(usage(format!("--{flag} {key}: that axis is already drawn")));
@@ -287,7 +305,9 @@ fn select(table: &Table, req: &PlotRequest) -> Result<Figure> {
     };
     let y = match (req.kind, y_given) {
         (PlotKind::Line, Some(_)) => {
-            return Err(usage("--y is for a heatmap; a line plot has one axis (--x)".into()))
+            return Err(usage(
+                "--y is for a heatmap; a line plot has one axis (--x)".into(),
+            ))
         }
         (PlotKind::Line, None) => None,
         (_, Some(a)) => Some(a),
@@ -327,17 +347,22 @@ fn select(table: &Table, req: &PlotRequest) -> Result<Figure> {
         .unwrap_or_default();
     let subtitle = fixed
         .iter()
-        .map(|&(a, p)| format!("{} = {}", table.axes[a].key, short_number(table.axes[a].values[p])))
+        .map(|&(a, p)| {
+            format!(
+                "{} = {}",
+                table.axes[a].key,
+                short_number(table.axes[a].values[p])
+            )
+        })
         .collect::<Vec<_>>()
         .join(", ");
     Ok(Figure {
-        title: req.title.clone().unwrap_or_else(|| format!("{stem}: {}", req.metric)),
+        title: req
+            .title
+            .clone()
+            .unwrap_or_else(|| format!("{stem}: {}", req.metric)),
         subtitle,
-        metric_label: if shown == "-" {
-            req.metric.clone()
-        } else {
-            format!("{} ({shown})", req.metric)
-        },
+        metric_label: with_unit(&req.metric, &shown),
         metric_factor,
         categorical,
         x: AxisView::of(&table.axes[x]),
@@ -414,9 +439,16 @@ impl PlotOutcome {
             ),
             (None, true) => "no values".into(),
         };
-        let kind = if self.kind == PlotKind::Line { "line plot" } else { "map" };
+        let kind = if self.kind == PlotKind::Line {
+            "line plot"
+        } else {
+            "map"
+        };
         let contour = if self.contour_segments > 0 {
-            format!(", transport_speed = 0 contour of {} segments", self.contour_segments)
+            format!(
+                ", transport_speed = 0 contour of {} segments",
+                self.contour_segments
+            )
         } else {
             String::new()
         };

@@ -17,7 +17,12 @@ use crate::trace::{ContactState, TracePoint, TraceShape, TraceSink};
 
 /// The time span of `count` whole cycles from cycle `first` (cycle k spans [k/f, (k+1)/f));
 /// `first` None: the run's last `count` cycles. A one-line error when they are not in the run.
-pub fn cycle_span(frequency: f64, t_end: f64, first: Option<u64>, count: u64) -> Result<(f64, f64)> {
+pub fn cycle_span(
+    frequency: f64,
+    t_end: f64,
+    first: Option<u64>,
+    count: u64,
+) -> Result<(f64, f64)> {
     let total = (t_end * frequency + 1e-9).floor() as u64;
     if count == 0 || count > total {
         return Err(Error::Usage(format!(
@@ -136,14 +141,26 @@ fn panels(shape: &TraceShape, u0: f64) -> Vec<(&'static str, &'static str, Vec<C
         ("tray y'", purple, Box::new(|p: &TracePoint| p.vy)),
     ];
     if material {
-        along.push(("material u - u(start)", red, Box::new(move |p: &TracePoint| p.u - u0)));
+        along.push((
+            "material u - u(start)",
+            red,
+            Box::new(move |p: &TracePoint| p.u - u0),
+        ));
         normal.push(("layer 1 w", red, Box::new(|p: &TracePoint| p.layers[0].w)));
         if shape.layers > 1 {
             let top = shape.layers - 1;
-            normal.push(("top layer w", green, Box::new(move |p: &TracePoint| p.layers[top].w)));
+            normal.push((
+                "top layer w",
+                green,
+                Box::new(move |p: &TracePoint| p.layers[top].w),
+            ));
         }
         vel.push(("material u'", red, Box::new(|p: &TracePoint| p.vu)));
-        vel.push(("layer 1 w'", green, Box::new(|p: &TracePoint| p.layers[0].vw)));
+        vel.push((
+            "layer 1 w'",
+            green,
+            Box::new(|p: &TracePoint| p.layers[0].vw),
+        ));
     }
     out.push(("displacement along the tray", "m", along));
     out.push(("displacement normal to the tray", "m", normal));
@@ -153,12 +170,20 @@ fn panels(shape: &TraceShape, u0: f64) -> Vec<(&'static str, &'static str, Vec<C
             "forces on the material",
             "N",
             vec![
-                ("normal force N1", blue, Box::new(|p: &TracePoint| p.layers[0].n)),
+                (
+                    "normal force N1",
+                    blue,
+                    Box::new(|p: &TracePoint| p.layers[0].n),
+                ),
                 ("friction force F_t", red, Box::new(|p: &TracePoint| p.f_t)),
             ],
         ));
     } else {
-        out.push(("drive force", "N", vec![("F", blue, Box::new(|p: &TracePoint| p.force))]));
+        out.push((
+            "drive force",
+            "N",
+            vec![("F", blue, Box::new(|p: &TracePoint| p.force))],
+        ));
     }
     out
 }
@@ -176,7 +201,8 @@ pub fn draw_trace(rec: &TraceRecorder, title: &str, portrait: bool, out: &Path) 
     }
     super::register_font();
     let size = if portrait { (1200, 620) } else { (1100, 1250) };
-    let run = |r: DrawResult<()>| r.map_err(|e| Error::Run(format!("{}: drawing: {e}", out.display())));
+    let run =
+        |r: DrawResult<()>| r.map_err(|e| Error::Run(format!("{}: drawing: {e}", out.display())));
     match format {
         ImageFormat::Png => {
             let root = BitMapBackend::new(out, size).into_drawing_area();
@@ -199,8 +225,12 @@ fn draw_on<DB: DrawingBackend>(
 ) -> DrawResult<()> {
     root.fill(&WHITE).map_err(err)?;
     let (head, body) = root.split_vertically(60);
-    head.draw(&Text::new(title.to_string(), (16, 10), (FONT, 22).into_font()))
-        .map_err(err)?;
+    head.draw(&Text::new(
+        title.to_string(),
+        (16, 10),
+        (FONT, 22).into_font(),
+    ))
+    .map_err(err)?;
     let swatch = if portrait { path_colour } else { state_colour };
     let mut x = 16;
     for (name, c) in [
@@ -216,7 +246,10 @@ fn draw_on<DB: DrawingBackend>(
     }
     let measured = match rec.window_start {
         Some(t) if t <= rec.span.0 => "all in the measured window".to_string(),
-        Some(t) => format!("dashed line: the measured window starts (t = {} s); hatched: settling", short_number(t)),
+        Some(t) => format!(
+            "dashed line: the measured window starts (t = {} s); hatched: settling",
+            short_number(t)
+        ),
         None => "settling only (no measured window here)".to_string(),
     };
     head.draw(&Text::new(measured, (x + 10, 38), (FONT, 15).into_font()))
@@ -229,8 +262,15 @@ fn draw_on<DB: DrawingBackend>(
 }
 
 /// The time panels, one above the other, sharing the time axis.
-fn oscillogram_panels<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rec: &TraceRecorder) -> DrawResult<()> {
-    let shape = rec.shape.unwrap_or(TraceShape { two_mass: false, magnet: false, layers: 0 });
+fn oscillogram_panels<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    rec: &TraceRecorder,
+) -> DrawResult<()> {
+    let shape = rec.shape.unwrap_or(TraceShape {
+        two_mass: false,
+        magnet: false,
+        layers: 0,
+    });
     let pts = &rec.points;
     let u0 = pts[0].u;
     let list = panels(&shape, u0);
@@ -248,9 +288,15 @@ fn oscillogram_panels<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rec: &T
                 }
             }
         }
-        if !(hi > lo) {
-            let m = lo.abs().max(1e-12);
-            (lo, hi) = (lo - m, hi + m);
+        if hi <= lo {
+            // A constant curve (no force in flight): one unit either side of it.
+            let m = if lo.is_finite() && lo != 0.0 {
+                0.1 * lo.abs()
+            } else {
+                1.0
+            };
+            let c = if lo.is_finite() { lo } else { 0.0 };
+            (lo, hi) = (c - m, c + m);
         }
         let pad = 0.08 * (hi - lo);
         let (vf, vu) = display_unit(unit, lo.abs().max(hi.abs()));
@@ -278,27 +324,43 @@ fn oscillogram_panels<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rec: &T
         // Shade each interval by the contact state at its start; settling hatched in grey.
         chart
             .draw_series(pts.windows(2).map(|w| {
-                Rectangle::new([(w[0].t.max(t0), lo - pad), (w[1].t, hi + pad)], state_colour(w[1].contact).filled())
+                Rectangle::new(
+                    [(w[0].t.max(t0), lo - pad), (w[1].t, hi + pad)],
+                    state_colour(w[1].contact).filled(),
+                )
             }))
             .map_err(err)?;
         if let Some(ws) = rec.window_start.filter(|&t| t > t0 && t <= t1) {
             chart
                 .draw_series((0..40).map(|k| {
                     let x = t0 + (ws - t0) * k as f64 / 40.0;
-                    PathElement::new(vec![(x, lo - pad), (x + (ws - t0) / 40.0, hi + pad)], RGBColor(150, 150, 150).stroke_width(1))
+                    PathElement::new(
+                        vec![(x, lo - pad), (x + (ws - t0) / 40.0, hi + pad)],
+                        RGBColor(150, 150, 150).stroke_width(1),
+                    )
                 }))
                 .map_err(err)?;
             chart
-                .draw_series(DashedLineSeries::new(vec![(ws, lo - pad), (ws, hi + pad)], 8, 5, BLACK.stroke_width(2)))
+                .draw_series(DashedLineSeries::new(
+                    vec![(ws, lo - pad), (ws, hi + pad)],
+                    8,
+                    5,
+                    BLACK.stroke_width(2),
+                ))
                 .map_err(err)?;
         }
         for c in curves {
             let colour = c.1;
             chart
-                .draw_series(LineSeries::new(pts.iter().map(|p| (p.t, (c.2)(p))), colour.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|p| (p.t, (c.2)(p))),
+                    colour.stroke_width(2),
+                ))
                 .map_err(err)?
                 .label(c.0)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()
@@ -314,10 +376,14 @@ fn oscillogram_panels<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rec: &T
 
 /// Phase portraits: the tray (y, y') and, with material, the bottom layer relative to the
 /// tray (w1 - y, w1' - y'), each path coloured by the contact state.
-fn portrait_panels<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rec: &TraceRecorder) -> DrawResult<()> {
+fn portrait_panels<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    rec: &TraceRecorder,
+) -> DrawResult<()> {
     let material = rec.shape.is_some_and(|s| s.layers > 0);
     type Pair = fn(&TracePoint) -> (f64, f64);
-    let mut list: Vec<(&str, &str, &str, Pair)> = vec![("tray, normal to it", "y", "y'", |p| (p.y, p.vy))];
+    let mut list: Vec<(&str, &str, &str, Pair)> =
+        vec![("tray, normal to it", "y", "y'", |p| (p.y, p.vy))];
     if material {
         list.push(("layer 1 relative to the tray", "w1 - y", "w1' - y'", |p| {
             (p.layers[0].w - p.y, p.layers[0].vw - p.vy)
@@ -330,10 +396,18 @@ fn portrait_panels<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rec: &Trac
     for (n, ((name, xl, yl, f), a)) in list.iter().zip(&areas).enumerate() {
         let pts: Vec<(f64, f64)> = rec.points.iter().map(f).collect();
         let range = |k: usize, least: f64| {
-            let v = pts.iter().map(|p| if k == 0 { p.0 } else { p.1 }).filter(|v| v.is_finite());
-            let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| (l.min(x), h.max(x)));
+            let v = pts
+                .iter()
+                .map(|p| if k == 0 { p.0 } else { p.1 })
+                .filter(|v| v.is_finite());
+            let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+                (l.min(x), h.max(x))
+            });
             let mid = 0.5 * (lo + hi);
-            let half = (0.5 * (hi - lo)).max(least).max(1e-12 * mid.abs()).max(1e-15);
+            let half = (0.5 * (hi - lo))
+                .max(least)
+                .max(1e-12 * mid.abs())
+                .max(1e-15);
             (mid - 1.08 * half, mid + 1.08 * half)
         };
         let ((x0, x1), (y0, y1)) = (range(0, least.0), range(1, least.1));
@@ -370,7 +444,12 @@ fn portrait_panels<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, rec: &Trac
             .map_err(err)?;
         // A state without relative motion (a layer resting on the tray) is a point.
         chart
-            .draw_series(rec.points.iter().zip(&pts).map(|(p, &q)| Circle::new(q, 2, path_colour(p.contact).filled())))
+            .draw_series(
+                rec.points
+                    .iter()
+                    .zip(&pts)
+                    .map(|(p, &q)| Circle::new(q, 2, path_colour(p.contact).filled())),
+            )
             .map_err(err)?;
     }
     Ok(())

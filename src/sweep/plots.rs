@@ -50,7 +50,11 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
             let mut m = format!(
                 "{} = {k:?}: not a swept key of this sweep; its axes: {}",
                 at(key),
-                if swept.is_empty() { "none".to_string() } else { swept.join(", ") }
+                if swept.is_empty() {
+                    "none".to_string()
+                } else {
+                    swept.join(", ")
+                }
             );
             let close = closest(k, swept.iter().copied());
             if !close.is_empty() {
@@ -61,17 +65,27 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
     };
     let kind = p.kind.clone().unwrap_or_else(|| "auto".into());
     if !PLOT_KINDS.contains(&kind.as_str()) {
-        return Err(format!("{} = {kind:?}: allowed: {}", at("kind"), PLOT_KINDS.join(", ")));
+        return Err(format!(
+            "{} = {kind:?}: allowed: {}",
+            at("kind"),
+            PLOT_KINDS.join(", ")
+        ));
     }
-    let metric = p
-        .metric
-        .clone()
-        .ok_or_else(|| format!("plot {n}: give metric = \"...\" (a metric column, e.g. transport_speed)"))?;
+    let metric = p.metric.clone().ok_or_else(|| {
+        format!("plot {n}: give metric = \"...\" (a metric column, e.g. transport_speed)")
+    })?;
     if !METRIC_COLUMNS.iter().any(|(m, _, _)| *m == metric) {
         let names: Vec<&str> = METRIC_COLUMNS.iter().map(|(m, _, _)| *m).collect();
         let close = closest(&metric, names.iter().copied());
-        let hint = if close.is_empty() { String::new() } else { format!(" (did you mean {}?)", close.join(" or ")) };
-        return Err(format!("{} = {metric:?}: not a metric column{hint}; see `vibrosweep metrics`", at("metric")));
+        let hint = if close.is_empty() {
+            String::new()
+        } else {
+            format!(" (did you mean {}?)", close.join(" or "))
+        };
+        return Err(format!(
+            "{} = {metric:?}: not a metric column{hint}; see `vibrosweep metrics`",
+            at("metric")
+        ));
     }
     let given = p.axes.clone().unwrap_or_default();
     let most = if kind == "line" { 1 } else { 2 };
@@ -79,7 +93,13 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
         return Err(format!(
             "{} = {given:?}: a {kind} plot takes {} (x{})",
             at("axes"),
-            if kind == "line" { "one axis" } else if kind == "heatmap" { "two axes" } else { "one or two axes" },
+            if kind == "line" {
+                "one axis"
+            } else if kind == "heatmap" {
+                "two axes"
+            } else {
+                "one or two axes"
+            },
             if kind == "line" { "" } else { ", y" }
         ));
     }
@@ -93,11 +113,25 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
     let mut conditions = Vec::new();
     for (k, v) in p.conditions.iter().flatten() {
         let a = check_key(&format!("where.{k}"), k)?;
-        let value = v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).ok_or_else(|| {
-            format!("{} = {v}: must be a number (one of the axis's values)", at(&format!("where.{k}")))
-        })?;
-        let values = &axes[a].columns.iter().find(|(c, _)| c.key == k).expect("found").1;
-        if !values.iter().any(|&g| g == value || (g - value).abs() <= 1e-9 * g.abs().max(value.abs())) {
+        let value = v
+            .as_float()
+            .or_else(|| v.as_integer().map(|i| i as f64))
+            .ok_or_else(|| {
+                format!(
+                    "{} = {v}: must be a number (one of the axis's values)",
+                    at(&format!("where.{k}"))
+                )
+            })?;
+        let values = &axes[a]
+            .columns
+            .iter()
+            .find(|(c, _)| c.key == k)
+            .expect("found")
+            .1;
+        if !values
+            .iter()
+            .any(|&g| g == value || (g - value).abs() <= 1e-9 * g.abs().max(value.abs()))
+        {
             return Err(format!(
                 "{} = {value}: not a value of the axis; it takes: {}",
                 at(&format!("where.{k}")),
@@ -111,7 +145,9 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
     sorted.sort_unstable();
     sorted.dedup();
     if sorted.len() != used.len() {
-        return Err(format!("plot {n}: one axis is named twice among axes, facet and where"));
+        return Err(format!(
+            "plot {n}: one axis is named twice among axes, facet and where"
+        ));
     }
     let file = match &p.file {
         None => None,
@@ -137,7 +173,11 @@ fn check_file(at: &str, f: &str) -> Result<PathBuf, String> {
             "{at} = {f:?}: must be a relative path inside the CSV's folder (no `..`, not absolute)"
         ));
     }
-    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase) {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+    {
         Some(e) if e == "png" || e == "svg" => Ok(path.to_path_buf()),
         _ => Err(format!("{at} = {f:?}: must end in .png or .svg")),
     }
