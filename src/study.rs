@@ -500,6 +500,10 @@ fn stream(
             meta.write(target)?;
             if !report.interrupted {
                 finish_aside(target, out)?;
+                // The figures the sweep file declares ([[plot]]), beside the CSV.
+                for d in crate::plot::draw_declared(&sw.plots, out)? {
+                    on_event(StudyEvent::Note(format!("figure: {}", d.describe())));
+                }
             }
             Ok(RunOutcome {
                 report,
@@ -554,6 +558,40 @@ pub fn write_trace<W: std::io::Write>(
     let mut sink = crate::output::trace::TraceCsv::new(out, label);
     let m = crate::trace(inst, timing, every, &mut sink);
     sink.finish()?;
+    Ok(m)
+}
+
+/// Integrate one instance (the f64 reference) and hand its trace to a recorder of the cycles
+/// in `span` (s), drawn to `image` (an oscillogram, or phase portraits with `portrait`), and
+/// to a CSV at `csv` when given.
+#[allow(clippy::too_many_arguments)]
+pub fn plot_trace(
+    inst: &crate::model::Instance,
+    timing: &crate::sweep::Timing,
+    every: u64,
+    span: (f64, f64),
+    csv: Option<&Path>,
+    image: &Path,
+    title: &str,
+    portrait: bool,
+) -> crate::Result<crate::metrics::Metrics> {
+    use crate::plot::oscillogram::{draw_trace, Tee, TraceRecorder};
+    let mut rec = TraceRecorder::new(span);
+    let m = match csv {
+        Some(path) => {
+            let f = std::fs::File::create(path).map_err(|cause| Error::Io {
+                path: path.to_path_buf(),
+                cause,
+            })?;
+            let label = path.display().to_string();
+            let mut sink = crate::output::trace::TraceCsv::new(std::io::BufWriter::new(f), &label);
+            let m = crate::trace(inst, timing, every, &mut Tee(&mut sink, &mut rec));
+            sink.finish()?;
+            m
+        }
+        None => crate::trace(inst, timing, every, &mut rec),
+    };
+    draw_trace(&rec, title, portrait, image)?;
     Ok(m)
 }
 

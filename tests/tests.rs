@@ -5,6 +5,7 @@ mod check;
 mod cli;
 mod common;
 mod fuzz_sweep;
+mod maps;
 mod physics;
 mod studies;
 mod sweep_input;
