@@ -542,7 +542,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .into());
             }
             check_threads("check", threads)?;
-            let (sw, summary) = study::load(&sweep)?;
+            // check runs a sample: a grid above the run limit is validated on a sample too.
+            let (sw, summary) = study::load_within(&sweep, study::DEFAULT_MAX_INSTANCES)?;
             let mut checked: Box<dyn Backend> = if calibrate {
                 Box::new(vibrosweep::check::Perturbed::new(
                     CpuBackend::new(threads)?.with_step_noise(step_noise),
