@@ -431,7 +431,11 @@ pub fn run(
         range: range.start + resumed..range.end,
         batch: opts.batch.unwrap_or(be.preferred_batch() as u64).max(1),
     };
-    stream(&sw, be.as_mut(), &mut sink, &plan, &mut meta, opts, &target, &out, on_event)
+    let result = stream(&sw, be.as_mut(), &mut sink, &plan, &mut meta, opts, &target, &out, on_event);
+    if result.is_err() {
+        record_failure(sink, &meta, &target);
+    }
+    result
 }
 
 /// Run `plan` into `sink`, committing each batch to `meta`, and record the end.
@@ -509,21 +513,24 @@ fn stream(
             })
         }
         Err(error) => {
-            // Cut off the rows of the batch that failed (nothing half-written stays).
-            let committed = meta.committed_bytes.max(sink.committed());
-            let _ = sink.flush();
-            if let Ok(f) = std::fs::OpenOptions::new().write(true).open(target) {
-                let _ = f.set_len(committed).and_then(|_| f.sync_data());
-            }
             meta.status = meta::FAILED.into();
             meta.error = Some(error.to_string());
-            let _ = meta.write(target);
             Err(RunFailure {
                 error,
                 written: Some((meta.completed, target.to_path_buf())),
             })
         }
     }
+}
+
+/// A failed run's file cut back to its last commit (nothing half-written stays; the sink is
+/// dropped first, so that nothing it still buffers lands after the cut), and its record.
+fn record_failure(sink: CsvSink, meta: &RunMeta, target: &Path) {
+    drop(sink);
+    if let Ok(f) = std::fs::OpenOptions::new().write(true).open(target) {
+        let _ = f.set_len(meta.committed_bytes).and_then(|_| f.sync_data());
+    }
+    let _ = meta.write(target);
 }
 
 /// A run written aside (`--force`) that is complete replaces the old output: the CSV, then
