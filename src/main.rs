@@ -294,7 +294,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             check_threads("run", threads)?;
             if batch == Some(0) {
                 return Err(Error::Usage(
-                    "run: --batch 0: must be a whole number >= 1 (instances per committed batch)".into(),
+                    "run: --batch 0: must be a whole number >= 1 (instances per committed batch)"
+                        .into(),
                 )
                 .into());
             }
@@ -650,7 +651,10 @@ fn run_study(opts: &study::RunOptions, sweep: &Path) -> anyhow::Result<ExitCode>
                 None => String::new(),
             };
             let resuming = if resumed > 0 {
-                format!(", resuming after {} committed rows", human::grouped(resumed))
+                format!(
+                    ", resuming after {} committed rows",
+                    human::grouped(resumed)
+                )
             } else {
                 String::new()
             };

@@ -110,7 +110,14 @@ pub fn run_sweep(
         range: 0..sweep.instance_count(),
         batch: backend.preferred_batch().max(1) as u64,
     };
-    run_plan(sweep, backend, sink, &plan, |s, _| s.flush().map(|_| Flow::Continue), on_event)
+    run_plan(
+        sweep,
+        backend,
+        sink,
+        &plan,
+        |s, _| s.flush().map(|_| Flow::Continue),
+        on_event,
+    )
 }
 
 /// Run the instances of `plan` on `backend` into `sink` in order, batch by batch; after each

@@ -40,13 +40,15 @@ impl Shard {
     pub fn parse(spec: &str, env: &dyn Fn(&str) -> Option<String>) -> Result<Shard> {
         let bad = |why: String| Error::Usage(format!("--shard {spec}: {why}"));
         let number = |name: &str, text: &str| -> Result<u64> {
-            text.trim().parse::<u64>().map_err(|_| {
-                bad(format!("{name} = {text:?} is not a whole number >= 0"))
-            })
+            text.trim()
+                .parse::<u64>()
+                .map_err(|_| bad(format!("{name} = {text:?} is not a whole number >= 0")))
         };
         let var = |name: &str| -> Result<u64> {
             let v = env(name).ok_or_else(|| {
-                bad(format!("{name} is not set (not inside such a job?); give K/N instead"))
+                bad(format!(
+                    "{name} is not set (not inside such a job?); give K/N instead"
+                ))
             })?;
             number(name, &v)
         };
@@ -108,7 +110,10 @@ impl Shard {
             .extension()
             .map(|e| format!(".{}", e.to_string_lossy()))
             .unwrap_or_default();
-        whole.with_file_name(format!("{stem}.shard-{}-of-{}{ext}", self.index, self.count))
+        whole.with_file_name(format!(
+            "{stem}.shard-{}-of-{}{ext}",
+            self.index, self.count
+        ))
     }
 }
 
@@ -145,7 +150,9 @@ fn read_part(csv: &Path) -> Result<Part> {
         .as_deref()
         .and_then(Shard::from_record)
         .ok_or_else(|| {
-            Error::Usage(format!("merge: {name}: a whole run, not a shard (no shard = \"K/N\")"))
+            Error::Usage(format!(
+                "merge: {name}: a whole run, not a shard (no shard = \"K/N\")"
+            ))
         })?;
     if meta.status != meta::COMPLETE {
         return Err(Error::Usage(format!(
@@ -202,7 +209,11 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<Merged> {
                 first.csv.display()
             )))
         };
-        same("sweep SHA-256", &first.meta.sweep_sha256, &p.meta.sweep_sha256)?;
+        same(
+            "sweep SHA-256",
+            &first.meta.sweep_sha256,
+            &p.meta.sweep_sha256,
+        )?;
         same("version", &first.meta.version, &p.meta.version)?;
         same("backend", &first.meta.backend, &p.meta.backend)?;
         same(
@@ -289,7 +300,8 @@ fn write_joined(out: &Path, parts: &[Part]) -> Result<(u64, u64)> {
                 path: p.csv.clone(),
                 cause,
             };
-            let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(&p.csv).map_err(rerr)?);
+            let mut r =
+                BufReader::with_capacity(1 << 20, std::fs::File::open(&p.csv).map_err(rerr)?);
             let mut line = String::new();
             r.read_line(&mut line).map_err(rerr)?;
             match &header {
@@ -359,19 +371,31 @@ mod tests {
     #[test]
     fn shard_specs_from_flags_slurm_and_indexed_jobs() {
         let none = |_: &str| None;
-        assert_eq!(Shard::parse("2/5", &none).unwrap(), Shard { index: 2, count: 5 });
+        assert_eq!(
+            Shard::parse("2/5", &none).unwrap(),
+            Shard { index: 2, count: 5 }
+        );
         let slurm = |k: &str| match k {
             "SLURM_ARRAY_TASK_ID" => Some("7".to_string()),
             "SLURM_ARRAY_TASK_MIN" => Some("5".to_string()),
             "SLURM_ARRAY_TASK_COUNT" => Some("4".to_string()),
             _ => None,
         };
-        assert_eq!(Shard::parse("slurm", &slurm).unwrap(), Shard { index: 2, count: 4 });
+        assert_eq!(
+            Shard::parse("slurm", &slurm).unwrap(),
+            Shard { index: 2, count: 4 }
+        );
         let k8s = |k: &str| (k == "JOB_COMPLETION_INDEX").then(|| "3".to_string());
-        assert_eq!(Shard::parse("index/8", &k8s).unwrap(), Shard { index: 3, count: 8 });
+        assert_eq!(
+            Shard::parse("index/8", &k8s).unwrap(),
+            Shard { index: 3, count: 8 }
+        );
         for bad in ["5/5", "1/0", "x/2", "3", "slurm", "index/4", "-1/3", "1/"] {
             let e = Shard::parse(bad, &none).unwrap_err().to_string();
-            assert!(e.starts_with(&format!("--shard {bad}: ")) && !e.contains('\n'), "{e}");
+            assert!(
+                e.starts_with(&format!("--shard {bad}: ")) && !e.contains('\n'),
+                "{e}"
+            );
         }
         assert_eq!(
             Shard { index: 1, count: 4 }.output_for(Path::new("results/x.csv")),

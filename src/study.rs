@@ -327,7 +327,10 @@ fn check_resumable(
         )));
     }
     if m.completed > range.end - range.start {
-        return Err(refuse(format!("it records {} rows, more than its instances", m.completed)));
+        return Err(refuse(format!(
+            "it records {} rows, more than its instances",
+            m.completed
+        )));
     }
     Ok(())
 }
@@ -400,7 +403,11 @@ pub fn run(
         },
     };
     let resumed = meta.completed;
-    if previous.as_ref().is_some_and(|m| m.status == meta::COMPLETE) && resumed == len {
+    if previous
+        .as_ref()
+        .is_some_and(|m| m.status == meta::COMPLETE)
+        && resumed == len
+    {
         on_event(StudyEvent::Note(format!(
             "{}: already complete ({resumed} rows): nothing to run",
             target.display()
@@ -431,7 +438,17 @@ pub fn run(
         range: range.start + resumed..range.end,
         batch: opts.batch.unwrap_or(be.preferred_batch() as u64).max(1),
     };
-    let result = stream(&sw, be.as_mut(), &mut sink, &plan, &mut meta, opts, &target, &out, on_event);
+    let result = stream(
+        &sw,
+        be.as_mut(),
+        &mut sink,
+        &plan,
+        &mut meta,
+        opts,
+        &target,
+        &out,
+        on_event,
+    );
     if result.is_err() {
         record_failure(sink, &meta, &target);
     }
@@ -507,7 +524,11 @@ fn stream(
             }
             Ok(RunOutcome {
                 report,
-                out: if meta.status == meta::COMPLETE { out.to_path_buf() } else { target.to_path_buf() },
+                out: if meta.status == meta::COMPLETE {
+                    out.to_path_buf()
+                } else {
+                    target.to_path_buf()
+                },
                 rows: meta.completed,
                 of: len,
             })

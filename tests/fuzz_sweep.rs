@@ -32,12 +32,49 @@ fn bases() -> Vec<String> {
 /// Values of every kind TOML has, hostile numbers first.
 fn value() -> impl Strategy<Value = String> {
     let special = prop::sample::select(vec![
-        "0", "1", "-1", "0.0", "-0.0", "1e308", "-1e308", "1e-320", "5e-324", "nan", "-nan",
-        "inf", "-inf", "2.5", "1e3", "1e9", "1e19", "9223372036854775807", "-9223372036854775808",
-        "16777217", "0.5", "360.0", "90.0", "-90.0", "1e-30", "true", "\"\"", "\"kinematic\"",
-        "\"one_mass\"", "\"two_mass\"", "\"rigid\"", "\"compliant\"", "\"refine\"", "\"flag\"",
-        "\"half_wave\"", "\"electromagnet\"", "[]", "[1]", "[0, 0, 0]", "{}", "\"a\\nb\"",
-        "\"\\u0000\"", "1979-05-27",
+        "0",
+        "1",
+        "-1",
+        "0.0",
+        "-0.0",
+        "1e308",
+        "-1e308",
+        "1e-320",
+        "5e-324",
+        "nan",
+        "-nan",
+        "inf",
+        "-inf",
+        "2.5",
+        "1e3",
+        "1e9",
+        "1e19",
+        "9223372036854775807",
+        "-9223372036854775808",
+        "16777217",
+        "0.5",
+        "360.0",
+        "90.0",
+        "-90.0",
+        "1e-30",
+        "true",
+        "\"\"",
+        "\"kinematic\"",
+        "\"one_mass\"",
+        "\"two_mass\"",
+        "\"rigid\"",
+        "\"compliant\"",
+        "\"refine\"",
+        "\"flag\"",
+        "\"half_wave\"",
+        "\"electromagnet\"",
+        "[]",
+        "[1]",
+        "[0, 0, 0]",
+        "{}",
+        "\"a\\nb\"",
+        "\"\\u0000\"",
+        "1979-05-27",
     ])
     .prop_map(String::from);
     prop_oneof![
@@ -55,10 +92,29 @@ fn value() -> impl Strategy<Value = String> {
 fn key() -> impl Strategy<Value = String> {
     let scalar: Vec<String> = SCALAR_KEYS.iter().map(|k| k.key.to_string()).collect();
     let words = prop::sample::select(vec![
-        "kind", "contact", "supply", "step_check", "period_max", "settle_cycles",
-        "measure_cycles", "settle_time", "measure_time", "steps_per_cycle", "dt", "name",
-        "output", "key", "values", "linspace", "logspace", "zip", "layers", "static",
-        "frequency", "bogus", "",
+        "kind",
+        "contact",
+        "supply",
+        "step_check",
+        "period_max",
+        "settle_cycles",
+        "measure_cycles",
+        "settle_time",
+        "measure_time",
+        "steps_per_cycle",
+        "dt",
+        "name",
+        "output",
+        "key",
+        "values",
+        "linspace",
+        "logspace",
+        "zip",
+        "layers",
+        "static",
+        "frequency",
+        "bogus",
+        "",
     ])
     .prop_map(String::from);
     prop_oneof![
@@ -79,10 +135,10 @@ fn axis() -> impl Strategy<Value = String> {
     let span = (value(), value(), count).prop_map(|(a, b, n)| format!("[{a}, {b}, {n}]"));
     let entry = (k, 0..4usize, span, value())
         .prop_map(|(k, how, span, v)| match how {
-        0 => format!("key = \"{k}\", linspace = {span}"),
-        1 => format!("key = \"{k}\", logspace = {span}"),
-        2 => format!("key = \"{k}\", values = [{v}, {v}]"),
-        _ => format!("key = \"{k}\", values = {v}"),
+            0 => format!("key = \"{k}\", linspace = {span}"),
+            1 => format!("key = \"{k}\", logspace = {span}"),
+            2 => format!("key = \"{k}\", values = [{v}, {v}]"),
+            _ => format!("key = \"{k}\", values = {v}"),
         })
         .boxed();
     (entry.clone(), entry, any::<bool>()).prop_map(|(a, b, zip)| {
@@ -143,7 +199,9 @@ fn apply(base: &str, edits: &[Edit]) -> String {
     for e in edits {
         match e {
             Edit::Value(n, v) => {
-                let kv: Vec<usize> = (0..lines.len()).filter(|&i| lines[i].contains(" = ")).collect();
+                let kv: Vec<usize> = (0..lines.len())
+                    .filter(|&i| lines[i].contains(" = "))
+                    .collect();
                 if !kv.is_empty() {
                     let i = kv[n % kv.len()];
                     let k = lines[i].split(" = ").next().unwrap().to_string();
@@ -200,7 +258,10 @@ fn apply(base: &str, edits: &[Edit]) -> String {
 /// A refusal is one line, and not empty.
 fn one_line(e: &vibrosweep::Error, text: &str) -> Result<(), TestCaseError> {
     let m = e.to_string();
-    prop_assert!(!m.trim().is_empty() && !m.contains('\n'), "refusal not one line: {m:?}\n{text}");
+    prop_assert!(
+        !m.trim().is_empty() && !m.contains('\n'),
+        "refusal not one line: {m:?}\n{text}"
+    );
     Ok(())
 }
 
@@ -281,7 +342,10 @@ fn edited_sweep_files_load_or_refuse_in_one_line_and_their_grids_expand() {
         let t = std::time::Instant::now();
         let r = exercise(&text);
         if t.elapsed() > std::time::Duration::from_millis(200) {
-            eprintln!("fuzz: slow case, {:.1} s:\n{text}\n{edits:?}", t.elapsed().as_secs_f64());
+            eprintln!(
+                "fuzz: slow case, {:.1} s:\n{text}\n{edits:?}",
+                t.elapsed().as_secs_f64()
+            );
         }
         r
     });

@@ -79,7 +79,10 @@ fn failed_with(o: &Output, needle: &str) {
     assert_eq!(o.status.code(), Some(2), "{e}");
     let errors: Vec<&str> = e.lines().filter(|l| l.contains("error")).collect();
     assert_eq!(errors.len(), 1, "one error line: {e}");
-    assert!(errors[0].starts_with("vibrosweep: error: ") && errors[0].contains(needle), "{needle:?} not in: {e}");
+    assert!(
+        errors[0].starts_with("vibrosweep: error: ") && errors[0].contains(needle),
+        "{needle:?} not in: {e}"
+    );
 }
 
 fn whole_rows(csv: &Path, m: &RunMeta) {
@@ -96,10 +99,17 @@ fn sigterm_and_sigint_stop_after_a_committed_batch_recorded_interrupted() {
     for sig in ["-TERM", "-INT"] {
         let out = dir.path().join(format!("r{sig}.csv"));
         let out_s = out.to_str().unwrap();
-        let mut child = spawn(dir.path(), &["run", "many.toml", "--out", out_s, "--batch", "8"]);
+        let mut child = spawn(
+            dir.path(),
+            &["run", "many.toml", "--out", out_s, "--batch", "8"],
+        );
         // Wait for the first committed batch, then ask it to stop.
         let t0 = Instant::now();
-        while RunMeta::read(&out).ok().flatten().is_none_or(|m| m.completed == 0) {
+        while RunMeta::read(&out)
+            .ok()
+            .flatten()
+            .is_none_or(|m| m.completed == 0)
+        {
             assert!(t0.elapsed() < Duration::from_secs(60), "no batch committed");
             std::thread::sleep(Duration::from_millis(5));
         }
@@ -108,7 +118,10 @@ fn sigterm_and_sigint_stop_after_a_committed_batch_recorded_interrupted() {
         let mut err = String::new();
         std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
         assert_eq!(status.code(), Some(130), "{err}");
-        assert!(err.contains("interrupted") && err.contains("--resume"), "{err}");
+        assert!(
+            err.contains("interrupted") && err.contains("--resume"),
+            "{err}"
+        );
         let m = record(&out);
         assert_eq!(m.status, "interrupted");
         assert!(m.completed > 0 && m.completed < 1200, "{}", m.completed);
@@ -121,12 +134,23 @@ fn sigterm_and_sigint_stop_after_a_committed_batch_recorded_interrupted() {
 fn kill_9_at_20_moments_then_resume_gives_the_bytes_of_an_uninterrupted_run() {
     let (dir, _) = temp_with("many.toml", MANY);
     let args = |out: &str| -> Vec<String> {
-        ["run", "many.toml", "--out", out, "--batch", "16", "--resume"]
-            .map(String::from)
-            .to_vec()
+        [
+            "run",
+            "many.toml",
+            "--out",
+            out,
+            "--batch",
+            "16",
+            "--resume",
+        ]
+        .map(String::from)
+        .to_vec()
     };
     let t0 = Instant::now();
-    let whole = run_in(dir.path(), &["run", "many.toml", "--out", "whole.csv", "--batch", "16"]);
+    let whole = run_in(
+        dir.path(),
+        &["run", "many.toml", "--out", "whole.csv", "--batch", "16"],
+    );
     assert!(whole.status.success(), "{}", stderr(&whole));
     let t_whole = t0.elapsed().as_secs_f64();
     let reference = std::fs::read(dir.path().join("whole.csv")).unwrap();
@@ -135,7 +159,10 @@ fn kill_9_at_20_moments_then_resume_gives_the_bytes_of_an_uninterrupted_run() {
     let (mut kills, mut partial) = (0, 0);
     for _ in 0..20 {
         let a = args("killed.csv");
-        let mut child = spawn(dir.path(), &a.iter().map(String::as_str).collect::<Vec<_>>());
+        let mut child = spawn(
+            dir.path(),
+            &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        );
         // Moments spread so that 20 of them span about one uninterrupted run.
         let delay = rng.gen_range(0.0..2.0 * t_whole / 20.0);
         std::thread::sleep(Duration::from_secs_f64(delay));
@@ -153,33 +180,65 @@ fn kill_9_at_20_moments_then_resume_gives_the_bytes_of_an_uninterrupted_run() {
             let now = std::fs::read(&out).unwrap_or_default();
             let c = m.committed_bytes as usize;
             assert!(now.len() >= c, "the file is shorter than its record");
-            assert_eq!(&now[..c], &reference[..c], "committed prefix after kill {kills}");
+            assert_eq!(
+                &now[..c],
+                &reference[..c],
+                "committed prefix after kill {kills}"
+            );
         }
     }
-    let last = run_in(dir.path(), &args("killed.csv").iter().map(String::as_str).collect::<Vec<_>>());
+    let last = run_in(
+        dir.path(),
+        &args("killed.csv")
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
     assert!(last.status.success(), "{}", stderr(&last));
-    assert!(std::fs::read(&out).unwrap() == reference, "resumed CSV differs from the whole run");
+    assert!(
+        std::fs::read(&out).unwrap() == reference,
+        "resumed CSV differs from the whole run"
+    );
     let m = record(&out);
     assert_eq!((m.status.as_str(), m.completed), ("complete", 1200));
-    assert!(kills >= 10 && partial >= 3, "kills {kills}, of them mid-run {partial}");
+    assert!(
+        kills >= 10 && partial >= 3,
+        "kills {kills}, of them mid-run {partial}"
+    );
 }
 
 #[test]
 fn resume_refuses_a_changed_sweep_another_backend_or_version() {
     let (dir, sweep) = temp_with("many.toml", MANY);
     let out = dir.path().join("r.csv");
-    let mut child = spawn(dir.path(), &["run", "many.toml", "--out", "r.csv", "--batch", "8"]);
-    while RunMeta::read(&out).ok().flatten().is_none_or(|m| m.completed == 0) {
+    let mut child = spawn(
+        dir.path(),
+        &["run", "many.toml", "--out", "r.csv", "--batch", "8"],
+    );
+    while RunMeta::read(&out)
+        .ok()
+        .flatten()
+        .is_none_or(|m| m.completed == 0)
+    {
         std::thread::sleep(Duration::from_millis(5));
     }
     signal(&child, "-TERM");
     assert_eq!(child.wait().unwrap().code(), Some(130));
-    let resume = || run_in(dir.path(), &["run", "many.toml", "--out", "r.csv", "--resume"]);
+    let resume = || {
+        run_in(
+            dir.path(),
+            &["run", "many.toml", "--out", "r.csv", "--resume"],
+        )
+    };
     let meta_path = RunMeta::path_for(&out);
     let meta = std::fs::read_to_string(&meta_path).unwrap();
     for (from, to, needle) in [
         ("backend = \"cpu\"", "backend = \"gpu\"", "backend gpu"),
-        ("version = \"", "version = \"0.0.0-", "written by vibrosweep 0.0.0-"),
+        (
+            "version = \"",
+            "version = \"0.0.0-",
+            "written by vibrosweep 0.0.0-",
+        ),
     ] {
         assert!(meta.contains(from));
         std::fs::write(&meta_path, meta.replacen(from, to, 1)).unwrap();
@@ -220,20 +279,44 @@ fn a_failed_forced_run_keeps_the_old_results_and_a_full_disk_is_one_line_exit_2(
     let o = run_limited(
         dir.path(),
         64,
-        &["run", "many.toml", "--out", "r.csv", "--force", "--batch", "16"],
+        &[
+            "run",
+            "many.toml",
+            "--out",
+            "r.csv",
+            "--force",
+            "--batch",
+            "16",
+        ],
     );
     failed_with(&o, "a file size limit was reached");
     assert!(stderr(&o).contains("r.csv.new"), "{}", stderr(&o));
-    assert_eq!(std::fs::read(&out).unwrap(), old, "the old results are kept");
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        old,
+        "the old results are kept"
+    );
     assert_eq!(std::fs::read(RunMeta::path_for(&out)).unwrap(), old_meta);
     let aside = dir.path().join("r.csv.new");
     let m = record(&aside);
     assert_eq!(m.status, "failed");
-    assert!(m.error.as_deref().is_some_and(|e| e.contains("File too large")), "{m:?}");
+    assert!(
+        m.error
+            .as_deref()
+            .is_some_and(|e| e.contains("File too large")),
+        "{m:?}"
+    );
     whole_rows(&aside, &m);
-    assert_eq!(&old[..m.committed_bytes as usize], &std::fs::read(&aside).unwrap()[..]);
+    assert_eq!(
+        &old[..m.committed_bytes as usize],
+        &std::fs::read(&aside).unwrap()[..]
+    );
     // The same limit on a first run: one line, exit 2, whole rows, recorded failed.
-    let o = run_limited(dir.path(), 64, &["run", "many.toml", "--out", "first.csv", "--batch", "16"]);
+    let o = run_limited(
+        dir.path(),
+        64,
+        &["run", "many.toml", "--out", "first.csv", "--batch", "16"],
+    );
     failed_with(&o, "first.csv: cannot write");
     let first = dir.path().join("first.csv");
     let m = record(&first);
@@ -247,7 +330,12 @@ fn a_failed_forced_run_keeps_the_old_results_and_a_full_disk_is_one_line_exit_2(
 fn shard_run(dir: &Path, sweep: &str, k: u64, n: u64) -> PathBuf {
     let out = format!("{sweep}.{k}-of-{n}.csv");
     let spec = format!("{k}/{n}");
-    let o = run_in(dir, &["run", sweep, "--out", &out, "--shard", &spec, "--batch", "64"]);
+    let o = run_in(
+        dir,
+        &[
+            "run", sweep, "--out", &out, "--shard", &spec, "--batch", "64",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     dir.join(out)
 }
@@ -288,21 +376,49 @@ fn shards_merge_into_the_bytes_of_one_run_and_bad_sets_are_refused() {
     };
     let o = merge("merged.csv", &[p(&s2), p(&s0), p(&s1)]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(std::fs::read(d.join("merged.csv")).unwrap() == whole, "merged != whole run");
+    assert!(
+        std::fs::read(d.join("merged.csv")).unwrap() == whole,
+        "merged != whole run"
+    );
     let m = record(&d.join("merged.csv"));
-    assert_eq!((m.status.as_str(), m.completed, m.shard), ("complete", 1200, None));
+    assert_eq!(
+        (m.status.as_str(), m.completed, m.shard),
+        ("complete", 1200, None)
+    );
     // Missing, duplicated, foreign (another sweep file), and an unfinished shard.
-    refused(&merge("m2.csv", &[p(&s0), p(&s2)]), "shards missing of 3: 1");
-    refused(&merge("m2.csv", &[p(&s0), p(&s1), p(&s1), p(&s2)]), "shard 1/3 given twice");
+    refused(
+        &merge("m2.csv", &[p(&s0), p(&s2)]),
+        "shards missing of 3: 1",
+    );
+    refused(
+        &merge("m2.csv", &[p(&s0), p(&s1), p(&s1), p(&s2)]),
+        "shard 1/3 given twice",
+    );
     std::fs::write(d.join("other.toml"), format!("{MANY}# another sweep\n")).unwrap();
     let foreign = shard_run(d, "other.toml", 1, 3);
-    refused(&merge("m2.csv", &[p(&s0), p(&foreign), p(&s2)]), "a foreign shard: sweep SHA-256");
+    refused(
+        &merge("m2.csv", &[p(&s0), p(&foreign), p(&s2)]),
+        "a foreign shard: sweep SHA-256",
+    );
     let four = shard_run(d, "many.toml", 1, 4);
-    refused(&merge("m2.csv", &[p(&s0), p(&four), p(&s2)]), "a foreign shard: shard count");
-    refused(&merge("m2.csv", &[p(&s0), "whole.csv".into(), p(&s2)]), "a whole run, not a shard");
+    refused(
+        &merge("m2.csv", &[p(&s0), p(&four), p(&s2)]),
+        "a foreign shard: shard count",
+    );
+    refused(
+        &merge("m2.csv", &[p(&s0), "whole.csv".into(), p(&s2)]),
+        "a whole run, not a shard",
+    );
     let meta = std::fs::read_to_string(RunMeta::path_for(&s1)).unwrap();
-    std::fs::write(RunMeta::path_for(&s1), meta.replace("\"complete\"", "\"interrupted\"")).unwrap();
-    refused(&merge("m2.csv", &[p(&s0), p(&s1), p(&s2)]), "shard 1/3 is interrupted");
+    std::fs::write(
+        RunMeta::path_for(&s1),
+        meta.replace("\"complete\"", "\"interrupted\""),
+    )
+    .unwrap();
+    refused(
+        &merge("m2.csv", &[p(&s0), p(&s1), p(&s2)]),
+        "shard 1/3 is interrupted",
+    );
     assert!(!d.join("m2.csv").exists(), "a refused merge writes nothing");
     refused(
         &run_in(d, &["run", "many.toml", "--shard", "3/3"]),
@@ -320,7 +436,9 @@ fn huge() -> String {
         ("material.friction.sliding", 0.1, 0.4),
         ("tray.inclination", -5.0, 5.0),
     ] {
-        s.push_str(&format!("[[axis]]\nkey = \"{key}\"\nlinspace = [{lo}, {hi}, 1000]\n"));
+        s.push_str(&format!(
+            "[[axis]]\nkey = \"{key}\"\nlinspace = [{lo}, {hi}, 1000]\n"
+        ));
     }
     s
 }
@@ -344,6 +462,9 @@ fn a_sweep_of_1e15_instances_is_refused_in_one_line_and_validate_samples_it() {
     let text = String::from_utf8_lossy(&v.stdout);
     assert!(v.status.success(), "{}{}", text, stderr(&v));
     assert!(text.contains("a sample of 100,000 instances"), "{text}");
-    assert!(text.contains("instances:      1,000,000,000,000,000"), "{text}");
+    assert!(
+        text.contains("instances:      1,000,000,000,000,000"),
+        "{text}"
+    );
     assert!(text.contains("output:"), "{text}");
 }
