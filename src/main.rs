@@ -451,7 +451,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             check_threads("run", threads)?;
             if batch == Some(0) {
                 return Err(Error::Usage(
-                    "run: --batch 0: must be a whole number >= 1 (instances per committed batch)".into(),
+                    "run: --batch 0: must be a whole number >= 1 (instances per committed batch)"
+                        .into(),
                 )
                 .into());
             }
@@ -757,7 +758,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 .into());
             }
             check_threads("check", threads)?;
-            let (sw, summary) = study::load(&sweep)?;
+            // check runs a sample: a grid above the run limit is validated on a sample too.
+            let (sw, summary) = study::load_within(&sweep, study::DEFAULT_MAX_INSTANCES)?;
             let mut checked: Box<dyn Backend> = if calibrate {
                 Box::new(vibrosweep::check::Perturbed::new(
                     CpuBackend::new(threads)?.with_step_noise(step_noise),
@@ -864,7 +866,10 @@ fn run_study(opts: &study::RunOptions, sweep: &Path) -> anyhow::Result<ExitCode>
                 None => String::new(),
             };
             let resuming = if resumed > 0 {
-                format!(", resuming after {} committed rows", human::grouped(resumed))
+                format!(
+                    ", resuming after {} committed rows",
+                    human::grouped(resumed)
+                )
             } else {
                 String::new()
             };
