@@ -138,6 +138,82 @@ pub struct Integrator<'a, O: Observer> {
     marks: TraceEvents,
 }
 
+/// The values the step loop carries from one step to the next (see `Integrator::run_gen`).
+struct StepCarry {
+    /// Index of the last grid point reached.
+    grid: u64,
+    next_cycle: u64,
+    /// The next cycle boundary's time, divided out once per cycle rather than per step (the
+    /// division sat on every step's critical path, ahead of its length).
+    t_cycle: f64,
+    /// Start derivatives. Boxed, as the forces and event values below: handing the end values
+    /// to the next step is a pointer swap.
+    k1: Box<State>,
+    aux0: Box<Aux>,
+    aux1: Box<Aux>,
+    ev0: Box<Events>,
+    ev1: Box<Events>,
+    /// `ev0` holds the current start's values.
+    ev_fresh: bool,
+    suppressed: Option<Ev>,
+    last_event: Option<(Ev, f64)>,
+    repeats: u32,
+    rot_half: Rot,
+    rot_full: Rot,
+    /// Drive phase at the step's start.
+    clk0: Clock,
+    k_end: Box<State>,
+    /// In free flight the start derivatives k1 are needed only when an event is located in the
+    /// step, so the end of a flight step leaves them unevaluated: `k1_at` holds the drive phase
+    /// they belong to (with the current state and mode, exactly the inputs the end evaluation
+    /// would have had), and [`StepCarry::k1_ready`] evaluates them on demand.
+    k1_at: Option<Clock>,
+    aux_tmp: Box<Aux>,
+    /// Debug builds also evaluate them at the step end, as before, and check that the deferred
+    /// evaluation gives the same bits.
+    k1_expect: Option<Box<State>>,
+    /// Events handled inside the current step.
+    events_here: u32,
+    /// Times closer than this are one time.
+    merge: f64,
+}
+
+impl StepCarry {
+    /// Evaluate the deferred start derivatives (see `k1_at`) of state `s` in `mode`.
+    #[inline(always)]
+    fn k1_ready(&mut self, ctx: &Ctx, s: &State, mode: &Mode) {
+        if let Some(clk) = self.k1_at.take() {
+            ctx.eval_into(&clk, s, mode, &mut self.k1, &mut self.aux_tmp);
+            if let Some(e) = &self.k1_expect {
+                let n = ctx.len;
+                assert!(
+                    self.k1[..n]
+                        .iter()
+                        .zip(&e[..n])
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "deferred start derivatives differ from the step-end ones"
+                );
+            }
+        }
+    }
+}
+
+/// The trial end state of a step and RK4's buffers (see `Integrator::run_gen`).
+struct Trial {
+    s1: State,
+    scratch: Scratch,
+}
+
+/// How a step of the loop ended.
+enum StepEnd {
+    /// The run stopped (Painleve, non-finite, a Zeno cascade, a closed gap).
+    Stopped,
+    /// At an event inside the step: the step restarts from there.
+    AtEvent,
+    /// At the step's end.
+    Reached,
+}
+
 /// What one event evaluation inside a step needs besides the integrator (see `loc`).
 struct LocScratch {
     sc: Scratch,
@@ -601,273 +677,346 @@ impl<'a, O: Observer> Integrator<'a, O> {
     /// [`Self::run`] for a machine and contact kind known at compile time: the whole step loop
     /// (right-hand side, RK4, event functions) is specialised.
     fn run_gen<const B: u8, const C: u8>(mut self) -> Metrics {
-        let dt = self.timing.dt;
-        let t_end = self.timing.t_end;
-        let f = self.ctx.inst.frequency;
-        let mut grid: u64 = 0; // index of the last grid point reached
-        let mut next_cycle: u64 = 1;
-        // The next cycle boundary's time, divided out once per cycle rather than per step (the
-        // division sat on every step's critical path, ahead of its length).
-        let mut t_cycle = (next_cycle as f64) / f;
-        // Boxed: handing the end derivatives to the next step is a pointer swap.
-        let mut k1 = Box::new([0.0; NS]);
-        // Boxed: handing the end forces to the next step is a pointer swap.
-        let mut aux0 = Box::new(self.eval(0.0, &self.s, &self.mode, &mut k1));
-        let mut aux1 = Box::new(Aux::default());
-        // Show the current time and state to the observer (after each step and event).
-        macro_rules! show {
-            () => {
-                self.show(&aux0)
-            };
+        let mut c = self.begin_run();
+        // The trial end state and RK4's buffers, apart from the carried values: their address
+        // goes to functions that are not inlined, and the carried values stay in registers
+        // only while theirs does not.
+        let mut trial = Trial {
+            s1: [0.0; NS],
+            scratch: Scratch::new(),
+        };
+        while self.stop.is_none() {
+            if self.may_fly_lean::<B, C>(&c) {
+                self.lean_flight_gen::<B, C>(
+                    c.t_cycle,
+                    &c.rot_full,
+                    &mut c.grid,
+                    &mut c.clk0,
+                    &mut trial.s1,
+                    &mut c.aux0,
+                    &mut c.aux1,
+                    &mut c.ev0,
+                    &mut c.ev1,
+                    &mut c.k1_at,
+                    &mut c.k1_expect,
+                );
+            }
+            // Next time to reach: the grid point or a mark, whichever comes first.
+            let (t_next, on_grid, on_mark) = self.next_stop(c.grid, c.t_cycle);
+            let h = t_next - self.t;
+            if !self.land_if_below_surface(&mut c) {
+                break;
+            }
+            if h > 0.0 {
+                match self.smooth_step::<B, C>(&mut c, &mut trial, t_next, h) {
+                    StepEnd::Stopped => break,
+                    StepEnd::AtEvent => continue,
+                    StepEnd::Reached => {}
+                }
+            }
+            if self.reach_stop(&mut c, t_next, on_grid, on_mark) {
+                break;
+            }
+            self.show(&c.aux0);
         }
+        self.finish()
+    }
+
+    /// The step loop's carried values at time 0 (the window opened now if there is no
+    /// settling), after showing the initial state to the observer.
+    fn begin_run(&mut self) -> StepCarry {
+        let dt = self.timing.dt;
+        let f = self.ctx.inst.frequency;
+        let mut k1 = Box::new([0.0; NS]);
+        let aux0 = Box::new(self.eval(0.0, &self.s, &self.mode, &mut k1));
         if self.timing.t_settle <= 0.0 {
             self.window
                 .start(&self.ctx, 0.0, &self.s, &aux0, &self.mode);
             self.marks.insert(TraceEvents::WINDOW_START);
         }
-        show!();
-        // Boxed so that handing the end values to the next step is a pointer swap.
-        let mut ev0 = Box::new(Events::new());
-        let mut ev1 = Box::new(Events::new());
-        let mut ev_fresh = false;
-        let mut suppressed: Option<Ev> = None;
-        let mut last_event: Option<(Ev, f64)> = None;
-        let mut repeats = 0u32;
-        let mut scratch = Scratch::new();
-        let rot_half = Rot::by(f, 0.5 * dt);
-        let rot_full = Rot::by(f, dt);
-        let mut clk0 = Clock::at(f, 0.0);
-        let mut s1 = [0.0; NS];
-        let mut k_end = Box::new([0.0; NS]);
-        // In free flight the start derivatives k1 are needed only when an event is located in
-        // the step, so the end of a flight step leaves them unevaluated: `k1_at` holds the drive
-        // phase they belong to (with the current state and mode, exactly the inputs the end
-        // evaluation would have had), and `k1_ready!` evaluates them on demand.
-        let mut k1_at: Option<Clock> = None;
-        let mut aux_tmp = Aux::default();
-        // Debug builds also evaluate them at the step end, as before, and check that the
-        // deferred evaluation gives the same bits.
-        let mut k1_expect: Option<Box<State>> = if cfg!(debug_assertions) {
-            Some(Box::new([0.0; NS]))
-        } else {
-            None
+        self.show(&aux0);
+        StepCarry {
+            grid: 0,
+            next_cycle: 1,
+            t_cycle: 1.0 / f,
+            k1,
+            aux0,
+            aux1: Box::new(Aux::default()),
+            ev0: Box::new(Events::new()),
+            ev1: Box::new(Events::new()),
+            ev_fresh: false,
+            suppressed: None,
+            last_event: None,
+            repeats: 0,
+            rot_half: Rot::by(f, 0.5 * dt),
+            rot_full: Rot::by(f, dt),
+            clk0: Clock::at(f, 0.0),
+            k_end: Box::new([0.0; NS]),
+            k1_at: None,
+            aux_tmp: Box::new(Aux::default()),
+            k1_expect: if cfg!(debug_assertions) {
+                Some(Box::new([0.0; NS]))
+            } else {
+                None
+            },
+            events_here: 0,
+            merge: 1e-9 * dt,
+        }
+    }
+
+    /// Whether the next steps are closed-form flight for the lean loop: a lump in the air with
+    /// nothing pending in this step (no event handled, none suppressed, fresh event values).
+    #[inline(always)]
+    fn may_fly_lean<const B: u8, const C: u8>(&self, c: &StepCarry) -> bool {
+        self.lean_flight
+            && self.step_noise == 0.0
+            && c.ev_fresh
+            && c.suppressed.is_none()
+            && c.events_here == 0
+            && self.mode.friction != Friction::Stick
+            && !self.mode.rigid_contact
+            && self.ballistic_gen::<B, C>()
+    }
+
+    /// A rigid lump found at or below the tray surface while approaching it (rounding at a
+    /// lift-off, an impulse) lands now rather than sinking through. False if that stopped the
+    /// run.
+    #[inline(always)]
+    fn land_if_below_surface(&mut self, c: &mut StepCarry) -> bool {
+        if self.ctx.rigid && !self.mode.rigid_contact && self.ctx.k > 0 {
+            if self.s[w(0)] - c.aux0.y <= 0.0 && self.s[vw(0)] - c.aux0.vy < 0.0 {
+                self.touchdown();
+                if self.stop.is_some() {
+                    return false;
+                }
+                c.k1_at = None;
+                let clk0 = c.clk0;
+                *c.aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut c.k1).0;
+                c.ev_fresh = false;
+            }
+        }
+        true
+    }
+
+    /// One step of length `h` to `t_next`: the trial end state, then either the earliest event
+    /// inside it (moved to and handled) or the whole step taken.
+    #[inline(always)]
+    fn smooth_step<const B: u8, const C: u8>(
+        &mut self,
+        c: &mut StepCarry,
+        trial: &mut Trial,
+        t_next: f64,
+        h: f64,
+    ) -> StepEnd {
+        let Some((end, lazy)) = self.trial_step::<B, C>(c, trial, h) else {
+            return StepEnd::Stopped;
         };
-        macro_rules! k1_ready {
-            () => {
-                if let Some(clk) = k1_at.take() {
-                    self.ctx
-                        .eval_into(&clk, &self.s, &self.mode, &mut k1, &mut aux_tmp);
-                    if let Some(e) = &k1_expect {
-                        let n = self.ctx.len;
-                        assert!(
-                            k1[..n]
-                                .iter()
-                                .zip(&e[..n])
-                                .all(|(a, b)| a.to_bits() == b.to_bits()),
-                            "deferred start derivatives differ from the step-end ones"
-                        );
-                    }
-                }
-            };
+        // The start's event values are the last step's end values unless a transition
+        // or a mark changed the state since.
+        if !c.ev_fresh {
+            self.events_gen::<B, C>(&self.s, &c.aux0, &self.mode, &mut c.ev0);
         }
-        let mut events_here = 0u32;
-        let merge = 1e-9 * dt;
-        while self.stop.is_none() {
-            if self.lean_flight
-                && self.step_noise == 0.0
-                && ev_fresh
-                && suppressed.is_none()
-                && events_here == 0
-                && self.mode.friction != Friction::Stick
-                && !self.mode.rigid_contact
-                && self.ballistic_gen::<B, C>()
-            {
-                self.lean_flight_gen::<B, C>(
-                    t_cycle,
-                    &rot_full,
-                    &mut grid,
-                    &mut clk0,
-                    &mut s1,
-                    &mut aux0,
-                    &mut aux1,
-                    &mut ev0,
-                    &mut ev1,
-                    &mut k1_at,
-                    &mut k1_expect,
-                );
-            }
-            // Next time to reach: the grid point or a mark, whichever comes first.
-            let (t_next, on_grid, on_mark) = self.next_stop(grid, t_cycle);
-            let h = t_next - self.t;
-            if self.ctx.rigid && !self.mode.rigid_contact && self.ctx.k > 0 {
-                // A lump found at or below the tray surface while approaching it (rounding at a
-                // lift-off, an impulse) lands now rather than sinking through.
-                if self.s[w(0)] - aux0.y <= 0.0 && self.s[vw(0)] - aux0.vy < 0.0 {
-                    self.touchdown();
-                    if self.stop.is_some() {
-                        break;
-                    }
-                    k1_at = None;
-                    *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
-                    ev_fresh = false;
-                }
-            }
-            if h > 0.0 {
-                // The drive phase at the step's middle and end, by rotation (no trigonometry
-                // on the nominal step).
-                let (mid, end) = if (h - dt).abs() <= merge {
-                    (clk0.rotate(&rot_half), clk0.rotate(&rot_full))
-                } else {
-                    (
-                        clk0.rotate(&Rot::by(f, 0.5 * h)),
-                        clk0.rotate(&Rot::by(f, h)),
-                    )
-                };
-                let flying = self.ballistic_gen::<B, C>();
-                if flying {
-                    // A lump in free flight over a prescribed tray: the parabola in closed form
-                    // (what RK4 would give up to rounding, for a quarter of the work); its
-                    // power integrands are all zero, so the quadratures stand still.
-                    let n = self.ctx.len;
-                    copy_active(&mut s1, &self.s, n);
-                    self.parabola(h, &mut s1);
-                } else {
-                    k1_ready!();
-                    let pl = rk4_gen::<B, C>(
-                        &self.ctx,
-                        &mid,
-                        &end,
-                        &self.s,
-                        &k1,
-                        &self.mode,
-                        h,
-                        &mut s1,
-                        &mut scratch,
-                    );
-                    if pl {
-                        self.stop = Some(Stop::Painleve);
-                        break;
-                    }
-                }
-                if self.step_noise > 0.0 {
-                    self.jitter(&mut s1);
-                }
-                // A flight step needs only the end forces (for events and the window) unless
-                // the state would be snapped after it: then the end derivatives now.
-                let lazy =
-                    flying && self.mode.friction != Friction::Stick && !self.mode.rigid_contact;
-                let pl = if lazy {
-                    self.ctx.aux_gen::<B, C>(&end, &s1, &self.mode, &mut aux1)
-                } else {
-                    self.ctx
-                        .eval_gen::<B, C>(&end, &s1, &self.mode, &mut k_end, &mut aux1)
-                };
-                if pl {
-                    self.stop = Some(Stop::Painleve);
-                    break;
-                }
-                // One vectorised sum: NaN or an infinity anywhere makes it non-finite.
-                if !s1[..self.ctx.len].iter().sum::<f64>().is_finite() {
-                    self.stop = Some(Stop::NonFinite);
-                    break;
-                }
-                // The start's event values are the last step's end values unless a transition
-                // or a mark changed the state since.
-                if !ev_fresh {
-                    self.events_gen::<B, C>(&self.s, &aux0, &self.mode, &mut ev0);
-                }
-                self.events_gen::<B, C>(&s1, &aux1, &self.mode, &mut ev1);
-                // Earliest event inside the step.
-                let mut first: Option<(f64, usize)> = None;
-                for i in 0..ev0.n {
-                    // Only an end value <= 0 can fire (a NaN does not).
-                    let at_or_past = ev1.val[i] <= 0.0;
-                    if Some(ev0.kind[i]) == suppressed || !at_or_past {
-                        continue;
-                    }
-                    // Locating or probing needs the start derivatives.
-                    k1_ready!();
-                    if let Some(theta) = self.crossing(&ev0, &ev1, i, &k1, h, events_here) {
-                        if first.is_none_or(|(th, _)| theta < th) {
-                            first = Some((theta, i));
-                        }
-                    }
-                }
-                if let Some((theta, i)) = first {
-                    events_here += 1;
-                    if events_here > 10_000 {
-                        // Events without end inside one step (a Zeno cascade): give up honestly.
-                        self.stop = Some(Stop::NonFinite);
-                        break;
-                    }
-                    let te = self.t + theta * h;
-                    // An event that fires again at the same instant without having changed
-                    // anything is rounding on its boundary: ignore it for the rest of this step.
-                    if te == self.t && last_event == Some((ev0.kind[i], self.t)) {
-                        repeats += 1;
-                        if repeats >= 3 {
-                            suppressed = Some(ev0.kind[i]);
-                        }
-                    } else {
-                        repeats = 0;
-                    }
-                    last_event = Some((ev0.kind[i], te));
-                    self.advance_to_event(ev0.kind[i], te, theta * h, &k1);
-                    ev_fresh = false;
-                    if self.stop.is_some() {
-                        break;
-                    }
-                    clk0 = Clock::at(f, self.t);
-                    k1_at = None;
-                    *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
-                    show!();
-                    continue;
-                }
-                self.window
-                    .segment(&self.ctx, self.t, t_next, &s1, &aux1, &self.mode);
-                let n = self.ctx.len;
-                copy_active(&mut self.s, &s1, n);
-                self.t = t_next;
-                if lazy {
-                    k1_at = Some(end);
-                    if let Some(e) = &mut k1_expect {
-                        let mut a = Aux::default();
-                        self.ctx.eval_gen::<B, C>(&end, &s1, &self.mode, e, &mut a);
-                    }
-                } else {
-                    std::mem::swap(&mut k1, &mut k_end);
-                }
-                std::mem::swap(&mut aux0, &mut aux1);
-                clk0 = end;
-                self.snap(&aux0);
-                std::mem::swap(&mut ev0, &mut ev1);
-                ev_fresh = true;
-                suppressed = None;
-            }
-            self.t = t_next;
-            events_here = 0;
-            if on_grid {
-                grid += 1;
-            }
-            if on_mark {
-                // Marks due at this time, in order: window start, cycle boundary, impulse, end.
-                // The clock is recomputed from t here, so rotations never drift past a cycle.
-                clk0 = Clock::at(f, t_next);
-                let changed = self.pass_marks(t_next, merge, &mut t_cycle, &mut next_cycle, &aux0);
-                if changed {
-                    k1_at = None;
-                    *aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut k1).0;
-                    ev_fresh = false;
-                }
-                if (t_end - t_next).abs() <= merge || t_next >= t_end {
-                    self.marks.insert(TraceEvents::WINDOW_END);
-                    show!();
-                    break;
-                }
-            }
-            show!();
+        self.events_gen::<B, C>(&trial.s1, &c.aux1, &self.mode, &mut c.ev1);
+        if let Some((theta, i)) = self.first_event(c, h) {
+            return self.take_event(c, theta, i, h);
         }
-        self.finish()
+        self.accept_step::<B, C>(c, &trial.s1, t_next, end, lazy);
+        StepEnd::Reached
+    }
+
+    /// The trial end state `c.s1` of a step of length `h` (closed-form flight or RK4, then the
+    /// step noise) and its end forces `c.aux1`; the end phase and whether the end derivatives
+    /// were left unevaluated (`lazy`), or None if the run stopped (Painleve, non-finite).
+    #[inline(always)]
+    fn trial_step<const B: u8, const C: u8>(
+        &mut self,
+        c: &mut StepCarry,
+        trial: &mut Trial,
+        h: f64,
+    ) -> Option<(Clock, bool)> {
+        let (dt, f) = (self.timing.dt, self.ctx.inst.frequency);
+        let (clk0, rot_half, rot_full) = (c.clk0, c.rot_half, c.rot_full);
+        let Trial { s1, scratch } = trial;
+        // The drive phase at the step's middle and end, by rotation (no trigonometry on the
+        // nominal step).
+        let (mid, end) = if (h - dt).abs() <= c.merge {
+            (clk0.rotate(&rot_half), clk0.rotate(&rot_full))
+        } else {
+            (clk0.rotate(&Rot::by(f, 0.5 * h)), clk0.rotate(&Rot::by(f, h)))
+        };
+        let flying = self.ballistic_gen::<B, C>();
+        if flying {
+            // A lump in free flight over a prescribed tray: the parabola in closed form (what
+            // RK4 would give up to rounding, for a quarter of the work); its power integrands
+            // are all zero, so the quadratures stand still.
+            let n = self.ctx.len;
+            copy_active(s1, &self.s, n);
+            self.parabola(h, s1);
+        } else {
+            c.k1_ready(&self.ctx, &self.s, &self.mode);
+            let pl = rk4_gen::<B, C>(
+                &self.ctx,
+                &mid,
+                &end,
+                &self.s,
+                &c.k1,
+                &self.mode,
+                h,
+                s1,
+                scratch,
+            );
+            if pl {
+                self.stop = Some(Stop::Painleve);
+                return None;
+            }
+        }
+        if self.step_noise > 0.0 {
+            self.jitter(s1);
+        }
+        // A flight step needs only the end forces (for events and the window) unless the state
+        // would be snapped after it: then the end derivatives now.
+        let lazy = flying && self.mode.friction != Friction::Stick && !self.mode.rigid_contact;
+        let pl = if lazy {
+            self.ctx
+                .aux_gen::<B, C>(&end, s1, &self.mode, &mut c.aux1)
+        } else {
+            self.ctx
+                .eval_gen::<B, C>(&end, s1, &self.mode, &mut c.k_end, &mut c.aux1)
+        };
+        if pl {
+            self.stop = Some(Stop::Painleve);
+            return None;
+        }
+        // One vectorised sum: NaN or an infinity anywhere makes it non-finite.
+        if !s1[..self.ctx.len].iter().sum::<f64>().is_finite() {
+            self.stop = Some(Stop::NonFinite);
+            return None;
+        }
+        Some((end, lazy))
+    }
+
+    /// The earliest event inside the step of length `h` (its fraction of the step and index),
+    /// from the start and end event values.
+    #[inline(always)]
+    fn first_event(&self, c: &mut StepCarry, h: f64) -> Option<(f64, usize)> {
+        let mut first: Option<(f64, usize)> = None;
+        for i in 0..c.ev0.n {
+            // Only an end value <= 0 can fire (a NaN does not).
+            let at_or_past = c.ev1.val[i] <= 0.0;
+            if Some(c.ev0.kind[i]) == c.suppressed || !at_or_past {
+                continue;
+            }
+            // Locating or probing needs the start derivatives.
+            c.k1_ready(&self.ctx, &self.s, &self.mode);
+            if let Some(theta) = self.crossing(&c.ev0, &c.ev1, i, &c.k1, h, c.events_here) {
+                if first.is_none_or(|(th, _)| theta < th) {
+                    first = Some((theta, i));
+                }
+            }
+        }
+        first
+    }
+
+    /// Move to event `i` at fraction `theta` of the step of length `h` and apply its
+    /// transition; the step restarts from there.
+    #[inline(always)]
+    fn take_event(&mut self, c: &mut StepCarry, theta: f64, i: usize, h: f64) -> StepEnd {
+        c.events_here += 1;
+        if c.events_here > 10_000 {
+            // Events without end inside one step (a Zeno cascade): give up honestly.
+            self.stop = Some(Stop::NonFinite);
+            return StepEnd::Stopped;
+        }
+        let kind = c.ev0.kind[i];
+        let te = self.t + theta * h;
+        // An event that fires again at the same instant without having changed anything is
+        // rounding on its boundary: ignore it for the rest of this step.
+        if te == self.t && c.last_event == Some((kind, self.t)) {
+            c.repeats += 1;
+            if c.repeats >= 3 {
+                c.suppressed = Some(kind);
+            }
+        } else {
+            c.repeats = 0;
+        }
+        c.last_event = Some((kind, te));
+        self.advance_to_event(kind, te, theta * h, &c.k1);
+        c.ev_fresh = false;
+        if self.stop.is_some() {
+            return StepEnd::Stopped;
+        }
+        let clk0 = Clock::at(self.ctx.inst.frequency, self.t);
+        c.clk0 = clk0;
+        c.k1_at = None;
+        *c.aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut c.k1).0;
+        self.show(&c.aux0);
+        StepEnd::AtEvent
+    }
+
+    /// Take the whole trial step to `t_next` (end phase `end`): book it in the window, make its
+    /// end the new start (its derivatives deferred if `lazy`) and snap the state.
+    #[inline(always)]
+    fn accept_step<const B: u8, const C: u8>(
+        &mut self,
+        c: &mut StepCarry,
+        s1: &State,
+        t_next: f64,
+        end: Clock,
+        lazy: bool,
+    ) {
+        self.window
+            .segment(&self.ctx, self.t, t_next, s1, &c.aux1, &self.mode);
+        let n = self.ctx.len;
+        copy_active(&mut self.s, s1, n);
+        self.t = t_next;
+        if lazy {
+            c.k1_at = Some(end);
+            if let Some(e) = &mut c.k1_expect {
+                let mut a = Aux::default();
+                self.ctx.eval_gen::<B, C>(&end, s1, &self.mode, e, &mut a);
+            }
+        } else {
+            std::mem::swap(&mut c.k1, &mut c.k_end);
+        }
+        std::mem::swap(&mut c.aux0, &mut c.aux1);
+        c.clk0 = end;
+        self.snap(&c.aux0);
+        std::mem::swap(&mut c.ev0, &mut c.ev1);
+        c.ev_fresh = true;
+        c.suppressed = None;
+    }
+
+    /// Arrive at `t_next` (a grid point, a mark or both) and pass the marks due there. True at
+    /// the end of the window.
+    #[inline(always)]
+    fn reach_stop(&mut self, c: &mut StepCarry, t_next: f64, on_grid: bool, on_mark: bool) -> bool {
+        self.t = t_next;
+        c.events_here = 0;
+        if on_grid {
+            c.grid += 1;
+        }
+        if on_mark {
+            // Marks due at this time, in order: window start, cycle boundary, impulse, end. The
+            // clock is recomputed from t here, so rotations never drift past a cycle.
+            let clk0 = Clock::at(self.ctx.inst.frequency, t_next);
+            c.clk0 = clk0;
+            let (mut t_cycle, mut next_cycle) = (c.t_cycle, c.next_cycle);
+            let changed =
+                self.pass_marks(t_next, c.merge, &mut t_cycle, &mut next_cycle, &c.aux0);
+            (c.t_cycle, c.next_cycle) = (t_cycle, next_cycle);
+            if changed {
+                c.k1_at = None;
+                *c.aux0 = self.ctx.eval_at(&clk0, &self.s, &self.mode, &mut c.k1).0;
+                c.ev_fresh = false;
+            }
+            let t_end = self.timing.t_end;
+            if (t_end - t_next).abs() <= c.merge || t_next >= t_end {
+                self.marks.insert(TraceEvents::WINDOW_END);
+                self.show(&c.aux0);
+                return true;
+            }
+        }
+        false
     }
 
     /// The next time the general step reaches: the next grid point or the next mark, whichever
