@@ -46,7 +46,7 @@ struct Params {
     w01: f32,
     w11: f32,
     chatter_t: f32,
-    _pad0: u32,
+    mid_k: u32,
     _pad1: u32,
     fly: vec4<f32>,
     qs: vec4<f32>,
@@ -58,7 +58,7 @@ struct Params {
 struct State {
     y: array<f32, 48>,
     phase: array<u32, 16>,
-    acc: array<f32, 56>,
+    acc: array<f32, 60>,
     cyc: u32,
     i_next: u32,
     tau: f32,

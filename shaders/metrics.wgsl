@@ -319,6 +319,15 @@ fn cycle_boundary() {
         ring[idx * disp.ring_stride + 3u * lags + (lags + 1u) * PD + n_points] = f32(impacts);
     }
     acc[A_IMP_LAST] = f32(impacts);
+    if (KMAX > 0u && cyc == P.mid_k) {
+        // The first half of the window ends here (src/metrics.rs, halves_differ).
+        let um = df_add(u_hi, u_lo, s0[I_U]);
+        acc[A_UM_HI] = um.x;
+        acc[A_UM_LO] = um.y;
+        acc[A_SX_MID] = acc[A_SUM_X];
+        acc[A_SY_MID] = acc[A_SUM_Y];
+        acc[A_NC_MID] = f32(n_cycles);
+    }
     poincare();
 }
 

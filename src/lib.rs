@@ -2,6 +2,7 @@
 //!
 //! Data flows one way: sweep file -> grid -> backend -> metrics -> sink -> plots.
 
+pub mod analysis;
 pub mod backend;
 pub mod check;
 pub mod cpu;

@@ -10,8 +10,11 @@ pub enum Regime {
     Slide,
     /// Periodic hopping (period > 0).
     Hop,
-    /// Neither periodic nor in contact: quasi-periodic or chaotic.
+    /// Neither periodic nor in contact, with settled statistics: quasi-periodic or chaotic.
     Aperiodic,
+    /// Neither periodic nor in contact, and the window's two halves differ (MODEL.md section
+    /// 8, "Settled"): a transient that has not died; lengthen the settling.
+    Unsettled,
     /// The instance stopped early (gap_closed, nonfinite, painleve): see `stop_time`.
     Stopped,
 }
@@ -29,11 +32,12 @@ pub enum Direction {
 
 impl Regime {
     /// Every regime.
-    pub const ALL: [Regime; 5] = [
+    pub const ALL: [Regime; 6] = [
         Regime::Stick,
         Regime::Slide,
         Regime::Hop,
         Regime::Aperiodic,
+        Regime::Unsettled,
         Regime::Stopped,
     ];
     /// CSV spelling.
@@ -43,6 +47,7 @@ impl Regime {
             Regime::Slide => "slide",
             Regime::Hop => "hop",
             Regime::Aperiodic => "aperiodic",
+            Regime::Unsettled => "unsettled",
             Regime::Stopped => "stopped",
         }
     }
@@ -187,7 +192,7 @@ metrics! {
     max_flight_height: f64, "m", "max(w_1 - y): highest lift of the bottom layer above the tray (negative = always compressed)";
     peak_load_ratio: f64, "1", "peak normal force on the tray / (m_t g cos theta), rigid impulses excluded";
     period: u32, "cycles", "smallest p in 1..period_max with the Poincare point repeating after p cycles; 0 = none found";
-    regime: Option<Regime>, "-", "stick | slide | hop | aperiodic | stopped (the instance stopped early: see the flags); NaN without material";
+    regime: Option<Regime>, "-", "stick | slide | hop | aperiodic (settled, no period: chaotic or quasi-periodic) | unsettled (no period and the window's halves differ: lengthen settling) | stopped (the instance stopped early: see the flags); NaN without material";
     direction: Option<Direction>, "-", "forward | reverse | in_place; NaN without material or when stopped";
     drive_power: f64, "W", "mechanical input: <F s'> (one_mass, two_mass: F (s1'-s2')), or <F_t x' + N_1 y'> + impact work (kinematic), + impulse work";
     damping_loss: f64, "W", "machine damping: <n_x x'^2 + n_y y'^2> or <n (s1'-s2')^2 + n1 s1'^2 + n2 s2'^2>";
@@ -203,6 +208,9 @@ metrics! {
     unresolved_contact: bool, "0/1", "the step was coarser than the contact stiffness needs (run.step_check = flag)";
     painleve: bool, "0/1", "a sliding impact or contact had no consistent solution (Painleve paradox); the instance stopped";
     stop_time: f64, "s", "time at which a stopped instance stopped (gap_closed, nonfinite, painleve); NaN otherwise";
+    transport_speed_min: f64, "m/s", "run.ensemble = k: least transport_speed over the instance and its k perturbed members; NaN without an ensemble";
+    transport_speed_max: f64, "m/s", "run.ensemble = k: greatest transport_speed over the instance and its k members; NaN without an ensemble";
+    sensitive: f64, "0/1", "run.ensemble = k: 1 when max - min exceeds max(2 % of |mean|, 0.5 mm/s) or a member stopped; NaN without an ensemble";
 }
 
 impl Metrics {
@@ -242,6 +250,9 @@ impl Metrics {
             unresolved_contact: false,
             painleve: false,
             stop_time: f64::NAN,
+            transport_speed_min: f64::NAN,
+            transport_speed_max: f64::NAN,
+            sensitive: f64::NAN,
         }
     }
 
@@ -294,6 +305,65 @@ pub fn classify_regime(flight: f64, slide: f64, period: u32) -> Option<Regime> {
     } else {
         Regime::Aperiodic
     })
+}
+
+/// How far two transport speeds around `mean` may differ and still be one speed: max(2 % of
+/// |mean|, 0.5 mm/s) (MODEL.md section 8: settled halves, ensemble spread, basins).
+pub fn speed_tolerance(mean: f64) -> f64 {
+    (0.02 * mean.abs()).max(0.5e-3)
+}
+
+/// The boundary (cycle index n, at t = n/f) that splits the window [t_settle, t_end] into the
+/// two halves of the "Settled" test (MODEL.md section 8): the middle one of the window's cycle
+/// boundaries, None when the window holds fewer than two whole cycles. Both backends take their
+/// half-window snapshot at it.
+pub fn mid_boundary(t_settle: f64, t_end: f64, frequency: f64) -> Option<u64> {
+    // Boundaries within rounding of a window end belong to the window (as the marks do).
+    let first = (t_settle * frequency - 1e-6).ceil().max(1.0);
+    let last = (t_end * frequency + 1e-6).floor();
+    if !(last - first >= 2.0) {
+        return None;
+    }
+    Some((first + ((last - first) / 2.0).floor()) as u64)
+}
+
+/// What a backend measured over the window's first half, up to its [`mid_boundary`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FirstHalf {
+    /// Length of the first half, s (mid boundary time - t_settle).
+    pub t: f64,
+    /// u at the mid boundary - u_start.
+    pub du: f64,
+    /// Whole cycles in the first half.
+    pub n_cycles: u64,
+    /// Sums over those cycles of the per-cycle half peak-to-peak of x and y.
+    pub sum_x: f64,
+    /// See `sum_x`.
+    pub sum_y: f64,
+}
+
+/// Whether the window's halves differ (MODEL.md section 8, "Settled"): in mean transport
+/// speed by more than [`speed_tolerance`] of their mean, or in amp_x_cycle or amp_y_cycle by
+/// more than 1 %. False when a half holds no whole cycle (nothing to compare).
+pub fn halves_differ(s: &WindowSums) -> bool {
+    let Some(h) = &s.first_half else {
+        return false;
+    };
+    let (t2, c2) = (s.t_w - h.t, s.n_cycles.saturating_sub(h.n_cycles));
+    if !(h.t > 0.0 && t2 > 0.0 && h.n_cycles > 0 && c2 > 0) {
+        return false;
+    }
+    let (v1, v2) = (h.du / h.t, (s.du - h.du) / t2);
+    if (v1 - v2).abs() > speed_tolerance(0.5 * (v1 + v2)) {
+        return true;
+    }
+    let (c1, c2) = (h.n_cycles as f64, c2 as f64);
+    [(h.sum_x, s.sum_x), (h.sum_y, s.sum_y)]
+        .iter()
+        .any(|&(first, all)| {
+            let (a1, a2) = (first / c1, (all - first) / c2);
+            (a1 - a2).abs() > 0.01 * 0.5 * (a1 + a2).abs()
+        })
 }
 
 /// Classify the direction from the transport speed and the tray's velocity scale A_ref omega.
@@ -410,6 +480,8 @@ pub struct WindowSums {
     /// Per lag p (index p - 1) the largest difference of the Poincare points p cycles apart,
     /// per class: positions, velocities, flux.
     pub max_diff: Vec<[f64; 3]>,
+    /// The first half of the window (None when it was not split, see [`mid_boundary`]).
+    pub first_half: Option<FirstHalf>,
 }
 
 /// The smallest period p in 1..=max_diff.len() whose lag-p differences are all within 1e-4 of
@@ -505,6 +577,9 @@ pub fn finish(inst: &crate::model::Instance, s: &WindowSums) -> Metrics {
             abs_terms += v.abs();
         }
         m.regime = classify_regime(m.flight, m.slide, m.period);
+        if m.regime == Some(Regime::Aperiodic) && halves_differ(s) {
+            m.regime = Some(Regime::Unsettled);
+        }
         m.direction = classify_direction(m.transport_speed, a_ref * omega);
     }
     // Scale: the larger of the net and the gross power flow, so that a state that only

@@ -110,14 +110,15 @@ pub fn run_sweep(
         let t_setup = Instant::now();
         backend.prepare(&batch, &mut |e| on_event(Event::Setup(e)))?;
         report.setup += t_setup.elapsed();
-        let rows = backend.run_batch(&batch)?;
+        let rows = crate::analysis::run_batch(backend, &batch, first, &sweep.run)?;
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
             sink.write(i, &sweep.column_values(i), m, precision)?;
             report.stopped += m.stopped() as u64;
             report.tally(m);
             let (_, timing) = &batch[k];
-            report.instance_steps += timing.t_end / timing.dt;
+            report.instance_steps +=
+                timing.t_end / timing.dt * crate::analysis::runs_per_instance(&sweep.run) as f64;
         }
         sink.flush()?;
         report.instances = last;

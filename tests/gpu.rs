@@ -159,7 +159,7 @@ fn compare(s: &Sweep, gpu: &[Metrics], cpu: &[Metrics], check_period: bool) {
     let mut bad = Vec::new();
     let mut robust = 0;
     for (i, (g, c)) in gpu.iter().zip(cpu).enumerate() {
-        if c.regime == Some(Regime::Aperiodic) {
+        if matches!(c.regime, Some(Regime::Aperiodic | Regime::Unsettled)) {
             // Chaotic hopping: f32 and f64 trajectories part ways; that is the statistical
             // `check`'s business, not a point-by-point one.
             continue;
@@ -1655,4 +1655,36 @@ pub fn gpu_frictionless_incline_accelerates_at_g_sin_theta() {
             );
         },
     );
+}
+
+pub fn gpu_landing_transient_is_unsettled_until_it_dies() {
+    // tests/analysis.rs on the GPU: unsettled measured from 0.04 s, a period-1 hop from 0.5 s,
+    // and the regime and period of every row as the reference's.
+    with_gpu("gpu_landing_transient_is_unsettled_until_it_dies", |gpu| {
+        for (settle, regime) in [(0.04, Regime::Unsettled), (0.5, Regime::Hop)] {
+            let b = batch(&sweep(&crate::common::drop_on_hopping_tray(settle)));
+            let (g, c) = (gpu.run_batch(&b).unwrap(), cpu(&b));
+            for (i, (g, c)) in g.iter().zip(&c).enumerate() {
+                assert_eq!(g.regime, Some(regime), "settle {settle} row {i}: {g:?}");
+                assert_eq!((g.regime, g.period), (c.regime, c.period), "settle {settle} row {i}");
+            }
+        }
+    });
+}
+
+pub fn gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop() {
+    // tests/analysis.rs on the GPU, whose members are perturbed by 2^-23 (one f32 ulp).
+    with_gpu("gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop", |gpu| {
+        let s = sweep(&crate::common::ensemble_on_hopping_tray());
+        let b = batch(&s);
+        let rows = vibrosweep::analysis::run_batch(gpu, &b, 0, &s.run).unwrap();
+        let (hop, chaos) = (&rows[0], &rows[1]);
+        assert_eq!((hop.regime, hop.period, hop.sensitive), (Some(Regime::Hop), 1, 0.0));
+        let spread = hop.transport_speed_max - hop.transport_speed_min;
+        assert!(spread >= 0.0 && spread < 1e-5 * hop.transport_speed, "{hop:?}");
+        assert_eq!(chaos.sensitive, 1.0, "{chaos:?}");
+        assert!(chaos.transport_speed_max - chaos.transport_speed_min > 5e-3, "{chaos:?}");
+        let again = vibrosweep::analysis::run_batch(gpu, &b, 0, &s.run).unwrap();
+        assert_eq!(format!("{again:?}"), format!("{rows:?}"));
+    });
 }

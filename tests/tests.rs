@@ -1,6 +1,7 @@
 //! The test binary that needs no GPU: physics against analytic values, sweep-file input, the
 //! command line, and the check machinery (the GPU's tests: tests/gpu_main.rs).
 
+mod analysis;
 mod check;
 mod cli;
 mod common;

@@ -2,7 +2,8 @@
 //! (one table, [`rule`]), point by point for robust instances and against an ensemble's range
 //! for sensitive ones. The tolerances, and why each is what it is:
 //!
-//! - `transport_speed`: `max(2 % of the reference, 0.5 mm/s)`.
+//! - `transport_speed`, and an ensemble's `transport_speed_min` and `_max`: `max(2 % of the
+//!   reference, 0.5 mm/s)`.
 //! - `speed_ratio`: the speed's tolerance over `amp_x omega`, plus 1 % (the amplitude's).
 //! - amplitudes (`amp_x`, `amp_y`, `amp_s`, `amp_x_cycle`, `amp_y_cycle`) and
 //!   `max_flight_height`: 1 % of the value, taken of at least `1e-3 A_ref` (a component that
@@ -30,7 +31,8 @@
 //! - `lift_power` (= m_t g sin(theta) transport_speed): the speed's tolerance times m_t g sin.
 //! - `energy_residual`: 1e-3 absolute, the f32 backend's floor (the reference's is far below).
 //! - `stop_time` (instances that stopped): three steps.
-//! - `period`, `regime`, `direction` and the flags: equal.
+//! - `period`, `regime` (`unsettled` included), `direction`, the flags and an ensemble's
+//!   `sensitive`: equal.
 //!
 //! NaN: both NaN is equal, one NaN is a mismatch. Where either side stopped only the flags
 //! (and, both stopped, `stop_time`) are compared. `speed_ratio` is left out where the
@@ -97,7 +99,7 @@ pub enum Rule {
 pub fn rule(name: &str) -> Option<Rule> {
     use Rule::*;
     Some(match name {
-        "transport_speed" => Speed,
+        "transport_speed" | "transport_speed_min" | "transport_speed_max" => Speed,
         "speed_ratio" => SpeedRatio,
         "amp_x" | "amp_y" | "amp_s" | "amp_x_cycle" | "amp_y_cycle" | "max_flight_height" => Amp,
         "throw_number" => Throw(1),
@@ -112,7 +114,7 @@ pub fn rule(name: &str) -> Option<Rule> {
         "energy_residual" => Residual,
         "stop_time" => StopTime,
         "period" | "regime" | "direction" | "gap_closed" | "nonfinite" | "unresolved_contact"
-        | "painleve" => Equal,
+        | "painleve" | "sensitive" => Equal,
         _ => return None,
     })
 }

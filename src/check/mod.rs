@@ -31,7 +31,7 @@
 //! `margin_sigmas` binomial margin of its size ([`required_passes`]).
 
 mod compare;
-mod perturb;
+pub mod perturb;
 pub mod ranges;
 mod report;
 mod stats;
@@ -679,7 +679,7 @@ pub fn judge(
             min_passes: required_passes(required, set.len(), opts.margin_sigmas),
         });
     }
-    for regime in [Regime::Stick, Regime::Slide, Regime::Hop, Regime::Aperiodic] {
+    for regime in Regime::ALL.into_iter().filter(|r| *r != Regime::Stopped) {
         let mut pairs = Vec::new();
         for (c, r) in instances.iter().enumerate() {
             if r.robust || r.reference.regime != Some(regime) {

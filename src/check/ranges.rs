@@ -263,6 +263,7 @@ impl RangeTable {
             step: StepSpec::PerCycle(self.run.steps_per_cycle),
             step_check: StepCheck::Refine,
             period_max: self.run.period_max,
+            ensemble: 0,
         }
     }
 }

@@ -5,7 +5,7 @@ use nalgebra::Vector2;
 use super::dynamics::{
     quad, vw, w, Aux, Body, Ctx, Friction, Mode, Phase, State, MACH, PHI, U, VU,
 };
-use crate::metrics::{Metrics, WindowSums, IMPACT_SPEED};
+use crate::metrics::{FirstHalf, Metrics, WindowSums, IMPACT_SPEED};
 use crate::model::{Drive, Machine, MAX_LAYERS};
 use crate::sweep::Timing;
 
@@ -167,6 +167,12 @@ pub struct Window {
     n_points: u64,
     max_diff: Vec<[f64; 3]>,
     period_max: usize,
+    /// Cycle boundaries passed since t = 0 (the last one's index n, at t = n/f).
+    boundaries: u64,
+    /// The boundary that splits the window into halves, and the first half's length (see
+    /// [`crate::metrics::mid_boundary`]).
+    mid: Option<(u64, f64)>,
+    first_half: Option<FirstHalf>,
 }
 
 impl Window {
@@ -225,6 +231,10 @@ impl Window {
             n_points: 0,
             max_diff: vec![[0.0; 3]; period_max + 1],
             period_max,
+            boundaries: 0,
+            mid: crate::metrics::mid_boundary(timing.t_settle, timing.t_end, ctx.inst.frequency)
+                .map(|n| (n, n as f64 / ctx.inst.frequency - timing.t_settle)),
+            first_half: None,
         }
     }
 
@@ -389,6 +399,7 @@ impl Window {
     /// A cycle boundary t = n/f (inside or before the window).
     pub fn cycle_boundary(&mut self, ctx: &Ctx, s: &State, aux: &Aux) {
         self.impact_scale.cycle_boundary(aux);
+        self.boundaries += 1;
         if !self.started {
             return;
         }
@@ -411,6 +422,17 @@ impl Window {
             self.impact_marks.push(self.impacts);
         }
         self.impacts_last = self.impacts;
+        if let Some((n, t)) = self.mid {
+            if n == self.boundaries && ctx.k > 0 {
+                self.first_half = Some(FirstHalf {
+                    t,
+                    du: s[U] - self.u_start,
+                    n_cycles: self.n_cycles,
+                    sum_x: self.sum_x,
+                    sum_y: self.sum_y,
+                });
+            }
+        }
         self.poincare(ctx, s, aux);
     }
 
@@ -497,6 +519,7 @@ impl Window {
             wm_end: Self::magnetic_energy(ctx, s, aux),
             n_points: self.n_points,
             max_diff: self.max_diff[1..].to_vec(),
+            first_half: self.first_half.clone(),
         }
     }
 

@@ -3,7 +3,7 @@
 //! window finish (MODEL.md section 4); regime and direction via [`crate::metrics`].
 
 use super::layout::{acc, bit, quad, GpuState, STATUS};
-use crate::metrics::{finish, Metrics, WindowSums};
+use crate::metrics::{finish, FirstHalf, Metrics, WindowSums};
 use crate::model::{Drive, Instance, Machine};
 use crate::sweep::Timing;
 
@@ -12,6 +12,23 @@ use crate::sweep::Timing;
 /// of the energies on bench.toml's flights (f32's unit roundoff is 6e-8), so that residual
 /// stays below 1e-3 (the reference's: 1e-7 and 1e-6).
 const ENERGY_ROUNDING: f64 = 1e-3;
+
+/// The window's first half from the snapshot the shader took at the mid boundary (None when
+/// it took none).
+fn first_half(inst: &Instance, timing: &Timing, s: &GpuState) -> Option<FirstHalf> {
+    let a = |name: &str| s.acc[acc(name)] as f64;
+    let n = crate::metrics::mid_boundary(timing.t_settle, timing.t_end, inst.frequency)?;
+    if inst.material.is_none() || a("NC_MID") < 1.0 {
+        return None;
+    }
+    Some(FirstHalf {
+        t: n as f64 / inst.frequency - timing.t_settle,
+        du: (a("UM_HI") - a("U0_HI")) + (a("UM_LO") - a("U0_LO")),
+        n_cycles: a("NC_MID") as u64,
+        sum_x: a("SX_MID"),
+        sum_y: a("SY_MID"),
+    })
+}
 
 /// The metrics of one instance: its state, its lag differences and its impact marks (the
 /// impacts counted at the window's first cycle boundaries) from the ring buffer.
@@ -98,6 +115,7 @@ pub fn metrics(
         max_diff: (0..lags)
             .map(|p| [0, 1, 2].map(|k| max_diff[3 * p + k] as f64))
             .collect(),
+        first_half: first_half(inst, timing, s),
     };
     let mut m = finish(inst, &sums);
     m.unresolved_contact = timing.unresolved;

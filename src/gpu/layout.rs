@@ -10,7 +10,7 @@ pub const MAX_LAYERS: usize = crate::model::MAX_LAYERS;
 /// Slots of the fixed state vector [`GpuState::y`].
 pub const STATE_SLOTS: usize = 48;
 /// Slots of [`GpuState::acc`].
-pub const ACC_SLOTS: usize = 56;
+pub const ACC_SLOTS: usize = 60;
 /// Slots of [`GpuState::g0`] (event functions: two per layer and five more).
 pub const EV_SLOTS: usize = 40;
 /// The value that stands for an empty range's `lo` (and minus it for `hi`) in f32.
@@ -108,6 +108,14 @@ pub const ACC: &[(&str, usize)] = &[
     ("TD_AMP", 51),
     // Impacts counted at the window's last cycle boundary.
     ("IMP_LAST", 52),
+    // The window's first half, taken at the mid boundary (MODEL.md section 8, "Settled"): u
+    // there (two floats), the per-cycle amplitude sums and the whole cycles so far (0: not
+    // taken).
+    ("UM_HI", 53),
+    ("UM_LO", 54),
+    ("SX_MID", 55),
+    ("SY_MID", 56),
+    ("NC_MID", 57),
 ];
 
 /// Index of accumulator `name` in [`GpuState::acc`].
@@ -258,8 +266,9 @@ pub struct GpuParams {
     pub w11: f32,
     /// Chatter-to-plastic threshold on the remaining chatter time, s.
     pub chatter_t: f32,
-    /// Padding.
-    pub _pad0: u32,
+    /// The cycle boundary that splits the window into halves (0: none), see
+    /// [`crate::metrics::mid_boundary`].
+    pub mid_k: u32,
     /// Padding.
     pub _pad1: u32,
     /// A kinematic tray under a flying lump (cycle fractions of the drive phase): y's maximum,
@@ -428,7 +437,7 @@ pub fn field_offsets() -> Vec<StructOffsets> {
             fields!(GpuParams; dt, freq, period, cyc_int, cyc_frac_hi, cyc_frac_lo, layers,
                 period_max, settle_k, settle_tau, end_k, end_tau, imp_k, imp_tau, imp_j, has_imp,
                 sb, cb, g_u, g_w, mach0, mach1, drv, m_t, m_l, c_tray, d_tray, c_layer, d_layer,
-                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, _pad0, _pad1, fly, qs, qs_n, tr),
+                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, mid_k, _pad1, fly, qs, qs_n, tr),
         ),
         (
             "State",

@@ -221,6 +221,8 @@ pub fn params(inst: &Instance, timing: &Timing) -> GpuParams {
         g_u: inst.g_u as f32,
         g_w: inst.g_w as f32,
         chatter_t: dt as f32,
+        mid_k: crate::metrics::mid_boundary(timing.t_settle, timing.t_end, f)
+            .map_or(0, |n| n as u32),
         ..GpuParams::default()
     };
     if let Some(imp) = inst.impulse {

@@ -73,6 +73,7 @@ pub(crate) struct RunFile {
     pub dt: Option<f64>,
     pub step_check: Option<StepCheck>,
     pub period_max: Option<f64>,
+    pub ensemble: Option<f64>,
 }
 
 /// One `[[axis]]`: a key with one generator, or a `zip` of such entries.

@@ -47,6 +47,8 @@ pub struct RunSpec {
     pub step_check: StepCheck,
     /// Largest period searched for (MODEL.md section 4), 1..=64.
     pub period_max: u32,
+    /// Perturbed members per instance (MODEL.md section 8, ensemble spread; 0: none).
+    pub ensemble: u32,
 }
 
 /// What a backend needs to know about time for one instance.
@@ -63,6 +65,9 @@ pub struct Timing {
     /// The step is coarser than the contact needs (only under `step_check = "flag"`).
     pub unresolved: bool,
 }
+
+/// The most ensemble members per instance (each costs a run).
+pub const MAX_ENSEMBLE: u32 = 256;
 
 /// Relative slack when comparing a step with the contact's largest step.
 const STEP_SLACK: f64 = 1e-12;
@@ -121,12 +126,22 @@ impl RunSpec {
                 ))
             }
         };
+        let ensemble = match r.ensemble {
+            None => 0,
+            Some(k) if k.fract() == 0.0 && (0.0..=MAX_ENSEMBLE as f64).contains(&k) => k as u32,
+            Some(k) => {
+                return Err(format!(
+                    "run.ensemble = {k}: must be a whole number of members in 0..={MAX_ENSEMBLE}"
+                ))
+            }
+        };
         Ok(RunSpec {
             settle,
             measure,
             step,
             step_check: r.step_check.unwrap_or_default(),
             period_max,
+            ensemble,
         })
     }
 

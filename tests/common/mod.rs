@@ -286,3 +286,43 @@ drop_height = {h}
 "#
     )
 }
+
+/// A rigid lump (e = 0.5) dropped from 3 mm onto a kinematic tray at 50 Hz, 30 deg, amplitudes
+/// 0.2 and 0.3 mm (throw numbers 1.0 and 1.5), settling `settle` s then 0.2 s measured: its
+/// bouncing dies into a period-1 hop within about 0.3 s.
+pub fn drop_on_hopping_tray(settle: f64) -> String {
+    format!(
+        r#"
+[run]
+settle_time = {settle}
+measure_time = 0.2
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+amplitude = 0.3e-3
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.5
+[material.friction]
+static = 0.5
+sliding = 0.4
+[initial]
+drop_height = 3e-3
+[[axis]]
+key = "machine.amplitude"
+values = [0.2e-3, 0.3e-3]
+"#
+    )
+}
+
+/// [`drop_on_hopping_tray`] settled 0.5 s with `ensemble = 6`, at 0.3 mm (a period-1 hop) and
+/// 0.4 mm (chaotic hopping: its members' speeds spread over about 15 mm/s).
+pub fn ensemble_on_hopping_tray() -> String {
+    drop_on_hopping_tray(0.5)
+        .replace("measure_time = 0.2", "measure_time = 0.2\nensemble = 6")
+        .replace("values = [0.2e-3, 0.3e-3]", "values = [0.3e-3, 0.4e-3]")
+}
