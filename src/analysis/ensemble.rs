@@ -83,8 +83,8 @@ mod tests {
     #[test]
     fn sensitive_when_the_range_passes_the_speed_tolerance() {
         // Around 0.1 m/s the tolerance is 2 mm/s; around 0.01 m/s it is the 0.5 mm/s floor.
-        let r = reduce(&[row(0.1), row(0.1019), row(0.0995)]);
-        assert_eq!((r.transport_speed_min, r.transport_speed_max), (0.0995, 0.1019));
+        let r = reduce(&[row(0.1), row(0.1012), row(0.0995)]);
+        assert_eq!((r.transport_speed_min, r.transport_speed_max), (0.0995, 0.1012));
         assert_eq!(r.sensitive, 0.0);
         assert_eq!(reduce(&[row(0.1), row(0.1025)]).sensitive, 1.0);
         assert_eq!(reduce(&[row(0.01), row(0.0104)]).sensitive, 0.0);
