@@ -47,7 +47,7 @@ struct Params {
     w11: f32,
     chatter_t: f32,
     mid_k: u32,
-    _pad1: u32,
+    poincare_k: u32,
     fly: vec4<f32>,
     qs: vec4<f32>,
     qs_n: vec4<f32>,

@@ -276,6 +276,25 @@ fn poincare() {
     for (var c = 0u; c < PD; c++) {
         ring[ring0 + here * PD + c] = p[c];
     }
+    if (P.poincare_k > 0u) {
+        // The side table's sample (src/analysis/poincare.rs), after the impact marks.
+        let at = ring0 + slots * PD + slots + (n_points % P.poincare_k) * 5u;
+        ring[at] = f32(cyc);
+        if (KMAX > 0u) {
+            ring[at + 1u] = s0[I_R];
+            ring[at + 2u] = s0[I_VU] - ax_vx;
+        }
+        if (MACHINE == 0u) {
+            ring[at + 3u] = ax_y;
+            ring[at + 4u] = ax_vy;
+        } else if (MACHINE == 1u) {
+            ring[at + 3u] = s0[I_M + 2u];
+            ring[at + 4u] = s0[I_M + 3u];
+        } else {
+            ring[at + 3u] = s0[I_M];
+            ring[at + 4u] = s0[I_M + 1u];
+        }
+    }
     n_points += 1u;
 }
 

@@ -66,6 +66,31 @@ impl Direction {
     }
 }
 
+/// A Poincare point at a cycle boundary t = n/f (MODEL.md section 8, "Poincare samples"): a
+/// row of the side table `<csv>.poincare.csv`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoincarePoint {
+    /// The boundary's cycle index n.
+    pub cycle: u64,
+    /// w_1 - y, m (NaN without material).
+    pub gap: f64,
+    /// u' - x', m/s (NaN without material).
+    pub slip: f64,
+    /// The machine's coordinate: y (kinematic, one_mass) or s1 (two_mass), m.
+    pub machine: f64,
+    /// Its velocity, m/s.
+    pub machine_velocity: f64,
+}
+
+/// Columns of `<csv>.poincare.csv` after `instance`, with their units.
+pub const POINCARE_COLUMNS: &[(&str, &str)] = &[
+    ("cycle", "-"),
+    ("w1_minus_y", "m"),
+    ("vu_minus_vx", "m/s"),
+    ("machine", "m"),
+    ("machine_velocity", "m/s"),
+];
+
 /// One CSV cell of a metric.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Cell {
@@ -85,6 +110,9 @@ macro_rules! metrics {
         #[derive(Clone, Debug, PartialEq)]
         pub struct Metrics {
             $( #[doc = $doc] pub $name: $ty, )*
+            /// `run.poincare = K`: the last K Poincare points of the run (not a column: the
+            /// side table `<csv>.poincare.csv`), oldest first.
+            pub poincare: Vec<PoincarePoint>,
         }
 
         /// Name, unit and meaning of every metric column, in order.
@@ -253,6 +281,7 @@ impl Metrics {
             transport_speed_min: f64::NAN,
             transport_speed_max: f64::NAN,
             sensitive: f64::NAN,
+            poincare: Vec::new(),
         }
     }
 

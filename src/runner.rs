@@ -101,6 +101,11 @@ pub fn run_sweep(
     };
     let mut first = 0u64;
     let mut batch = Vec::with_capacity(batch_len as usize);
+    let mut poincare = if sweep.run.poincare > 0 {
+        Some(crate::analysis::poincare::PoincareSink::create(sink.path())?)
+    } else {
+        None
+    };
     while first < total {
         let last = (first + batch_len).min(total);
         batch.clear();
@@ -114,6 +119,9 @@ pub fn run_sweep(
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
             sink.write(i, &sweep.column_values(i), m, precision)?;
+            if let Some(p) = poincare.as_mut() {
+                p.write(i, m, precision)?;
+            }
             report.stopped += m.stopped() as u64;
             report.tally(m);
             let (_, timing) = &batch[k];
@@ -121,6 +129,9 @@ pub fn run_sweep(
                 timing.t_end / timing.dt * crate::analysis::runs_per_instance(&sweep.run) as f64;
         }
         sink.flush()?;
+        if let Some(p) = poincare.as_mut() {
+            p.flush()?;
+        }
         report.instances = last;
         first = last;
         on_event(Event::Progress(first, total));

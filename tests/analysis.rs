@@ -51,3 +51,11 @@ fn an_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop() {
     let again = vibrosweep::analysis::run_batch(&mut be, &b, 0, &s.run).unwrap();
     assert_eq!(format!("{again:?}"), format!("{rows:?}"));
 }
+
+#[test]
+fn poincare_samples_show_period_1_then_period_2_along_the_throw_number() {
+    let rows = cpu(&batch(&sweep(crate::common::BOUNCING_POINCARE)));
+    assert_eq!((rows[0].period, rows[1].period), (1, 2));
+    crate::common::assert_samples_have_period(&rows[0], 1, 1e-9, "cpu");
+    crate::common::assert_samples_have_period(&rows[1], 2, 1e-9, "cpu");
+}

@@ -1688,3 +1688,21 @@ pub fn gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop() {
         assert_eq!(format!("{again:?}"), format!("{rows:?}"));
     });
 }
+
+pub fn gpu_poincare_samples_show_period_1_then_period_2() {
+    // tests/analysis.rs on the GPU, and each sample within f32 rounding of the reference's.
+    with_gpu("gpu_poincare_samples_show_period_1_then_period_2", |gpu| {
+        let b = batch(&sweep(crate::common::BOUNCING_POINCARE));
+        let (g, c) = (gpu.run_batch(&b).unwrap(), cpu(&b));
+        for (k, p) in [(0, 1), (1, 2)] {
+            assert_eq!(g[k].period, p as u32);
+            // f32 of a gap of a few mm: 1e-7 m.
+            crate::common::assert_samples_have_period(&g[k], p, 1e-7, "gpu");
+            for (x, y) in g[k].poincare.iter().zip(&c[k].poincare) {
+                assert_eq!(x.cycle, y.cycle);
+                assert!((x.gap - y.gap).abs() < 1e-6 + 1e-3 * y.gap.abs(), "{x:?} vs {y:?}");
+                assert!((x.machine_velocity - y.machine_velocity).abs() < 1e-5, "{x:?} vs {y:?}");
+            }
+        }
+    });
+}

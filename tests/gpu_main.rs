@@ -51,6 +51,7 @@ fn main() {
         gpu_frictionless_incline_accelerates_at_g_sin_theta,
         gpu_landing_transient_is_unsettled_until_it_dies,
         gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop,
+        gpu_poincare_samples_show_period_1_then_period_2,
     );
     t.run()
 }

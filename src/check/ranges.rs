@@ -264,6 +264,7 @@ impl RangeTable {
             step_check: StepCheck::Refine,
             period_max: self.run.period_max,
             ensemble: 0,
+            poincare: 0,
         }
     }
 }

@@ -5,7 +5,7 @@ use nalgebra::Vector2;
 use super::dynamics::{
     quad, vw, w, Aux, Body, Ctx, Friction, Mode, Phase, State, MACH, PHI, U, VU,
 };
-use crate::metrics::{FirstHalf, Metrics, WindowSums, IMPACT_SPEED};
+use crate::metrics::{FirstHalf, Metrics, PoincarePoint, WindowSums, IMPACT_SPEED};
 use crate::model::{Drive, Machine, MAX_LAYERS};
 use crate::sweep::Timing;
 
@@ -173,6 +173,9 @@ pub struct Window {
     /// [`crate::metrics::mid_boundary`]).
     mid: Option<(u64, f64)>,
     first_half: Option<FirstHalf>,
+    /// The last `samples_kept` Poincare points (`run.poincare`), oldest first.
+    samples: std::collections::VecDeque<PoincarePoint>,
+    samples_kept: usize,
 }
 
 impl Window {
@@ -235,6 +238,8 @@ impl Window {
             mid: crate::metrics::mid_boundary(timing.t_settle, timing.t_end, ctx.inst.frequency)
                 .map(|n| (n, n as f64 / ctx.inst.frequency - timing.t_settle)),
             first_half: None,
+            samples: std::collections::VecDeque::with_capacity(timing.poincare as usize),
+            samples_kept: timing.poincare as usize,
         }
     }
 
@@ -470,6 +475,33 @@ impl Window {
         }
         self.ring[idx] = p;
         self.n_points += 1;
+        if self.samples_kept > 0 {
+            self.keep_sample(ctx, s, aux);
+        }
+    }
+
+    /// Keep the Poincare point of this boundary for the side table (MODEL.md section 8).
+    fn keep_sample(&mut self, ctx: &Ctx, s: &State, aux: &Aux) {
+        let (machine, machine_velocity) = match ctx.body {
+            Body::Kinematic { .. } => (aux.y, aux.vy),
+            Body::TwoMass => (s[MACH], s[MACH + 1]),
+            _ => (s[MACH + 2], s[MACH + 3]),
+        };
+        let (gap, slip) = if ctx.k > 0 {
+            (s[w(0)] - aux.y, s[VU] - aux.vx)
+        } else {
+            (f64::NAN, f64::NAN)
+        };
+        if self.samples.len() == self.samples_kept {
+            self.samples.pop_front();
+        }
+        self.samples.push_back(PoincarePoint {
+            cycle: self.boundaries,
+            gap,
+            slip,
+            machine,
+            machine_velocity,
+        });
     }
 
     /// The window's sums at its end (state s at time t), for [`crate::metrics::finish`].
@@ -525,6 +557,8 @@ impl Window {
 
     /// The metrics at the end of the window (state s at time t).
     pub fn finish(&self, ctx: &Ctx, t: f64, s: &State, aux: &Aux, _mode: &Mode) -> Metrics {
-        crate::metrics::finish(&ctx.inst, &self.sums(ctx, t, s, aux))
+        let mut m = crate::metrics::finish(&ctx.inst, &self.sums(ctx, t, s, aux));
+        m.poincare = self.samples.iter().copied().collect();
+        m
     }
 }

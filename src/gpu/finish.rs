@@ -13,6 +13,36 @@ use crate::sweep::Timing;
 /// stays below 1e-3 (the reference's: 1e-7 and 1e-6).
 const ENERGY_ROUNDING: f64 = 1e-3;
 
+/// The Poincare samples a lane kept (`run.poincare`): its last K points, oldest first, from
+/// the ring slots n % K where the shader wrote point n (none for a stopped instance).
+pub fn poincare_samples(
+    inst: &Instance,
+    timing: &Timing,
+    s: &GpuState,
+    m: &Metrics,
+    words: &[f32],
+) -> Vec<crate::metrics::PoincarePoint> {
+    let k = timing.poincare as u64;
+    if k == 0 || m.stopped() || words.len() < 5 * k as usize {
+        return Vec::new();
+    }
+    let n = s.n_points as u64;
+    let lump = inst.material.is_some();
+    (n.saturating_sub(k)..n)
+        .map(|j| {
+            let w = &words[5 * (j % k) as usize..][..5];
+            let or_nan = |v: f32| if lump { v as f64 } else { f64::NAN };
+            crate::metrics::PoincarePoint {
+                cycle: w[0] as u64,
+                gap: or_nan(w[1]),
+                slip: or_nan(w[2]),
+                machine: w[3] as f64,
+                machine_velocity: w[4] as f64,
+            }
+        })
+        .collect()
+}
+
 /// The window's first half from the snapshot the shader took at the mid boundary (None when
 /// it took none).
 fn first_half(inst: &Instance, timing: &Timing, s: &GpuState) -> Option<FirstHalf> {

@@ -269,8 +269,9 @@ pub struct GpuParams {
     /// The cycle boundary that splits the window into halves (0: none), see
     /// [`crate::metrics::mid_boundary`].
     pub mid_k: u32,
-    /// Padding.
-    pub _pad1: u32,
+    /// Poincare points kept for the side table (`run.poincare`; 0: none), in the lane's ring
+    /// after its impact marks.
+    pub poincare_k: u32,
     /// A kinematic tray under a flying lump (cycle fractions of the drive phase): y's maximum,
     /// the maximum of the along-tray displacement, that displacement's amplitude (m), and the
     /// half-width around y's maximum of the arc where the gap's curvature z'' = g_w - y'' is
@@ -437,7 +438,7 @@ pub fn field_offsets() -> Vec<StructOffsets> {
             fields!(GpuParams; dt, freq, period, cyc_int, cyc_frac_hi, cyc_frac_lo, layers,
                 period_max, settle_k, settle_tau, end_k, end_tau, imp_k, imp_tau, imp_j, has_imp,
                 sb, cb, g_u, g_w, mach0, mach1, drv, m_t, m_l, c_tray, d_tray, c_layer, d_layer,
-                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, mid_k, _pad1, fly, qs, qs_n, tr),
+                e, f_k, f_s, kappa_l, w00, w01, w11, chatter_t, mid_k, poincare_k, fly, qs, qs_n, tr),
         ),
         (
             "State",

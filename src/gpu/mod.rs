@@ -179,7 +179,10 @@ impl GpuBackend {
         // Per lane: the largest lag differences, the Poincare ring, and the impacts counted at
         // the window's first lags + 1 cycle boundaries.
         let marks_at = 3 * lags + (lags + 1) * variant.poincare_dim() as usize;
-        let ring_stride = marks_at + lags + 1;
+        // Then the Poincare samples of the side table, 5 words each.
+        let samples_at = marks_at + lags + 1;
+        let kept = items.iter().map(|(_, t)| t.poincare).max().unwrap_or(0) as usize;
+        let ring_stride = samples_at + 5 * kept;
         let chunk = self.chunk_limit(ring_stride).min(items.len());
         let fits = self
             .buffers
@@ -261,8 +264,10 @@ impl GpuBackend {
             }
             for (k, (inst, timing)) in part.iter().enumerate() {
                 let lane = &ring[k * ring_stride..(k + 1) * ring_stride];
-                let (md, marks) = (&lane[..3 * lags], &lane[marks_at..]);
-                out.push(finish::metrics(inst, timing, &st[k], md, marks));
+                let (md, marks) = (&lane[..3 * lags], &lane[marks_at..samples_at]);
+                let mut m = finish::metrics(inst, timing, &st[k], md, marks);
+                m.poincare = finish::poincare_samples(inst, timing, &st[k], &m, &lane[samples_at..]);
+                out.push(m);
             }
         }
         Ok(out)

@@ -223,6 +223,7 @@ pub fn params(inst: &Instance, timing: &Timing) -> GpuParams {
         chatter_t: dt as f32,
         mid_k: crate::metrics::mid_boundary(timing.t_settle, timing.t_end, f)
             .map_or(0, |n| n as u32),
+        poincare_k: timing.poincare,
         ..GpuParams::default()
     };
     if let Some(imp) = inst.impulse {

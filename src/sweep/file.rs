@@ -74,6 +74,7 @@ pub(crate) struct RunFile {
     pub step_check: Option<StepCheck>,
     pub period_max: Option<f64>,
     pub ensemble: Option<f64>,
+    pub poincare: Option<f64>,
 }
 
 /// One `[[axis]]`: a key with one generator, or a `zip` of such entries.

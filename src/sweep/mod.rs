@@ -553,6 +553,7 @@ values = [0.0, 5.0, 10.0]
                 t_settle: 0.1,
                 t_end: 0.1 + 0.3,
                 period_max: 4,
+                poincare: 0,
                 unresolved: false
             }
         );

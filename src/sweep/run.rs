@@ -49,6 +49,8 @@ pub struct RunSpec {
     pub period_max: u32,
     /// Perturbed members per instance (MODEL.md section 8, ensemble spread; 0: none).
     pub ensemble: u32,
+    /// Poincare points kept per instance for the side table (0: none).
+    pub poincare: u32,
 }
 
 /// What a backend needs to know about time for one instance.
@@ -62,12 +64,17 @@ pub struct Timing {
     pub t_end: f64,
     /// Largest period searched for.
     pub period_max: u32,
+    /// The last Poincare points to keep (`run.poincare`; 0: none).
+    pub poincare: u32,
     /// The step is coarser than the contact needs (only under `step_check = "flag"`).
     pub unresolved: bool,
 }
 
 /// The most ensemble members per instance (each costs a run).
 pub const MAX_ENSEMBLE: u32 = 256;
+
+/// The most Poincare points kept per instance.
+pub const MAX_POINCARE: u32 = 4096;
 
 /// Relative slack when comparing a step with the contact's largest step.
 const STEP_SLACK: f64 = 1e-12;
@@ -135,6 +142,15 @@ impl RunSpec {
                 ))
             }
         };
+        let poincare = match r.poincare {
+            None => 0,
+            Some(k) if k.fract() == 0.0 && (0.0..=MAX_POINCARE as f64).contains(&k) => k as u32,
+            Some(k) => {
+                return Err(format!(
+                    "run.poincare = {k}: must be a whole number of points in 0..={MAX_POINCARE}"
+                ))
+            }
+        };
         Ok(RunSpec {
             settle,
             measure,
@@ -142,6 +158,7 @@ impl RunSpec {
             step_check: r.step_check.unwrap_or_default(),
             period_max,
             ensemble,
+            poincare,
         })
     }
 
@@ -170,6 +187,7 @@ impl RunSpec {
             t_settle,
             t_end: t_settle + self.measure.seconds(f),
             period_max: self.period_max,
+            poincare: self.poincare,
             unresolved: false,
         };
         let Some(hmax) = inst.max_contact_step() else {

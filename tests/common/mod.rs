@@ -326,3 +326,48 @@ pub fn ensemble_on_hopping_tray() -> String {
         .replace("measure_time = 0.2", "measure_time = 0.2\nensemble = 6")
         .replace("values = [0.2e-3, 0.3e-3]", "values = [0.3e-3, 0.4e-3]")
 }
+
+/// A rigid lump (e = 0.5) bouncing on a vertical kinematic tray at 50 Hz, settled 200 cycles and
+/// measured 64, keeping its last 8 Poincare points: a period-1 bounce at throw number 1.3 and a
+/// period-2 one at 4.7.
+pub const BOUNCING_POINCARE: &str = r#"
+[run]
+settle_cycles = 200
+measure_cycles = 64
+steps_per_cycle = 400
+poincare = 8
+[machine]
+kind = "kinematic"
+vibration_angle = 90.0
+throw_number = 2.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.5
+[material.friction]
+static = 0.5
+[[axis]]
+key = "machine.throw_number"
+values = [1.3, 4.7]
+"#;
+
+/// Assert that `m`'s Poincare samples (the last 8 of a 264-cycle run) repeat with period `p`
+/// and with no shorter one, in the gap w_1 - y (to `tol` m); `side` names the backend.
+pub fn assert_samples_have_period(m: &vibrosweep::metrics::Metrics, p: usize, tol: f64, side: &str) {
+    let s = &m.poincare;
+    assert_eq!(s.len(), 8, "{side}: {s:?}");
+    for (j, q) in s.iter().enumerate() {
+        assert_eq!(q.cycle, 257 + j as u64, "{side}: cycle indices {s:?}");
+    }
+    for j in 0..8 - p {
+        assert!((s[j].gap - s[j + p].gap).abs() <= tol, "{side}: not period {p}: {s:?}");
+    }
+    for q in 1..p {
+        assert!(
+            (0..8 - q).any(|j| (s[j].gap - s[j + q].gap).abs() > 100.0 * tol),
+            "{side}: period {q} < {p}: {s:?}"
+        );
+    }
+}
