@@ -102,7 +102,9 @@ pub fn run_sweep(
     let mut first = 0u64;
     let mut batch = Vec::with_capacity(batch_len as usize);
     let mut poincare = if sweep.run.poincare > 0 {
-        Some(crate::analysis::poincare::PoincareSink::create(sink.path())?)
+        Some(crate::analysis::poincare::PoincareSink::create(
+            sink.path(),
+        )?)
     } else {
         None
     };

@@ -24,7 +24,11 @@ fn a_landing_transient_is_unsettled_until_it_dies() {
     let long = cpu(&batch(&sweep(&drop_on_hopping_tray(0.5))));
     for (i, (s, l)) in short.iter().zip(&long).enumerate() {
         assert_eq!(s.regime, Some(Regime::Unsettled), "row {i} short: {s:?}");
-        assert_eq!((l.regime, l.period), (Some(Regime::Hop), 1), "row {i} long: {l:?}");
+        assert_eq!(
+            (l.regime, l.period),
+            (Some(Regime::Hop), 1),
+            "row {i} long: {l:?}"
+        );
     }
 }
 
@@ -39,14 +43,23 @@ fn an_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop() {
     // The row keeps the unperturbed metrics.
     assert_eq!(hop.transport_speed, plain[0].transport_speed);
     assert_eq!(chaos.transport_speed, plain[1].transport_speed);
-    assert_eq!((hop.regime, hop.period, hop.sensitive), (Some(Regime::Hop), 1, 0.0));
+    assert_eq!(
+        (hop.regime, hop.period, hop.sensitive),
+        (Some(Regime::Hop), 1, 0.0)
+    );
     // Perturbed by 1e-9, a period-1 hop keeps its speed to 1e-8 relative.
     let spread = hop.transport_speed_max - hop.transport_speed_min;
-    assert!(spread >= 0.0 && spread < 1e-8 * hop.transport_speed, "{hop:?}");
+    assert!(
+        spread >= 0.0 && spread < 1e-8 * hop.transport_speed,
+        "{hop:?}"
+    );
     assert!(hop.transport_speed_min <= hop.transport_speed);
     assert!(hop.transport_speed <= hop.transport_speed_max);
     assert_eq!(chaos.sensitive, 1.0, "{chaos:?}");
-    assert!(chaos.transport_speed_max - chaos.transport_speed_min > 5e-3, "{chaos:?}");
+    assert!(
+        chaos.transport_speed_max - chaos.transport_speed_min > 5e-3,
+        "{chaos:?}"
+    );
     // Members are deterministic: the same rows again.
     let again = vibrosweep::analysis::run_batch(&mut be, &b, 0, &s.run).unwrap();
     assert_eq!(format!("{again:?}"), format!("{rows:?}"));

@@ -1666,7 +1666,11 @@ pub fn gpu_landing_transient_is_unsettled_until_it_dies() {
             let (g, c) = (gpu.run_batch(&b).unwrap(), cpu(&b));
             for (i, (g, c)) in g.iter().zip(&c).enumerate() {
                 assert_eq!(g.regime, Some(regime), "settle {settle} row {i}: {g:?}");
-                assert_eq!((g.regime, g.period), (c.regime, c.period), "settle {settle} row {i}");
+                assert_eq!(
+                    (g.regime, g.period),
+                    (c.regime, c.period),
+                    "settle {settle} row {i}"
+                );
             }
         }
     });
@@ -1674,19 +1678,31 @@ pub fn gpu_landing_transient_is_unsettled_until_it_dies() {
 
 pub fn gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop() {
     // tests/analysis.rs on the GPU, whose members are perturbed by 2^-23 (one f32 ulp).
-    with_gpu("gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop", |gpu| {
-        let s = sweep(&crate::common::ensemble_on_hopping_tray());
-        let b = batch(&s);
-        let rows = vibrosweep::analysis::run_batch(gpu, &b, 0, &s.run).unwrap();
-        let (hop, chaos) = (&rows[0], &rows[1]);
-        assert_eq!((hop.regime, hop.period, hop.sensitive), (Some(Regime::Hop), 1, 0.0));
-        let spread = hop.transport_speed_max - hop.transport_speed_min;
-        assert!(spread >= 0.0 && spread < 1e-5 * hop.transport_speed, "{hop:?}");
-        assert_eq!(chaos.sensitive, 1.0, "{chaos:?}");
-        assert!(chaos.transport_speed_max - chaos.transport_speed_min > 5e-3, "{chaos:?}");
-        let again = vibrosweep::analysis::run_batch(gpu, &b, 0, &s.run).unwrap();
-        assert_eq!(format!("{again:?}"), format!("{rows:?}"));
-    });
+    with_gpu(
+        "gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop",
+        |gpu| {
+            let s = sweep(&crate::common::ensemble_on_hopping_tray());
+            let b = batch(&s);
+            let rows = vibrosweep::analysis::run_batch(gpu, &b, 0, &s.run).unwrap();
+            let (hop, chaos) = (&rows[0], &rows[1]);
+            assert_eq!(
+                (hop.regime, hop.period, hop.sensitive),
+                (Some(Regime::Hop), 1, 0.0)
+            );
+            let spread = hop.transport_speed_max - hop.transport_speed_min;
+            assert!(
+                spread >= 0.0 && spread < 1e-5 * hop.transport_speed,
+                "{hop:?}"
+            );
+            assert_eq!(chaos.sensitive, 1.0, "{chaos:?}");
+            assert!(
+                chaos.transport_speed_max - chaos.transport_speed_min > 5e-3,
+                "{chaos:?}"
+            );
+            let again = vibrosweep::analysis::run_batch(gpu, &b, 0, &s.run).unwrap();
+            assert_eq!(format!("{again:?}"), format!("{rows:?}"));
+        },
+    );
 }
 
 pub fn gpu_poincare_samples_show_period_1_then_period_2() {
@@ -1700,8 +1716,14 @@ pub fn gpu_poincare_samples_show_period_1_then_period_2() {
             crate::common::assert_samples_have_period(&g[k], p, 1e-7, "gpu");
             for (x, y) in g[k].poincare.iter().zip(&c[k].poincare) {
                 assert_eq!(x.cycle, y.cycle);
-                assert!((x.gap - y.gap).abs() < 1e-6 + 1e-3 * y.gap.abs(), "{x:?} vs {y:?}");
-                assert!((x.machine_velocity - y.machine_velocity).abs() < 1e-5, "{x:?} vs {y:?}");
+                assert!(
+                    (x.gap - y.gap).abs() < 1e-6 + 1e-3 * y.gap.abs(),
+                    "{x:?} vs {y:?}"
+                );
+                assert!(
+                    (x.machine_velocity - y.machine_velocity).abs() < 1e-5,
+                    "{x:?} vs {y:?}"
+                );
             }
         }
     });

@@ -449,11 +449,17 @@ fn run_section_rules() {
         &["run.period_max = 65", "1..=64"],
     );
     refused(
-        &edit("steps_per_cycle = 200", "steps_per_cycle = 200\nensemble = 2.5"),
+        &edit(
+            "steps_per_cycle = 200",
+            "steps_per_cycle = 200\nensemble = 2.5",
+        ),
         &["run.ensemble = 2.5", "0..=256"],
     );
     refused(
-        &edit("steps_per_cycle = 200", "steps_per_cycle = 200\npoincare = -1"),
+        &edit(
+            "steps_per_cycle = 200",
+            "steps_per_cycle = 200\npoincare = -1",
+        ),
         &["run.poincare = -1", "0..=4096"],
     );
     refused(

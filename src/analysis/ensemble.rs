@@ -32,7 +32,12 @@ fn seed(i: u64, j: u32) -> u64 {
 }
 
 /// Each instance followed by its `k` perturbed members (sweep indices from `first`).
-pub fn expand(batch: &[(Instance, Timing)], first: u64, k: u32, eps: f64) -> Vec<(Instance, Timing)> {
+pub fn expand(
+    batch: &[(Instance, Timing)],
+    first: u64,
+    k: u32,
+    eps: f64,
+) -> Vec<(Instance, Timing)> {
     let mut out = Vec::with_capacity(batch.len() * (k as usize + 1));
     for (n, (inst, timing)) in batch.iter().enumerate() {
         out.push((*inst, *timing));
@@ -60,7 +65,9 @@ pub fn reduce(runs: &[Metrics]) -> Metrics {
         .collect();
     let (lo, hi) = speeds
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
     let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
     m.transport_speed_min = lo;
     m.transport_speed_max = hi;
@@ -84,7 +91,10 @@ mod tests {
     fn sensitive_when_the_range_passes_the_speed_tolerance() {
         // Around 0.1 m/s the tolerance is 2 mm/s; around 0.01 m/s it is the 0.5 mm/s floor.
         let r = reduce(&[row(0.1), row(0.1012), row(0.0995)]);
-        assert_eq!((r.transport_speed_min, r.transport_speed_max), (0.0995, 0.1012));
+        assert_eq!(
+            (r.transport_speed_min, r.transport_speed_max),
+            (0.0995, 0.1012)
+        );
         assert_eq!(r.sensitive, 0.0);
         assert_eq!(reduce(&[row(0.1), row(0.1025)]).sensitive, 1.0);
         assert_eq!(reduce(&[row(0.01), row(0.0104)]).sensitive, 0.0);

@@ -842,7 +842,10 @@ impl<'a, O: Observer> Integrator<'a, O> {
         let (mid, end) = if (h - dt).abs() <= c.merge {
             (clk0.rotate(&rot_half), clk0.rotate(&rot_full))
         } else {
-            (clk0.rotate(&Rot::by(f, 0.5 * h)), clk0.rotate(&Rot::by(f, h)))
+            (
+                clk0.rotate(&Rot::by(f, 0.5 * h)),
+                clk0.rotate(&Rot::by(f, h)),
+            )
         };
         let flying = self.ballistic_gen::<B, C>();
         if flying {
@@ -855,15 +858,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
         } else {
             c.k1_ready(&self.ctx, &self.s, &self.mode);
             let pl = rk4_gen::<B, C>(
-                &self.ctx,
-                &mid,
-                &end,
-                &self.s,
-                &c.k1,
-                &self.mode,
-                h,
-                s1,
-                scratch,
+                &self.ctx, &mid, &end, &self.s, &c.k1, &self.mode, h, s1, scratch,
             );
             if pl {
                 self.stop = Some(Stop::Painleve);
@@ -877,8 +872,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
         // would be snapped after it: then the end derivatives now.
         let lazy = flying && self.mode.friction != Friction::Stick && !self.mode.rigid_contact;
         let pl = if lazy {
-            self.ctx
-                .aux_gen::<B, C>(&end, s1, &self.mode, &mut c.aux1)
+            self.ctx.aux_gen::<B, C>(&end, s1, &self.mode, &mut c.aux1)
         } else {
             self.ctx
                 .eval_gen::<B, C>(&end, s1, &self.mode, &mut c.k_end, &mut c.aux1)
@@ -1001,8 +995,7 @@ impl<'a, O: Observer> Integrator<'a, O> {
             let clk0 = Clock::at(self.ctx.inst.frequency, t_next);
             c.clk0 = clk0;
             let (mut t_cycle, mut next_cycle) = (c.t_cycle, c.next_cycle);
-            let changed =
-                self.pass_marks(t_next, c.merge, &mut t_cycle, &mut next_cycle, &c.aux0);
+            let changed = self.pass_marks(t_next, c.merge, &mut t_cycle, &mut next_cycle, &c.aux0);
             (c.t_cycle, c.next_cycle) = (t_cycle, next_cycle);
             if changed {
                 c.k1_at = None;

@@ -266,7 +266,8 @@ impl GpuBackend {
                 let lane = &ring[k * ring_stride..(k + 1) * ring_stride];
                 let (md, marks) = (&lane[..3 * lags], &lane[marks_at..samples_at]);
                 let mut m = finish::metrics(inst, timing, &st[k], md, marks);
-                m.poincare = finish::poincare_samples(inst, timing, &st[k], &m, &lane[samples_at..]);
+                m.poincare =
+                    finish::poincare_samples(inst, timing, &st[k], &m, &lane[samples_at..]);
                 out.push(m);
             }
         }

@@ -355,14 +355,22 @@ values = [1.3, 4.7]
 
 /// Assert that `m`'s Poincare samples (the last 8 of a 264-cycle run) repeat with period `p`
 /// and with no shorter one, in the gap w_1 - y (to `tol` m); `side` names the backend.
-pub fn assert_samples_have_period(m: &vibrosweep::metrics::Metrics, p: usize, tol: f64, side: &str) {
+pub fn assert_samples_have_period(
+    m: &vibrosweep::metrics::Metrics,
+    p: usize,
+    tol: f64,
+    side: &str,
+) {
     let s = &m.poincare;
     assert_eq!(s.len(), 8, "{side}: {s:?}");
     for (j, q) in s.iter().enumerate() {
         assert_eq!(q.cycle, 257 + j as u64, "{side}: cycle indices {s:?}");
     }
     for j in 0..8 - p {
-        assert!((s[j].gap - s[j + p].gap).abs() <= tol, "{side}: not period {p}: {s:?}");
+        assert!(
+            (s[j].gap - s[j + p].gap).abs() <= tol,
+            "{side}: not period {p}: {s:?}"
+        );
     }
     for q in 1..p {
         assert!(
