@@ -276,6 +276,25 @@ fn poincare() {
     for (var c = 0u; c < PD; c++) {
         ring[ring0 + here * PD + c] = p[c];
     }
+    if (P.poincare_k > 0u) {
+        // The side table's sample (src/analysis/poincare.rs), after the impact marks.
+        let at = ring0 + slots * PD + slots + (n_points % P.poincare_k) * 5u;
+        ring[at] = f32(cyc);
+        if (KMAX > 0u) {
+            ring[at + 1u] = s0[I_R];
+            ring[at + 2u] = s0[I_VU] - ax_vx;
+        }
+        if (MACHINE == 0u) {
+            ring[at + 3u] = ax_y;
+            ring[at + 4u] = ax_vy;
+        } else if (MACHINE == 1u) {
+            ring[at + 3u] = s0[I_M + 2u];
+            ring[at + 4u] = s0[I_M + 3u];
+        } else {
+            ring[at + 3u] = s0[I_M];
+            ring[at + 4u] = s0[I_M + 1u];
+        }
+    }
     n_points += 1u;
 }
 
@@ -319,6 +338,15 @@ fn cycle_boundary() {
         ring[idx * disp.ring_stride + 3u * lags + (lags + 1u) * PD + n_points] = f32(impacts);
     }
     acc[A_IMP_LAST] = f32(impacts);
+    if (KMAX > 0u && cyc == P.mid_k) {
+        // The first half of the window ends here (src/metrics.rs, halves_differ).
+        let um = df_add(u_hi, u_lo, s0[I_U]);
+        acc[A_UM_HI] = um.x;
+        acc[A_UM_LO] = um.y;
+        acc[A_SX_MID] = acc[A_SUM_X];
+        acc[A_SY_MID] = acc[A_SUM_Y];
+        acc[A_NC_MID] = f32(n_cycles);
+    }
     poincare();
 }
 

@@ -148,6 +148,22 @@ pub fn run_plan(
     };
     let mut first = plan.range.start;
     let mut batch = Vec::with_capacity(batch_len.min(1 << 20) as usize);
+    if sweep.run.poincare > 0 && sink.rows() > 0 {
+        // Its rows are not part of the run's commit record.
+        return Err(crate::error::Error::Usage(format!(
+            "{}: [run] poincare = {}: a run with a Poincare side table cannot be resumed; \
+             run it again with --force",
+            sink.path().display(),
+            sweep.run.poincare
+        )));
+    }
+    let mut poincare = if sweep.run.poincare > 0 {
+        Some(crate::analysis::poincare::PoincareSink::create(
+            sink.path(),
+        )?)
+    } else {
+        None
+    };
     while first < total {
         let last = first.saturating_add(batch_len).min(total);
         batch.clear();
@@ -157,14 +173,21 @@ pub fn run_plan(
         let t_setup = Instant::now();
         backend.prepare(&batch, &mut |e| on_event(Event::Setup(e)))?;
         report.setup += t_setup.elapsed();
-        let rows = backend.run_batch(&batch)?;
+        let rows = crate::analysis::run_batch(backend, &batch, first, &sweep.run)?;
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
             sink.write(i, &sweep.column_values(i), m, precision)?;
+            if let Some(p) = poincare.as_mut() {
+                p.write(i, m, precision)?;
+            }
             report.stopped += m.stopped() as u64;
             report.tally(m);
             let (_, timing) = &batch[k];
-            report.instance_steps += timing.t_end / timing.dt;
+            report.instance_steps +=
+                timing.t_end / timing.dt * crate::analysis::runs_per_instance(&sweep.run) as f64;
+        }
+        if let Some(p) = poincare.as_mut() {
+            p.flush()?;
         }
         let flow = after_batch(sink, last)?;
         report.instances += last - first;
