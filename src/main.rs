@@ -96,101 +96,13 @@ enum Command {
     },
     /// Check a sweep file and print its size, work and output estimates for a backend, with
     /// warnings where the window is too short for the period search or settling too short.
-    Validate {
-        /// The sweep file (TOML).
-        sweep: PathBuf,
-        /// The backend to estimate for (gpu: a short probe on the adapter, its shader compile
-        /// given apart).
-        #[arg(long, value_enum, default_value = "cpu")]
-        backend: BackendChoice,
-        /// GPU adapter: a case-insensitive part of its name (see `vibrosweep adapters`).
-        #[arg(long)]
-        adapter: Option<String>,
-        /// Worker threads for the CPU backend (default: one per core).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Above this many instances, check an even sample of them (and warn that `run`
-        /// refuses the sweep without --max-instances).
-        #[arg(long, value_name = "N", default_value_t = study::DEFAULT_MAX_INSTANCES)]
-        max_instances: u64,
-    },
+    Validate(ValidateArgs),
     /// Write the time series of one instance as CSV (the paper's oscillograms).
     #[command(after_help = vibrosweep::output::trace::columns_help())]
-    Trace {
-        /// The sweep file (TOML).
-        sweep: PathBuf,
-        /// Instance index (from 0, as in the results CSV).
-        #[arg(long)]
-        instance: u64,
-        /// Output CSV (default: standard output).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Keep every n-th step (contact changes and events are always kept).
-        #[arg(long, default_value_t = 1)]
-        every: u64,
-        /// Overwrite an existing output file.
-        #[arg(long)]
-        force: bool,
-        /// Also draw chosen cycles as an oscillogram (PNG or SVG): tray x and y, material u
-        /// and w, velocities, normal and friction force, stick/slide/flight shaded, the
-        /// measured window marked. Without --out, no CSV is written.
-        #[arg(long)]
-        plot: Option<PathBuf>,
-        /// With --plot: how many whole cycles to draw.
-        #[arg(long, default_value_t = 3)]
-        cycles: u64,
-        /// With --plot: the first cycle drawn (from 0 at t = 0; default: the run's last ones).
-        #[arg(long)]
-        from_cycle: Option<u64>,
-        /// With --plot: phase portraits (tray y against y'; layer 1 relative to the tray)
-        /// instead of the time series.
-        #[arg(long)]
-        portrait: bool,
-    },
+    Trace(TraceArgs),
     /// Run a sample of a sweep on a backend and on the f64 reference (as an ensemble of
     /// perturbed runs per instance) and judge their agreement; exit code 1 when a verdict fails.
-    Check {
-        /// The sweep file (TOML).
-        sweep: PathBuf,
-        /// Instances to sample (all when the sweep is smaller).
-        #[arg(long, default_value_t = 200)]
-        sample: usize,
-        /// Seed of the sample and of the perturbations.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// The backend checked against the reference (cpu checks the reference against itself).
-        #[arg(long, value_enum, default_value = "gpu")]
-        backend: BackendChoice,
-        /// GPU adapter: a case-insensitive part of its name (see `vibrosweep adapters`).
-        #[arg(long)]
-        adapter: Option<String>,
-        /// Worker threads of the reference ensembles (default: one per core).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Check the reference itself, run on inputs perturbed at the f32 scale with seeds of
-        /// its own, instead of --backend: the rates an ideal f32 backend would reach here.
-        #[arg(long)]
-        calibrate: bool,
-        /// Relative size of the ensemble's perturbations (default 2^-24, the scale of one f32
-        /// rounding); larger values show which robust instances are only weakly chaotic.
-        #[arg(long, default_value_t = vibrosweep::check::F32_EPS)]
-        perturbation: f64,
-        /// With --calibrate: also multiply every state component by 1 + EPS r (r uniform in
-        /// [-1, 1)) after every step, a stand-in for a backend that rounds its state at every
-        /// step (an f32 integrator: about 6e-8); shows what agreement such rounding allows.
-        #[arg(long, default_value_t = 0.0)]
-        step_noise: f64,
-        /// Relative state noise EPS given to the perturbed ensemble members after every step
-        /// (default 6e-8, f32's unit roundoff: the members round all along as an f32 run does,
-        /// so that chaotic instances whose runs part late are found sensitive; 0: members
-        /// differ by their inputs only).
-        #[arg(long, default_value_t = vibrosweep::check::CheckOptions::default().member_step_noise)]
-        member_step_noise: f64,
-        /// Reference runs per sampled instance: the unperturbed one and ENSEMBLE - 1 perturbed
-        /// ones (at least 8). Larger ensembles estimate a sensitive instance's range better.
-        #[arg(long, default_value_t = vibrosweep::check::CheckOptions::default().ensemble)]
-        ensemble: usize,
-    },
+    Check(CheckArgs),
     /// Draw a metric of a results CSV: a map over two swept axes (colour bar, the
     /// transport_speed = 0 contour; regime and direction as categories), small multiples over
     /// a third (--facet), or a line plot over one axis. PNG or SVG by --out's extension.
@@ -268,6 +180,103 @@ struct RegionsArgs {
     /// Overwrite an existing regions CSV.
     #[arg(long)]
     force: bool,
+}
+
+#[derive(clap::Args)]
+struct ValidateArgs {
+    /// The sweep file (TOML).
+    sweep: PathBuf,
+    /// The backend to estimate for (gpu: a short probe on the adapter, its shader compile
+    /// given apart).
+    #[arg(long, value_enum, default_value = "cpu")]
+    backend: BackendChoice,
+    /// GPU adapter: a case-insensitive part of its name (see `vibrosweep adapters`).
+    #[arg(long)]
+    adapter: Option<String>,
+    /// Worker threads for the CPU backend (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Above this many instances, check an even sample of them (and warn that `run`
+    /// refuses the sweep without --max-instances).
+    #[arg(long, value_name = "N", default_value_t = study::DEFAULT_MAX_INSTANCES)]
+    max_instances: u64,
+}
+
+#[derive(clap::Args)]
+struct TraceArgs {
+    /// The sweep file (TOML).
+    sweep: PathBuf,
+    /// Instance index (from 0, as in the results CSV).
+    #[arg(long)]
+    instance: u64,
+    /// Output CSV (default: standard output).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Keep every n-th step (contact changes and events are always kept).
+    #[arg(long, default_value_t = 1)]
+    every: u64,
+    /// Overwrite an existing output file.
+    #[arg(long)]
+    force: bool,
+    /// Also draw chosen cycles as an oscillogram (PNG or SVG): tray x and y, material u
+    /// and w, velocities, normal and friction force, stick/slide/flight shaded, the
+    /// measured window marked. Without --out, no CSV is written.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// With --plot: how many whole cycles to draw.
+    #[arg(long, default_value_t = 3)]
+    cycles: u64,
+    /// With --plot: the first cycle drawn (from 0 at t = 0; default: the run's last ones).
+    #[arg(long)]
+    from_cycle: Option<u64>,
+    /// With --plot: phase portraits (tray y against y'; layer 1 relative to the tray)
+    /// instead of the time series.
+    #[arg(long)]
+    portrait: bool,
+}
+
+#[derive(clap::Args)]
+struct CheckArgs {
+    /// The sweep file (TOML).
+    sweep: PathBuf,
+    /// Instances to sample (all when the sweep is smaller).
+    #[arg(long, default_value_t = 200)]
+    sample: usize,
+    /// Seed of the sample and of the perturbations.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The backend checked against the reference (cpu checks the reference against itself).
+    #[arg(long, value_enum, default_value = "gpu")]
+    backend: BackendChoice,
+    /// GPU adapter: a case-insensitive part of its name (see `vibrosweep adapters`).
+    #[arg(long)]
+    adapter: Option<String>,
+    /// Worker threads of the reference ensembles (default: one per core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Check the reference itself, run on inputs perturbed at the f32 scale with seeds of
+    /// its own, instead of --backend: the rates an ideal f32 backend would reach here.
+    #[arg(long)]
+    calibrate: bool,
+    /// Relative size of the ensemble's perturbations (default 2^-24, the scale of one f32
+    /// rounding); larger values show which robust instances are only weakly chaotic.
+    #[arg(long, default_value_t = vibrosweep::check::F32_EPS)]
+    perturbation: f64,
+    /// With --calibrate: also multiply every state component by 1 + EPS r (r uniform in
+    /// [-1, 1)) after every step, a stand-in for a backend that rounds its state at every
+    /// step (an f32 integrator: about 6e-8); shows what agreement such rounding allows.
+    #[arg(long, default_value_t = 0.0)]
+    step_noise: f64,
+    /// Relative state noise EPS given to the perturbed ensemble members after every step
+    /// (default 6e-8, f32's unit roundoff: the members round all along as an f32 run does,
+    /// so that chaotic instances whose runs part late are found sensitive; 0: members
+    /// differ by their inputs only).
+    #[arg(long, default_value_t = vibrosweep::check::CheckOptions::default().member_step_noise)]
+    member_step_noise: f64,
+    /// Reference runs per sampled instance: the unperturbed one and ENSEMBLE - 1 perturbed
+    /// ones (at least 8). Larger ensembles estimate a sensitive instance's range better.
+    #[arg(long, default_value_t = vibrosweep::check::CheckOptions::default().ensemble)]
+    ensemble: usize,
 }
 
 /// `<dir>/<stem><suffix>` beside a results CSV.
@@ -484,106 +493,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Validate {
-            sweep,
-            backend,
-            adapter,
-            threads,
-            max_instances,
-        } => {
-            check_threads("validate", threads)?;
-            let (sw, summary) = study::load_within(&sweep, max_instances)?;
-            let n = summary.instances;
-            if summary.checked < n {
-                println!(
-                    "{}: valid as far as a sample of {} instances shows ({} of them: above \
-                     --max-instances {}, `run` refuses it unless given a larger one; the counts \
-                     below are estimates)",
-                    sweep.display(),
-                    human::grouped(summary.checked),
-                    human::count(n as f64),
-                    human::grouped(max_instances)
-                );
-            } else {
-                println!("{}: valid", sweep.display());
-            }
-            let shape = if summary.kinematic_lump == n {
-                " (every one a kinematic tray with a lump)".to_string()
-            } else if summary.kinematic_lump > 0 {
-                format!(
-                    " ({} a kinematic tray with a lump)",
-                    human::grouped(summary.kinematic_lump)
-                )
-            } else {
-                String::new()
-            };
-            println!("  instances:      {}{shape}", human::grouped(n));
-            if !sw.columns().is_empty() {
-                println!("  columns swept:  {}", sw.columns().join(", "));
-            }
-            println!(
-                "  steps:          {} per instance (max), {} in all",
-                human::count(summary.max_steps),
-                human::count(summary.total_steps)
-            );
-            if summary.refined > 0 {
-                println!(
-                    "  refined:        {} instances got a finer step for their contact",
-                    summary.refined
-                );
-            }
-            if summary.unresolved > 0 {
-                println!("  unresolved:     {} instances run with a step too coarse for their contact (flagged)", summary.unresolved);
-            }
-            let mut be = study::make_backend(
-                backend.into(),
-                threads,
-                adapter.as_deref(),
-                &summary,
-                &mut |l| eprintln!("vibrosweep: {l}"),
-            )?;
-            // A GPU needs its lanes full to show its pace: a whole batch, and longer runs.
-            let (lanes, probe_steps) = match be.name() {
-                "gpu" => (be.preferred_batch() as u64, 6000.0),
-                _ => (8 * rayon::current_num_threads().max(1) as u64, 2000.0),
-            };
-            let probe = vibrosweep::runner::probe(&sw, be.as_mut(), lanes, probe_steps)?;
-            for e in &probe.setup {
-                let t = e.seconds.unwrap_or(0.0);
-                println!(
-                    "  setup:          {} took {}{}",
-                    e.what,
-                    human::duration(t),
-                    if t <= 1.0 {
-                        " (the driver had it cached)"
-                    } else if e.first {
-                        " (its first build on this adapter: a run pays it once, later ones take it from the driver's cache)"
-                    } else {
-                        " (built here before, but no longer in the driver's cache)"
-                    }
-                );
-            }
-            println!(
-                "  work:           about {} on {} ({}), setup apart: {:.2e} instance-steps/s measured on {} probe instances of up to {} steps",
-                human::duration(summary.total_steps / probe.steps_per_s),
-                be.name(),
-                be.device(),
-                probe.steps_per_s,
-                probe.instances,
-                probe_steps
-            );
-            println!(
-                "  output:         about {}: {} columns, ~{} bytes per row",
-                human::bytes(probe.row_bytes * n as f64),
-                probe.columns,
-                probe.row_bytes.round()
-            );
-            println!("  to:             {}", study::default_output(&sw).display());
-            for w in validate_warnings(&sw, &summary)? {
-                println!("  warning:        {w}");
-            }
-            Ok(ExitCode::SUCCESS)
-        }
+        Command::Validate(a) => validate_command(a),
         Command::Plot(a) => plot_command(a),
         Command::Regions(a) => regions_command(a),
         Command::Report { result, out, force } => {
@@ -601,207 +511,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Trace {
-            sweep,
-            instance,
-            out,
-            every,
-            force,
-            plot,
-            cycles,
-            from_cycle,
-            portrait,
-        } => {
-            if every == 0 {
-                return Err(Error::Usage(
-                    "trace: --every 0: must be a whole number >= 1 (keep every n-th step; 1 keeps all)"
-                        .to_string(),
-                )
-                .into());
-            }
-            let sw = Sweep::load(&sweep)?;
-            let n = sw.instance_count();
-            if instance >= n {
-                return Err(Error::Usage(format!(
-                    "--instance {instance}: the sweep has {n} instances (0..={})",
-                    n.saturating_sub(1)
-                ))
-                .into());
-            }
-            let (inst, timing) = sw.instance(instance)?;
-            if let Some(image) = plot {
-                let span = vibrosweep::plot::oscillogram::cycle_span(
-                    inst.frequency,
-                    timing.t_end,
-                    from_cycle,
-                    cycles,
-                )?;
-                vibrosweep::plot::ImageFormatCheck::check(&image)?;
-                csv_sink::prepare_output(&image, force)?;
-                if let Some(path) = &out {
-                    csv_sink::prepare_output(path, force)?;
-                }
-                let title = format!(
-                    "{} instance {instance}: {}",
-                    sweep.display(),
-                    sw.point(instance)
-                );
-                let m = vibrosweep::study::plot_trace(
-                    &inst,
-                    &timing,
-                    every,
-                    span,
-                    out.as_deref(),
-                    &image,
-                    &title,
-                    portrait,
-                )?;
-                eprintln!(
-                    "vibrosweep: trace of instance {instance} ({}) -> {}{}: transport_speed {} m/s, regime {}",
-                    sw.point(instance),
-                    image.display(),
-                    out.as_ref().map(|p| format!(" and {}", p.display())).unwrap_or_default(),
-                    csv_sink::format_real(m.transport_speed),
-                    m.regime.map(|r| r.as_str()).unwrap_or("NaN")
-                );
-                return Ok(ExitCode::SUCCESS);
-            }
-            let label = out
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| "stdout".into());
-            let m = match &out {
-                Some(path) => {
-                    csv_sink::prepare_output(path, force)?;
-                    let f = std::fs::File::create(path)
-                        .with_context(|| format!("{}", path.display()))?;
-                    vibrosweep::study::write_trace(
-                        &inst,
-                        &timing,
-                        std::io::BufWriter::new(f),
-                        every,
-                        &label,
-                    )?
-                }
-                None => {
-                    let stdout = std::io::stdout().lock();
-                    match vibrosweep::study::write_trace(
-                        &inst,
-                        &timing,
-                        std::io::BufWriter::new(stdout),
-                        every,
-                        &label,
-                    ) {
-                        // The reader closed the pipe (`| head`): the trace ends there, quietly.
-                        Err(e) if vibrosweep::output::trace::is_broken_pipe(&e) => {
-                            return Ok(ExitCode::SUCCESS)
-                        }
-                        other => other?,
-                    }
-                }
-            };
-            eprintln!(
-                "vibrosweep: trace of instance {instance} ({}) -> {label}: transport_speed {} m/s, regime {}",
-                sw.point(instance),
-                csv_sink::format_real(m.transport_speed),
-                m.regime.map(|r| r.as_str()).unwrap_or("NaN")
-            );
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Check {
-            sweep,
-            sample,
-            seed,
-            backend,
-            adapter,
-            threads,
-            calibrate,
-            perturbation,
-            step_noise,
-            member_step_noise,
-            ensemble,
-        } => {
-            if !(perturbation > 0.0 && perturbation < 1e-2) {
-                return Err(Error::Usage(format!(
-                    "check: --perturbation {perturbation}: must be in (0, 0.01) (relative size)"
-                ))
-                .into());
-            }
-            for (flag, eps) in [
-                ("--step-noise", step_noise),
-                ("--member-step-noise", member_step_noise),
-            ] {
-                if !(0.0..1e-2).contains(&eps) {
-                    return Err(Error::Usage(format!(
-                        "check: {flag} {eps:e}: must be in [0, 0.01) (relative size)"
-                    ))
-                    .into());
-                }
-            }
-            if step_noise > 0.0 && !calibrate {
-                return Err(Error::Usage(format!(
-                    "check: --step-noise {step_noise:e} needs --calibrate (it perturbs the calibrating reference, not --backend)"
-                ))
-                .into());
-            }
-            if sample == 0 {
-                return Err(Error::Usage(
-                    "check: --sample 0 checks nothing and would pass; give --sample N with N >= 1"
-                        .into(),
-                )
-                .into());
-            }
-            if !(8..=4096).contains(&ensemble) {
-                return Err(Error::Usage(format!(
-                    "check: --ensemble {ensemble}: must be in 8..=4096 (the unperturbed run and at least 7 perturbed ones)"
-                ))
-                .into());
-            }
-            check_threads("check", threads)?;
-            // check runs a sample: a grid above the run limit is validated on a sample too.
-            let (sw, summary) = study::load_within(&sweep, study::DEFAULT_MAX_INSTANCES)?;
-            let mut checked: Box<dyn Backend> = if calibrate {
-                Box::new(vibrosweep::check::Perturbed::new(
-                    CpuBackend::new(threads)?.with_step_noise(step_noise),
-                    seed,
-                    perturbation,
-                ))
-            } else {
-                study::make_backend(
-                    backend.into(),
-                    threads,
-                    adapter.as_deref(),
-                    &summary,
-                    &mut |l| eprintln!("vibrosweep: {l}"),
-                )?
-            };
-            let mut reference = CpuBackend::new(threads)?;
-            let opts = vibrosweep::check::CheckOptions {
-                sample,
-                seed,
-                perturbation,
-                member_step_noise,
-                ensemble,
-                ..Default::default()
-            };
-            eprintln!(
-                "vibrosweep: checking {} of {} instances of {} on {} against {} (ensembles of {})",
-                sample.min(sw.instance_count() as usize),
-                sw.instance_count(),
-                sweep.display(),
-                checked.device(),
-                reference.device(),
-                opts.ensemble
-            );
-            let report =
-                vibrosweep::check::check_sweep(&sw, checked.as_mut(), &mut reference, &opts)?;
-            println!("{report}");
-            Ok(if report.passed() {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::from(1)
-            })
-        }
+        Command::Trace(a) => trace_command(a),
+        Command::Check(a) => check_command(a),
         Command::Adapters => {
             let found = vibrosweep::gpu::list_adapters();
             if found.is_empty() {
@@ -1010,4 +721,311 @@ fn progress_bar(total: u64) -> ProgressBar {
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar
+}
+
+fn validate_command(a: ValidateArgs) -> anyhow::Result<ExitCode> {
+    let ValidateArgs {
+        sweep,
+        backend,
+        adapter,
+        threads,
+        max_instances,
+    } = a;
+    check_threads("validate", threads)?;
+    let (sw, summary) = study::load_within(&sweep, max_instances)?;
+    let n = summary.instances;
+    if summary.checked < n {
+        println!(
+            "{}: valid as far as a sample of {} instances shows ({} of them: above \
+                 --max-instances {}, `run` refuses it unless given a larger one; the counts \
+                 below are estimates)",
+            sweep.display(),
+            human::grouped(summary.checked),
+            human::count(n as f64),
+            human::grouped(max_instances)
+        );
+    } else {
+        println!("{}: valid", sweep.display());
+    }
+    let shape = if summary.kinematic_lump == n {
+        " (every one a kinematic tray with a lump)".to_string()
+    } else if summary.kinematic_lump > 0 {
+        format!(
+            " ({} a kinematic tray with a lump)",
+            human::grouped(summary.kinematic_lump)
+        )
+    } else {
+        String::new()
+    };
+    println!("  instances:      {}{shape}", human::grouped(n));
+    if !sw.columns().is_empty() {
+        println!("  columns swept:  {}", sw.columns().join(", "));
+    }
+    println!(
+        "  steps:          {} per instance (max), {} in all",
+        human::count(summary.max_steps),
+        human::count(summary.total_steps)
+    );
+    if summary.refined > 0 {
+        println!(
+            "  refined:        {} instances got a finer step for their contact",
+            summary.refined
+        );
+    }
+    if summary.unresolved > 0 {
+        println!(
+            "  unresolved:     {} instances run with a step too coarse for their contact (flagged)",
+            summary.unresolved
+        );
+    }
+    let mut be = study::make_backend(
+        backend.into(),
+        threads,
+        adapter.as_deref(),
+        &summary,
+        &mut |l| eprintln!("vibrosweep: {l}"),
+    )?;
+    // A GPU needs its lanes full to show its pace: a whole batch, and longer runs.
+    let (lanes, probe_steps) = match be.name() {
+        "gpu" => (be.preferred_batch() as u64, 6000.0),
+        _ => (8 * rayon::current_num_threads().max(1) as u64, 2000.0),
+    };
+    let probe = vibrosweep::runner::probe(&sw, be.as_mut(), lanes, probe_steps)?;
+    for e in &probe.setup {
+        let t = e.seconds.unwrap_or(0.0);
+        println!(
+            "  setup:          {} took {}{}",
+            e.what,
+            human::duration(t),
+            if t <= 1.0 {
+                " (the driver had it cached)"
+            } else if e.first {
+                " (its first build on this adapter: a run pays it once, later ones take it from the driver's cache)"
+            } else {
+                " (built here before, but no longer in the driver's cache)"
+            }
+        );
+    }
+    println!(
+            "  work:           about {} on {} ({}), setup apart: {:.2e} instance-steps/s measured on {} probe instances of up to {} steps",
+            human::duration(summary.total_steps / probe.steps_per_s),
+            be.name(),
+            be.device(),
+            probe.steps_per_s,
+            probe.instances,
+            probe_steps
+        );
+    println!(
+        "  output:         about {}: {} columns, ~{} bytes per row",
+        human::bytes(probe.row_bytes * n as f64),
+        probe.columns,
+        probe.row_bytes.round()
+    );
+    println!("  to:             {}", study::default_output(&sw).display());
+    for w in validate_warnings(&sw, &summary)? {
+        println!("  warning:        {w}");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn trace_command(a: TraceArgs) -> anyhow::Result<ExitCode> {
+    let TraceArgs {
+        sweep,
+        instance,
+        out,
+        every,
+        force,
+        plot,
+        cycles,
+        from_cycle,
+        portrait,
+    } = a;
+    if every == 0 {
+        return Err(Error::Usage(
+            "trace: --every 0: must be a whole number >= 1 (keep every n-th step; 1 keeps all)"
+                .to_string(),
+        )
+        .into());
+    }
+    let sw = Sweep::load(&sweep)?;
+    let n = sw.instance_count();
+    if instance >= n {
+        return Err(Error::Usage(format!(
+            "--instance {instance}: the sweep has {n} instances (0..={})",
+            n.saturating_sub(1)
+        ))
+        .into());
+    }
+    let (inst, timing) = sw.instance(instance)?;
+    if let Some(image) = plot {
+        let span = vibrosweep::plot::oscillogram::cycle_span(
+            inst.frequency,
+            timing.t_end,
+            from_cycle,
+            cycles,
+        )?;
+        vibrosweep::plot::ImageFormatCheck::check(&image)?;
+        csv_sink::prepare_output(&image, force)?;
+        if let Some(path) = &out {
+            csv_sink::prepare_output(path, force)?;
+        }
+        let title = format!(
+            "{} instance {instance}: {}",
+            sweep.display(),
+            sw.point(instance)
+        );
+        let m = vibrosweep::study::plot_trace(
+            &inst,
+            &timing,
+            every,
+            span,
+            out.as_deref(),
+            &image,
+            &title,
+            portrait,
+        )?;
+        eprintln!(
+                "vibrosweep: trace of instance {instance} ({}) -> {}{}: transport_speed {} m/s, regime {}",
+                sw.point(instance),
+                image.display(),
+                out.as_ref().map(|p| format!(" and {}", p.display())).unwrap_or_default(),
+                csv_sink::format_real(m.transport_speed),
+                m.regime.map(|r| r.as_str()).unwrap_or("NaN")
+            );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let label = out
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| "stdout".into());
+    let m = match &out {
+        Some(path) => {
+            csv_sink::prepare_output(path, force)?;
+            let f = std::fs::File::create(path).with_context(|| format!("{}", path.display()))?;
+            vibrosweep::study::write_trace(
+                &inst,
+                &timing,
+                std::io::BufWriter::new(f),
+                every,
+                &label,
+            )?
+        }
+        None => {
+            let stdout = std::io::stdout().lock();
+            match vibrosweep::study::write_trace(
+                &inst,
+                &timing,
+                std::io::BufWriter::new(stdout),
+                every,
+                &label,
+            ) {
+                // The reader closed the pipe (`| head`): the trace ends there, quietly.
+                Err(e) if vibrosweep::output::trace::is_broken_pipe(&e) => {
+                    return Ok(ExitCode::SUCCESS)
+                }
+                other => other?,
+            }
+        }
+    };
+    eprintln!(
+            "vibrosweep: trace of instance {instance} ({}) -> {label}: transport_speed {} m/s, regime {}",
+            sw.point(instance),
+            csv_sink::format_real(m.transport_speed),
+            m.regime.map(|r| r.as_str()).unwrap_or("NaN")
+        );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn check_command(a: CheckArgs) -> anyhow::Result<ExitCode> {
+    let CheckArgs {
+        sweep,
+        sample,
+        seed,
+        backend,
+        adapter,
+        threads,
+        calibrate,
+        perturbation,
+        step_noise,
+        member_step_noise,
+        ensemble,
+    } = a;
+    if !(perturbation > 0.0 && perturbation < 1e-2) {
+        return Err(Error::Usage(format!(
+            "check: --perturbation {perturbation}: must be in (0, 0.01) (relative size)"
+        ))
+        .into());
+    }
+    for (flag, eps) in [
+        ("--step-noise", step_noise),
+        ("--member-step-noise", member_step_noise),
+    ] {
+        if !(0.0..1e-2).contains(&eps) {
+            return Err(Error::Usage(format!(
+                "check: {flag} {eps:e}: must be in [0, 0.01) (relative size)"
+            ))
+            .into());
+        }
+    }
+    if step_noise > 0.0 && !calibrate {
+        return Err(Error::Usage(format!(
+                "check: --step-noise {step_noise:e} needs --calibrate (it perturbs the calibrating reference, not --backend)"
+            ))
+            .into());
+    }
+    if sample == 0 {
+        return Err(Error::Usage(
+            "check: --sample 0 checks nothing and would pass; give --sample N with N >= 1".into(),
+        )
+        .into());
+    }
+    if !(8..=4096).contains(&ensemble) {
+        return Err(Error::Usage(format!(
+                "check: --ensemble {ensemble}: must be in 8..=4096 (the unperturbed run and at least 7 perturbed ones)"
+            ))
+            .into());
+    }
+    check_threads("check", threads)?;
+    // check runs a sample: a grid above the run limit is validated on a sample too.
+    let (sw, summary) = study::load_within(&sweep, study::DEFAULT_MAX_INSTANCES)?;
+    let mut checked: Box<dyn Backend> = if calibrate {
+        Box::new(vibrosweep::check::Perturbed::new(
+            CpuBackend::new(threads)?.with_step_noise(step_noise),
+            seed,
+            perturbation,
+        ))
+    } else {
+        study::make_backend(
+            backend.into(),
+            threads,
+            adapter.as_deref(),
+            &summary,
+            &mut |l| eprintln!("vibrosweep: {l}"),
+        )?
+    };
+    let mut reference = CpuBackend::new(threads)?;
+    let opts = vibrosweep::check::CheckOptions {
+        sample,
+        seed,
+        perturbation,
+        member_step_noise,
+        ensemble,
+        ..Default::default()
+    };
+    eprintln!(
+        "vibrosweep: checking {} of {} instances of {} on {} against {} (ensembles of {})",
+        sample.min(sw.instance_count() as usize),
+        sw.instance_count(),
+        sweep.display(),
+        checked.device(),
+        reference.device(),
+        opts.ensemble
+    );
+    let report = vibrosweep::check::check_sweep(&sw, checked.as_mut(), &mut reference, &opts)?;
+    println!("{report}");
+    Ok(if report.passed() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
