@@ -3,14 +3,15 @@
 # start munged, slurmctld and slurmd on loopback (no systemd), submit SWEEP (default
 # sweeps/default.toml) as a 4-task array and its merge with scripts/slurm/submit.sh, wait,
 # and compare the merged CSV byte for byte with one run of the whole sweep. Stops every
-# daemon it started, by its PID. Needs root (packages, munge user) and target/release.
+# daemon it started, by its PID. Needs root (packages, munge user) and a built binary:
+# $VIBROSWEEP_BIN, else target/release/vibrosweep (built if missing).
 # Tested on Debian 12 (Slurm 22.05, munge 0.5.15). Everything goes under $BASE.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 SWEEP=${1:-sweeps/default.toml}
 TASKS=4
 BASE=$(mktemp -d /tmp/vibrosweep-slurm.XXXXXX)
-BIN=$PWD/target/release/vibrosweep
+BIN=${VIBROSWEEP_BIN:-$PWD/target/release/vibrosweep}
 HOST=$(hostname -s)
 export SLURM_CONF=$BASE/etc/slurm.conf
 SOCK=$BASE/munge/run/munge.socket.2
