@@ -6,7 +6,7 @@
 //! more, or all of a small grid) without a panic, each refusal one line, and never hang.
 //!
 //! Cases: VIBROSWEEP_FUZZ_CASES (default 10,000, about 2 s, fixed seed); `.ci/run` runs
-//! 200,000 more with a changing seed (printed; replay with VIBROSWEEP_FUZZ_SEED).
+//! 50,000 more with a changing seed (printed; replay with VIBROSWEEP_FUZZ_SEED).
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
