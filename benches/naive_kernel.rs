@@ -15,7 +15,8 @@ use std::path::Path;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use vibrosweep::model::Machine;
 use vibrosweep::sweep::Sweep;
-use wgpu::util::DeviceExt;
+#[path = "naive/mod.rs"]
+mod naive;
 
 /// Steps per submission: under llvmpipe's 65,535 loop iterations per invocation.
 const STEPS_PER_SUBMISSION: u32 = 12_500;
@@ -36,7 +37,6 @@ struct Naive {
     device: wgpu::Device,
     queue: wgpu::Queue,
     pipeline: wgpu::ComputePipeline,
-    layout: wgpu::BindGroupLayout,
     /// (omega, A cos beta, A sin beta, f_s) per instance.
     drive: Vec<[f32; 4]>,
     dt: f64,
@@ -58,7 +58,6 @@ impl Naive {
             compilation_options: Default::default(),
             cache: None,
         });
-        let layout = pipeline.get_bind_group_layout(0);
         let mut drive = Vec::new();
         let mut timing = None;
         for i in 0..sweep.instance_count() {
@@ -75,7 +74,6 @@ impl Naive {
             device,
             queue,
             pipeline,
-            layout,
             drive,
             dt: t.dt,
             settle: (t.t_settle / t.dt).round() as u32,
@@ -86,52 +84,11 @@ impl Naive {
     /// Integrates every instance; the mean transport speed (m/s), which keeps the work live.
     fn run(&self) -> f64 {
         let n = self.drive.len();
-        let d = &self.device;
-        let drive = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("naive.drive"),
-            contents: bytemuck::cast_slice(&self.drive),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
-        let lump_bytes = (n * 32) as u64;
-        let lumps = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("naive.lumps"),
-            contents: &vec![0u8; n * 32],
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-        });
-        let read = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("naive.readback"),
-            size: lump_bytes,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let uniform = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("naive.run"),
-            size: std::mem::size_of::<Run>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("naive.bind_group"),
-            layout: &self.layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: uniform.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: drive.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: lumps.as_entire_binding(),
-                },
-            ],
-        });
+        let mut submissions = Vec::new();
         let mut step0 = 0;
         while step0 < self.total {
             let steps = STEPS_PER_SUBMISSION.min(self.total - step0);
-            let r = Run {
+            submissions.push(Run {
                 step0,
                 steps,
                 settle: self.settle,
@@ -139,26 +96,18 @@ impl Naive {
                 dt: self.dt as f32,
                 t_meas: ((self.total - self.settle) as f64 * self.dt) as f32,
                 _pad: [0.0; 2],
-            };
-            self.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(&r));
-            let mut enc = d.create_command_encoder(&Default::default());
-            {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups((n as u32).div_ceil(64), 1, 1);
-            }
-            if step0 + steps == self.total {
-                enc.copy_buffer_to_buffer(&lumps, 0, &read, 0, lump_bytes);
-            }
-            self.queue.submit([enc.finish()]);
-            d.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+            });
             step0 += steps;
         }
-        let slice = read.slice(..);
-        slice.map_async(wgpu::MapMode::Read, |r| r.expect("map"));
-        d.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
-        let bytes = slice.get_mapped_range().expect("mapped").to_vec();
+        let bytes = naive::run_kernel(
+            &self.device,
+            &self.queue,
+            &self.pipeline,
+            n,
+            bytemuck::cast_slice(&self.drive),
+            (n * 32) as u64,
+            &submissions,
+        );
         let lumps: &[[f32; 8]] = bytemuck::cast_slice(&bytes);
         lumps.iter().map(|l| f64::from(l[5])).sum::<f64>() / n as f64
     }

@@ -23,7 +23,8 @@ use vibrosweep::gpu::GpuBackend;
 use vibrosweep::model::{Contact, Drive, Instance, Machine, Supply};
 use vibrosweep::sweep::{Sweep, Timing};
 use vibrosweep::CpuBackend;
-use wgpu::util::DeviceExt;
+#[path = "naive/mod.rs"]
+mod naive;
 
 /// The kernel: the state in registers (a lump's as scalars, a column's as vec4s of layers
 /// with layers beyond K masked). `integrate` (the same equations with the state in an array
@@ -125,82 +126,26 @@ impl Naive {
     /// Integrates every instance; the mean transport speed (m/s), which keeps the work live.
     fn run(&self) -> f64 {
         let n = self.lanes.len();
-        let d = &self.device;
-        let storage = |label, contents: &[u8], usage| {
-            d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents,
-                usage,
-            })
-        };
-        let lanes = storage(
-            "naive.lanes",
-            bytemuck::cast_slice(&self.lanes),
-            wgpu::BufferUsages::STORAGE,
-        );
-        let bytes = (n * 32 * 4) as u64;
-        let states = storage(
-            "naive.states",
-            &vec![0u8; bytes as usize],
-            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-        );
-        let read = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("naive.readback"),
-            size: bytes,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let uniform = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("naive.run"),
-            size: std::mem::size_of::<Run>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("naive.bind_group"),
-            layout: &self.pipeline.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: uniform.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: lanes.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: states.as_entire_binding(),
-                },
-            ],
-        });
+        let mut submissions = Vec::new();
         let mut step0 = 0;
         while step0 < self.longest {
             let steps = STEPS_PER_SUBMISSION.min(self.longest - step0);
-            let r = Run {
+            submissions.push(Run {
                 step0,
                 steps,
                 ..self.run
-            };
-            self.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(&r));
-            let mut enc = d.create_command_encoder(&Default::default());
-            {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups((n as u32).div_ceil(64), 1, 1);
-            }
-            if step0 + steps == self.longest {
-                enc.copy_buffer_to_buffer(&states, 0, &read, 0, bytes);
-            }
-            self.queue.submit([enc.finish()]);
-            d.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+            });
             step0 += steps;
         }
-        let slice = read.slice(..);
-        slice.map_async(wgpu::MapMode::Read, |r| r.expect("map"));
-        d.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
-        let out = slice.get_mapped_range().expect("mapped").to_vec();
+        let out = naive::run_kernel(
+            &self.device,
+            &self.queue,
+            &self.pipeline,
+            n,
+            bytemuck::cast_slice(&self.lanes),
+            (n * 32 * 4) as u64,
+            &submissions,
+        );
         let states: &[[f32; 32]] = bytemuck::cast_slice(&out);
         states.iter().map(|s| f64::from(s[31])).sum::<f64>() / n as f64
     }
