@@ -381,158 +381,170 @@ fn draw(t: &RangeTable, kind: MachineKind, rng: &mut ChaCha8Rng) -> Params {
     let (_, ct) = sin_cos_deg(theta);
 
     // Machine and the mass the material's contact sees.
-    let m_t;
-    let inv_tray;
-    match kind {
-        MachineKind::Kinematic => {
-            let k = &t.kinematic;
-            let f = k.frequency.draw(rng);
-            let beta = if chance(rng, k.p_vertical) {
-                90.0
-            } else if chance(rng, k.p_negative_angle) {
-                k.negative_vibration_angle.draw(rng)
-            } else {
-                k.vibration_angle.draw(rng)
-            };
-            let (sb, _) = sin_cos_deg(beta);
-            let omega = 2.0 * std::f64::consts::PI * f;
-            let gamma = k.throw_number.draw(rng);
-            let a = (gamma * G * ct / (sb.abs() * omega * omega))
-                .clamp(k.amplitude_limits[0], k.amplitude_limits[1]);
-            p.drive.frequency = Some(f);
-            p.machine.vibration_angle = Some(beta);
-            if chance(rng, k.p_throw_key) {
-                p.machine.throw_number = Some(a * sb.abs() * omega * omega / (G * ct));
-            } else {
-                p.machine.amplitude = Some(a);
-            }
-            if chance(rng, k.p_phase_lead) {
-                p.machine.phase_lead = Some(k.phase_lead.draw(rng));
-            }
-            m_t = k.material_mass.draw(rng);
-            inv_tray = 0.0;
-        }
-        MachineKind::OneMass => {
-            let r = &t.one_mass;
-            let f = r.frequency.draw(rng);
-            let beta = r.vibration_angle.draw(rng);
-            let (sb, cb) = sin_cos_deg(beta);
-            let omega = 2.0 * std::f64::consts::PI * f;
-            let m = r.mass.draw(rng);
-            m_t = m * r.material_ratio.draw(rng);
-            let direct = chance(rng, r.p_direct_keys);
-            let mut axis = |sp: &mut SpringParams| -> (Complex<f64>, f64) {
-                let f0 = r.tuning.draw(rng) * f;
-                let zeta = r.damping_ratio.draw(rng);
-                let wp = 2.0 * std::f64::consts::PI * f0;
-                let (c_pos, c_neg) = if chance(rng, r.p_bilinear) {
-                    (m * wp * wp, m * wp * wp * r.bilinear_ratio.draw(rng))
-                } else {
-                    (m * wp * wp, m * wp * wp)
-                };
-                let (wpos, wneg) = ((c_pos / m).sqrt(), (c_neg / m).sqrt());
-                let wb = 2.0 * wpos * wneg / (wpos + wneg);
-                let n = 2.0 * zeta * m * wb;
-                let f0_sq = |c: f64| c / (m * 4.0 * std::f64::consts::PI.powi(2));
-                if c_pos != c_neg {
-                    if direct {
-                        sp.stiffness_pos = Some(c_pos);
-                        sp.stiffness_neg = Some(c_neg);
-                        sp.damping = Some(n);
-                    } else {
-                        sp.natural_frequency_pos = Some(f0_sq(c_pos).sqrt());
-                        sp.natural_frequency_neg = Some(f0_sq(c_neg).sqrt());
-                        sp.damping_ratio = Some(zeta);
-                    }
-                } else if direct {
-                    sp.stiffness = Some(c_pos);
-                    sp.damping = Some(n);
-                } else {
-                    sp.natural_frequency = Some(f0);
-                    sp.damping_ratio = Some(zeta);
-                }
-                // Receptance of the axis loaded with half the material, at the bilinear mean.
-                let me = m + 0.5 * m_t;
-                let h = Complex::new(m * wb * wb - me * omega * omega, n * omega).inv();
-                (h, c_pos)
-            };
-            let (hx, c_x) = axis(&mut p.machine.x);
-            let (hy, c_y) = axis(&mut p.machine.y);
-            p.machine.mass = Some(m);
-            p.drive.frequency = Some(f);
-            p.machine.vibration_angle = Some(beta);
-            // Along the vibration direction: s = x cos b + y sin b (a closing force loads c_pos).
-            let h_s = hx * (cb * cb) + hy * (sb * sb);
-            let static_s = cb * cb / c_x + sb * sb / c_y;
-            let a_y = (r.throw_number.draw(rng) * G * ct / (omega * omega))
-                .clamp(r.amplitude_limits[0] * sb, r.amplitude_limits[1] * sb);
-            let f_alt = a_y / (sb * hy.norm());
-            drive(t, &mut p, rng, omega, f_alt, static_s, h_s.norm());
-            impulse(t, &mut p, rng, m, a_y / sb, omega);
-            inv_tray = 1.0 / m;
-        }
-        MachineKind::TwoMass => {
-            let r = &t.two_mass;
-            let f = r.frequency.draw(rng);
-            let beta = r.vibration_angle.draw(rng);
-            let (sb, _) = sin_cos_deg(beta);
-            let omega = 2.0 * std::f64::consts::PI * f;
-            let m1 = r.active_mass.draw(rng);
-            let m2 = m1 * r.reactive_ratio.draw(rng);
-            m_t = m1 * r.material_ratio.draw(rng);
-            let mr = m1 * m2 / (m1 + m2);
-            let f0 = r.tuning.draw(rng) * f;
-            let zeta = r.damping_ratio.draw(rng);
-            let w0 = 2.0 * std::f64::consts::PI * f0;
-            let c = mr * w0 * w0;
-            let n = 2.0 * zeta * (c * mr).sqrt();
-            if chance(rng, r.p_direct_keys) {
-                p.machine.spring.stiffness = Some(c);
-                p.machine.spring.damping = Some(n);
-            } else {
-                p.machine.spring.natural_frequency = Some(f0);
-                p.machine.spring.damping_ratio = Some(zeta);
-            }
-            let mut ground = |mi: f64, sp: &mut SpringParams| -> (f64, f64) {
-                let wi = r.isolation_tuning.draw(rng) * omega;
-                let ci = mi * wi * wi;
-                let ni = 2.0 * r.isolation_damping_ratio.draw(rng) * (ci * mi).sqrt();
-                sp.stiffness = Some(ci);
-                sp.damping = Some(ni);
-                (ci, ni)
-            };
-            let (c1, n1) = ground(m1, &mut p.machine.active_suspension);
-            let (c2, n2) = ground(m2, &mut p.machine.reactive_suspension);
-            p.machine.active_mass = Some(m1);
-            p.machine.reactive_mass = Some(m2);
-            p.drive.frequency = Some(f);
-            p.machine.vibration_angle = Some(beta);
-            // Response to F on m1 and -F on m2 (material: half of it, along beta, on m1).
-            let solve = |w: f64| -> (Complex<f64>, Complex<f64>) {
-                let m1e = m1 + 0.5 * m_t * sb * sb;
-                let a11 = Complex::new(c + c1 - m1e * w * w, (n + n1) * w);
-                let a22 = Complex::new(c + c2 - m2 * w * w, (n + n2) * w);
-                let a12 = Complex::new(-c, -n * w);
-                let det = a11 * a22 - a12 * a12;
-                let x1 = (a22 + a12) / det;
-                let x2 = (-a11 - a12) / det;
-                (x1, x2)
-            };
-            let (x1, x2) = solve(omega);
-            let (s1, s2) = solve(0.0);
-            let a_s1 = (r.throw_number.draw(rng) * G * ct / (sb * omega * omega))
-                .clamp(r.amplitude_limits[0], r.amplitude_limits[1]);
-            let f_alt = a_s1 / x1.norm();
-            drive(t, &mut p, rng, omega, f_alt, (s1 - s2).re, (x1 - x2).norm());
-            impulse(t, &mut p, rng, m1, a_s1, omega);
-            inv_tray = sb * sb / m1;
-        }
-    }
+    let (m_t, inv_tray) = match kind {
+        MachineKind::Kinematic => draw_kinematic(t, &mut p, rng, ct),
+        MachineKind::OneMass => draw_one_mass(t, &mut p, rng, ct),
+        MachineKind::TwoMass => draw_two_mass(t, &mut p, rng, ct),
+    };
+    draw_material(t, &mut p, rng, m_t, inv_tray);
+    p
+}
 
-    // Material.
+/// A kinematic tray's drive and motion; returns the material's mass and the tray's inverse
+/// mass as the contact sees it (0: the tray is not moved by the material).
+fn draw_kinematic(t: &RangeTable, p: &mut Params, rng: &mut ChaCha8Rng, ct: f64) -> (f64, f64) {
+    let k = &t.kinematic;
+    let f = k.frequency.draw(rng);
+    let beta = if chance(rng, k.p_vertical) {
+        90.0
+    } else if chance(rng, k.p_negative_angle) {
+        k.negative_vibration_angle.draw(rng)
+    } else {
+        k.vibration_angle.draw(rng)
+    };
+    let (sb, _) = sin_cos_deg(beta);
+    let omega = 2.0 * std::f64::consts::PI * f;
+    let gamma = k.throw_number.draw(rng);
+    let a = (gamma * G * ct / (sb.abs() * omega * omega))
+        .clamp(k.amplitude_limits[0], k.amplitude_limits[1]);
+    p.drive.frequency = Some(f);
+    p.machine.vibration_angle = Some(beta);
+    if chance(rng, k.p_throw_key) {
+        p.machine.throw_number = Some(a * sb.abs() * omega * omega / (G * ct));
+    } else {
+        p.machine.amplitude = Some(a);
+    }
+    if chance(rng, k.p_phase_lead) {
+        p.machine.phase_lead = Some(k.phase_lead.draw(rng));
+    }
+    (k.material_mass.draw(rng), 0.0)
+}
+
+/// A one-mass machine on its suspension and its drive; returns (material mass, inverse mass).
+fn draw_one_mass(t: &RangeTable, p: &mut Params, rng: &mut ChaCha8Rng, ct: f64) -> (f64, f64) {
+    let r = &t.one_mass;
+    let f = r.frequency.draw(rng);
+    let beta = r.vibration_angle.draw(rng);
+    let (sb, cb) = sin_cos_deg(beta);
+    let omega = 2.0 * std::f64::consts::PI * f;
+    let m = r.mass.draw(rng);
+    let m_t = m * r.material_ratio.draw(rng);
+    let direct = chance(rng, r.p_direct_keys);
+    let mut axis = |sp: &mut SpringParams| -> (Complex<f64>, f64) {
+        let f0 = r.tuning.draw(rng) * f;
+        let zeta = r.damping_ratio.draw(rng);
+        let wp = 2.0 * std::f64::consts::PI * f0;
+        let (c_pos, c_neg) = if chance(rng, r.p_bilinear) {
+            (m * wp * wp, m * wp * wp * r.bilinear_ratio.draw(rng))
+        } else {
+            (m * wp * wp, m * wp * wp)
+        };
+        let (wpos, wneg) = ((c_pos / m).sqrt(), (c_neg / m).sqrt());
+        let wb = 2.0 * wpos * wneg / (wpos + wneg);
+        let n = 2.0 * zeta * m * wb;
+        let f0_sq = |c: f64| c / (m * 4.0 * std::f64::consts::PI.powi(2));
+        if c_pos != c_neg {
+            if direct {
+                sp.stiffness_pos = Some(c_pos);
+                sp.stiffness_neg = Some(c_neg);
+                sp.damping = Some(n);
+            } else {
+                sp.natural_frequency_pos = Some(f0_sq(c_pos).sqrt());
+                sp.natural_frequency_neg = Some(f0_sq(c_neg).sqrt());
+                sp.damping_ratio = Some(zeta);
+            }
+        } else if direct {
+            sp.stiffness = Some(c_pos);
+            sp.damping = Some(n);
+        } else {
+            sp.natural_frequency = Some(f0);
+            sp.damping_ratio = Some(zeta);
+        }
+        // Receptance of the axis loaded with half the material, at the bilinear mean.
+        let me = m + 0.5 * m_t;
+        let h = Complex::new(m * wb * wb - me * omega * omega, n * omega).inv();
+        (h, c_pos)
+    };
+    let (hx, c_x) = axis(&mut p.machine.x);
+    let (hy, c_y) = axis(&mut p.machine.y);
+    p.machine.mass = Some(m);
+    p.drive.frequency = Some(f);
+    p.machine.vibration_angle = Some(beta);
+    // Along the vibration direction: s = x cos b + y sin b (a closing force loads c_pos).
+    let h_s = hx * (cb * cb) + hy * (sb * sb);
+    let static_s = cb * cb / c_x + sb * sb / c_y;
+    let a_y = (r.throw_number.draw(rng) * G * ct / (omega * omega))
+        .clamp(r.amplitude_limits[0] * sb, r.amplitude_limits[1] * sb);
+    let f_alt = a_y / (sb * hy.norm());
+    drive(t, p, rng, omega, f_alt, static_s, h_s.norm());
+    impulse(t, p, rng, m, a_y / sb, omega);
+    (m_t, 1.0 / m)
+}
+
+/// A two-mass machine (active, reactive, spring, isolation) and its drive; returns (material
+/// mass, the inverse mass the material's contact sees along the vibration direction).
+fn draw_two_mass(t: &RangeTable, p: &mut Params, rng: &mut ChaCha8Rng, ct: f64) -> (f64, f64) {
+    let r = &t.two_mass;
+    let f = r.frequency.draw(rng);
+    let beta = r.vibration_angle.draw(rng);
+    let (sb, _) = sin_cos_deg(beta);
+    let omega = 2.0 * std::f64::consts::PI * f;
+    let m1 = r.active_mass.draw(rng);
+    let m2 = m1 * r.reactive_ratio.draw(rng);
+    let m_t = m1 * r.material_ratio.draw(rng);
+    let mr = m1 * m2 / (m1 + m2);
+    let f0 = r.tuning.draw(rng) * f;
+    let zeta = r.damping_ratio.draw(rng);
+    let w0 = 2.0 * std::f64::consts::PI * f0;
+    let c = mr * w0 * w0;
+    let n = 2.0 * zeta * (c * mr).sqrt();
+    if chance(rng, r.p_direct_keys) {
+        p.machine.spring.stiffness = Some(c);
+        p.machine.spring.damping = Some(n);
+    } else {
+        p.machine.spring.natural_frequency = Some(f0);
+        p.machine.spring.damping_ratio = Some(zeta);
+    }
+    let mut ground = |mi: f64, sp: &mut SpringParams| -> (f64, f64) {
+        let wi = r.isolation_tuning.draw(rng) * omega;
+        let ci = mi * wi * wi;
+        let ni = 2.0 * r.isolation_damping_ratio.draw(rng) * (ci * mi).sqrt();
+        sp.stiffness = Some(ci);
+        sp.damping = Some(ni);
+        (ci, ni)
+    };
+    let (c1, n1) = ground(m1, &mut p.machine.active_suspension);
+    let (c2, n2) = ground(m2, &mut p.machine.reactive_suspension);
+    p.machine.active_mass = Some(m1);
+    p.machine.reactive_mass = Some(m2);
+    p.drive.frequency = Some(f);
+    p.machine.vibration_angle = Some(beta);
+    // Response to F on m1 and -F on m2 (material: half of it, along beta, on m1).
+    let solve = |w: f64| -> (Complex<f64>, Complex<f64>) {
+        let m1e = m1 + 0.5 * m_t * sb * sb;
+        let a11 = Complex::new(c + c1 - m1e * w * w, (n + n1) * w);
+        let a22 = Complex::new(c + c2 - m2 * w * w, (n + n2) * w);
+        let a12 = Complex::new(-c, -n * w);
+        let det = a11 * a22 - a12 * a12;
+        let x1 = (a22 + a12) / det;
+        let x2 = (-a11 - a12) / det;
+        (x1, x2)
+    };
+    let (x1, x2) = solve(omega);
+    let (s1, s2) = solve(0.0);
+    let a_s1 = (r.throw_number.draw(rng) * G * ct / (sb * omega * omega))
+        .clamp(r.amplitude_limits[0], r.amplitude_limits[1]);
+    let f_alt = a_s1 / x1.norm();
+    drive(t, p, rng, omega, f_alt, (s1 - s2).re, (x1 - x2).norm());
+    impulse(t, p, rng, m1, a_s1, omega);
+    (m_t, sb * sb / m1)
+}
+
+/// The material (none, a lump or a bulk column), its contact, friction, drag and initial state.
+fn draw_material(t: &RangeTable, p: &mut Params, rng: &mut ChaCha8Rng, m_t: f64, inv_tray: f64) {
     let mr = &t.material;
     if chance(rng, mr.p_empty) {
-        return p;
+        return;
     }
     let mt = &mut p.material;
     mt.mass = Some(m_t);
@@ -590,7 +602,6 @@ fn draw(t: &RangeTable, kind: MachineKind, rng: &mut ChaCha8Rng) -> Params {
         ini.velocity_u = Some(mr.velocity_u.draw(rng));
     }
     p.initial = ini;
-    p
 }
 
 /// Size the drive of a dynamic machine for an alternating force `f_alt` (N) along the
