@@ -690,10 +690,47 @@ impl Ctx {
         aux.gap = gap;
         aux.supply = supply;
         d[PHI] = dphi;
-        let mut painleve = false;
+        let (ft, n1, painleve) = self.material_gen::<C>(s, mode, d, aux, [vx, y, vy, a0x, a0y]);
+        aux.f_t = ft;
+        let (ax, ay) = self.machine_gen::<B>(s, d, force, [vx, vy, a0x, a0y, a2], ft, n1);
+        d[quad::DRIVE_ABS] = d[quad::DRIVE].abs();
+        if let Drive::Electromagnetic { b, c0, k, .. } = self.inst.drive {
+            // turns i = 2 k gap Phi;  U i = b cos(.) turns i;  R i^2 = 2 c0 k gap^2 Phi^2.
+            let phi = s[PHI];
+            d[quad::ELECTRICAL] = if mode.flux_blocked {
+                0.0
+            } else {
+                b * supply * 2.0 * k * gap * phi
+            };
+            d[quad::COPPER] = 2.0 * c0 * k * gap * gap * phi * phi;
+        } else {
+            d[quad::ELECTRICAL] = 0.0;
+            d[quad::COPPER] = 0.0;
+        }
+        aux.x = x;
+        aux.y = y;
+        aux.vx = vx;
+        aux.vy = vy;
+        aux.ax = ax;
+        aux.ay = ay;
+        painleve
+    }
 
-        // Contact forces on the bottom layer.
+    /// The material's side of the right-hand side: drag, the contact forces of every layer
+    /// (top down, each handed to the one below), friction at the bottom; the tray's motion
+    /// `[vx, y, vy, a0x, a0y]` given. Returns the friction and normal force on the bottom layer and
+    /// whether the rigid contact met Painleve's paradox.
+    #[inline(always)]
+    fn material_gen<const C: u8>(
+        &self,
+        s: &State,
+        mode: &Mode,
+        d: &mut State,
+        aux: &mut Aux,
+        [vx, y, vy, a0x, a0y]: [f64; 5],
+    ) -> (f64, f64, bool) {
         let (mut ft, mut n1) = (0.0, 0.0);
+        let mut painleve = false;
         if C != CON_NONE {
             let plain = C == CON_RIGID_PLAIN || C == CON_LUMP;
             let layers = if plain { 1 } else { self.k };
@@ -783,9 +820,23 @@ impl Ctx {
             d[quad::FRICTION] = 0.0;
             d[quad::CONTACT] = 0.0;
         }
-        aux.f_t = ft;
+        (ft, n1, painleve)
+    }
 
-        // The machine, loaded by -f.
+    /// The machine's side: its accelerations loaded by the material's forces `ft`, `n1`, the
+    /// drive's power and the damping losses; the tray's unloaded motion `[vx, vy, a0x, a0y,
+    /// a2]` given. Returns the tray's accelerations.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn machine_gen<const B: u8>(
+        &self,
+        s: &State,
+        d: &mut State,
+        force: f64,
+        [vx, vy, a0x, a0y, a2]: [f64; 5],
+        ft: f64,
+        n1: f64,
+    ) -> (f64, f64) {
         let (ax, ay);
         match B {
             BODY_KIN => {
@@ -826,27 +877,7 @@ impl Ctx {
                 d[quad::DAMPING] = n * (v1 - v2).powi(2) + nn1 * v1 * v1 + n2 * v2 * v2;
             }
         }
-        d[quad::DRIVE_ABS] = d[quad::DRIVE].abs();
-        if let Drive::Electromagnetic { b, c0, k, .. } = self.inst.drive {
-            // turns i = 2 k gap Phi;  U i = b cos(.) turns i;  R i^2 = 2 c0 k gap^2 Phi^2.
-            let phi = s[PHI];
-            d[quad::ELECTRICAL] = if mode.flux_blocked {
-                0.0
-            } else {
-                b * supply * 2.0 * k * gap * phi
-            };
-            d[quad::COPPER] = 2.0 * c0 * k * gap * gap * phi * phi;
-        } else {
-            d[quad::ELECTRICAL] = 0.0;
-            d[quad::COPPER] = 0.0;
-        }
-        aux.x = x;
-        aux.y = y;
-        aux.vx = vx;
-        aux.vy = vy;
-        aux.ax = ax;
-        aux.ay = ay;
-        painleve
+        (ax, ay)
     }
 }
 
