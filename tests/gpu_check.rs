@@ -3,7 +3,7 @@
 //! `tests/data/parameter_ranges.toml`, with a fixed seed (the required rates) and with a seed
 //! that changes every run and is printed (the rates less the 3-sigma binomial margin).
 //!
-//! Its own command (`cargo test --features acceptance --test gpu_check`, 20-30 minutes on
+//! Its own command (`cargo test --test gpu_check`, 20-30 minutes on
 //! 2 cores, nearly all of it the reference's ensembles); `cargo test` runs a smaller `check`
 //! (tests/gpu.rs). Without an adapter these tests show as ignored; under CI (`CI` truthy) or
 //! with `VIBROSWEEP_REQUIRE_GPU` truthy they fail instead. Sizes (environment variables,
