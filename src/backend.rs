@@ -49,6 +49,11 @@ pub trait Backend {
     fn precision(&self) -> Precision {
         Precision::F64
     }
+    /// What the backend has to tell the user since it was last asked (a chunk retried
+    /// smaller, a fallback to another device), one line each. Default: nothing.
+    fn take_notes(&mut self) -> Vec<String> {
+        Vec::new()
+    }
     /// Do the one-off work `run_batch` would need for this batch (compile what it lacks),
     /// reporting each piece through `report`; callers time it apart from the run. Default:
     /// nothing to prepare.

@@ -58,6 +58,33 @@ pub enum Error {
     /// The run itself failed.
     #[error("run failed: {0}")]
     Run(String),
+    /// The GPU ran out of memory or was lost: a smaller chunk, a new device or the CPU
+    /// reference may get past it (`run` tries them in that order).
+    #[error("GPU {kind}: {detail}")]
+    GpuFault {
+        /// Out of memory or device lost.
+        kind: GpuFaultKind,
+        /// What failed, in words.
+        detail: String,
+    },
+}
+
+/// The GPU faults a run recovers from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GpuFaultKind {
+    /// An allocation or a submission ran out of the adapter's memory.
+    OutOfMemory,
+    /// The device was lost (a driver reset, a removed or hung GPU).
+    Lost,
+}
+
+impl std::fmt::Display for GpuFaultKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            GpuFaultKind::OutOfMemory => "out of memory",
+            GpuFaultKind::Lost => "device lost",
+        })
+    }
 }
 
 impl Error {

@@ -76,6 +76,9 @@ pub enum Event {
     Progress(u64, u64),
     /// One-off setup of the backend (a shader variant's compile), started or done.
     Setup(SetupEvent),
+    /// What the backend had to say about the batch just run (a chunk retried smaller, a
+    /// fallback to the CPU reference), one line.
+    Note(String),
 }
 
 /// What the hook after each batch wants next.
@@ -134,7 +137,6 @@ pub fn run_plan(
 ) -> Result<RunReport> {
     let total = plan.range.end;
     let batch_len = plan.batch.max(1);
-    let precision = backend.precision();
     let start = Instant::now();
     let mut report = RunReport {
         instances: 0,
@@ -174,6 +176,11 @@ pub fn run_plan(
         backend.prepare(&batch, &mut |e| on_event(Event::Setup(e)))?;
         report.setup += t_setup.elapsed();
         let rows = crate::analysis::run_batch(backend, &batch, first, &sweep.run)?;
+        // Asked per batch: a backend that fell back to the reference wrote these rows in f64.
+        let precision = backend.precision();
+        for note in backend.take_notes() {
+            on_event(Event::Note(note));
+        }
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
             sink.write(i, &sweep.column_values(i), m, precision)?;

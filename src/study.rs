@@ -367,6 +367,15 @@ pub fn run(
         &summary,
         &mut |line| on_event(StudyEvent::Note(line)),
     )?;
+    if be.name() == "gpu" {
+        // Past a GPU fault: the adapter once more, then the CPU reference (src/fallback.rs).
+        let adapter = opts.adapter.clone();
+        let reopen: crate::fallback::Reopen =
+            Box::new(
+                move || Ok(Box::new(GpuBackend::new(adapter.as_deref())?) as Box<dyn Backend>),
+            );
+        be = Box::new(crate::fallback::Fallback::new(be, reopen, opts.threads));
+    }
     if let Some(m) = &previous {
         check_resumable(m, &sw, be.name(), &range, &target)?;
     }
@@ -400,6 +409,7 @@ pub fn run(
             wall_s: 0.0,
             instance_steps_per_s: 0.0,
             setup_s: 0.0,
+            warnings: Vec::new(),
         },
     };
     let resumed = meta.completed;
@@ -473,6 +483,8 @@ fn stream(
     let first = meta.first_instance;
     let len = meta.end_instance - meta.first_instance;
     let size_note: Cell<Option<String>> = Cell::new(None);
+    // The backend's warnings (a fallback), recorded with the commit they precede.
+    let warnings = std::cell::RefCell::new(Vec::new());
     let header_bytes = sink.committed();
     let result = run_plan(
         sw,
@@ -481,6 +493,7 @@ fn stream(
         plan,
         |sink, next| {
             let bytes = sink.commit()?;
+            meta.warnings.append(&mut warnings.borrow_mut());
             meta.completed = next - first;
             meta.committed_bytes = bytes;
             meta.wall_s = wall_before + started.elapsed().as_secs_f64();
@@ -505,6 +518,10 @@ fn stream(
                 on_event(StudyEvent::Progress(done - first, len))
             }
             Event::Setup(e) => on_event(StudyEvent::Setup(e)),
+            Event::Note(line) => {
+                warnings.borrow_mut().push(line.clone());
+                on_event(StudyEvent::Note(line))
+            }
         },
     );
     meta.wall_s = wall_before + started.elapsed().as_secs_f64();

@@ -3,6 +3,7 @@
 
 mod common;
 mod gpu;
+mod gpu_faults;
 
 /// Register each listed function of `gpu` as a trial of the given kind.
 macro_rules! trials {
@@ -52,6 +53,14 @@ fn main() {
         gpu_landing_transient_is_unsettled_until_it_dies,
         gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop,
         gpu_poincare_samples_show_period_1_then_period_2,
+    );
+    t.gpu(
+        "gpu_out_of_memory_retries_the_chunk_smaller_with_the_same_rows",
+        gpu_faults::gpu_out_of_memory_retries_the_chunk_smaller_with_the_same_rows,
+    );
+    t.gpu(
+        "a_lost_gpu_falls_back_to_the_reference_from_the_command_line",
+        gpu_faults::a_lost_gpu_falls_back_to_the_reference_from_the_command_line,
     );
     t.run()
 }

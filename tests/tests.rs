@@ -4,6 +4,7 @@
 mod analysis;
 mod check;
 mod cli;
+mod faults;
 mod common;
 mod fuzz_sweep;
 mod maps;

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use super::layout::{GpuDispatch, GpuParams, GpuState};
 use super::shaders::WORKGROUP_SIZE;
-use crate::error::{Error, Result};
+use crate::error::{Error, GpuFaultKind, Result};
 
 /// The buffers of one chunk size and Poincare stride.
 pub(crate) struct Buffers {
@@ -184,18 +184,39 @@ impl Pacer {
     }
 }
 
+/// A lost device, as the error the run recovers from.
+pub(crate) fn lost(detail: String) -> Error {
+    Error::GpuFault {
+        kind: GpuFaultKind::Lost,
+        detail,
+    }
+}
+
+/// An error an out-of-memory scope caught, while doing `what`.
+pub(crate) fn scope_fault(e: wgpu::Error, what: &str) -> Error {
+    match e {
+        wgpu::Error::OutOfMemory { .. } => Error::GpuFault {
+            kind: GpuFaultKind::OutOfMemory,
+            detail: format!("{what}: {e}"),
+        },
+        _ => Error::Run(format!("GPU, {what}: {e}")),
+    }
+}
+
 fn map_read(device: &wgpu::Device, buf: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
     let slice = buf.slice(..bytes);
     let (tx, rx) = std::sync::mpsc::channel();
     slice.map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
+    // A poll or a mapping that fails here has lost its device (wgpu reports nothing else
+    // through them for a buffer this backend owns).
     device
         .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|e| Error::Run(format!("GPU poll: {e}")))?;
+        .map_err(|e| lost(format!("poll: {e}")))?;
     rx.recv()
-        .map_err(|e| Error::Run(format!("GPU readback: {e}")))?
-        .map_err(|e| Error::Run(format!("GPU readback map: {e}")))?;
+        .map_err(|e| lost(format!("readback: {e}")))?
+        .map_err(|e| lost(format!("readback map: {e}")))?;
     let out = slice
         .get_mapped_range()
         .map_err(|e| Error::Run(format!("GPU readback range: {e}")))?
@@ -226,6 +247,7 @@ pub(crate) fn run_chunk(
     let max_passes = (max_steps as u64).saturating_mul(4).max(1000);
     let n = params.len();
     assert!(n <= b.capacity && states.len() == n);
+    let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
     queue.write_buffer(&b.params, 0, bytemuck::cast_slice(params));
     queue.write_buffer(&b.states, 0, bytemuck::cast_slice(states));
@@ -283,8 +305,9 @@ pub(crate) fn run_chunk(
             pacer.rate = Some(pacer.rate.map_or(rate, |r| 0.5 * (r + rate)));
         }
         if cut != 0 {
-            // Pop the scope so that it does not outlive this chunk.
+            // Pop the scopes so that they do not outlive this chunk.
             let _ = pollster::block_on(scope.pop());
+            let _ = pollster::block_on(oom.pop());
             return Ok(ChunkEnd::Cut {
                 instance: cut as usize - 1,
             });
@@ -304,6 +327,9 @@ pub(crate) fn run_chunk(
             };
             if let Some(e) = pollster::block_on(scope.pop()) {
                 return Err(Error::Run(format!("GPU dispatch: {e}")));
+            }
+            if let Some(e) = pollster::block_on(oom.pop()) {
+                return Err(scope_fault(e, "the chunk's submissions"));
             }
             return Ok(ChunkEnd::Done(st, ring));
         }

@@ -21,7 +21,7 @@ use rayon::prelude::*;
 pub use context::{list_adapters, open, AdapterSummary};
 
 use crate::backend::{Backend, Precision, SetupEvent};
-use crate::error::{Error, Result};
+use crate::error::{Error, GpuFaultKind, Result};
 use crate::metrics::Metrics;
 use crate::model::Instance;
 use crate::sweep::Timing;
@@ -45,6 +45,57 @@ pub struct GpuBackend {
     skip: u32,
     cut_after: u32,
     raw: Option<Vec<layout::GpuState>>,
+    faults: Option<FaultPlan>,
+    chunks_started: u32,
+    lost: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    notes: Vec<String>,
+}
+
+/// The fewest lanes a chunk is cut down to after the adapter ran out of memory.
+const MIN_CHUNK: usize = 64;
+
+/// Faults to inject, for tests of the recovery (the `VIBROSWEEP_GPU_FAULT` environment
+/// variable, `KIND[:AFTER[:COUNT]]`, or [`GpuBackend::inject_faults`]): after `after` chunks
+/// ran, the next `count` chunk attempts fail with `kind` as a real fault would.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FaultPlan {
+    /// The fault.
+    pub kind: GpuFaultKind,
+    /// Chunks that run before the first fault.
+    pub after: u32,
+    /// Attempts that fail (u32::MAX: all; a lost device stays lost by default).
+    pub count: u32,
+}
+
+impl FaultPlan {
+    /// Parse `oom|lost[:AFTER[:COUNT]]` (COUNT default: 1 for oom, every attempt for lost).
+    pub fn parse(text: &str) -> Result<FaultPlan> {
+        let bad = || {
+            Error::Usage(format!(
+                "VIBROSWEEP_GPU_FAULT={text}: allowed: oom|lost[:AFTER[:COUNT]] (whole numbers)"
+            ))
+        };
+        let mut it = text.split(':');
+        let kind = match it.next() {
+            Some("oom") => GpuFaultKind::OutOfMemory,
+            Some("lost") => GpuFaultKind::Lost,
+            _ => return Err(bad()),
+        };
+        let mut num = |default: u32| -> Result<u32> {
+            it.next()
+                .map_or(Ok(default), |v| v.parse().map_err(|_| bad()))
+        };
+        let after = num(0)?;
+        let count = num(if kind == GpuFaultKind::Lost {
+            u32::MAX
+        } else {
+            1
+        })?;
+        if it.next().is_some() {
+            return Err(bad());
+        }
+        Ok(FaultPlan { kind, after, count })
+    }
 }
 
 impl GpuBackend {
@@ -54,6 +105,15 @@ impl GpuBackend {
     pub fn new(adapter: Option<&str>) -> Result<GpuBackend> {
         let (summary, device, queue) = context::open(adapter)?;
         let pipelines = pipeline::Pipelines::new(&device);
+        let lost = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = lost.clone();
+        device.set_device_lost_callback(move |_, _| {
+            flag.store(true, std::sync::atomic::Ordering::SeqCst);
+        });
+        let faults = match std::env::var("VIBROSWEEP_GPU_FAULT") {
+            Ok(v) if !v.is_empty() => Some(FaultPlan::parse(&v)?),
+            _ => None,
+        };
         Ok(GpuBackend {
             summary,
             device,
@@ -70,7 +130,23 @@ impl GpuBackend {
             skip: layout::SKIP_FLIGHT | layout::SKIP_PRESSED | layout::SKIP_STAGES,
             cut_after: 0,
             raw: None,
+            faults,
+            chunks_started: 0,
+            lost,
+            notes: Vec::new(),
         })
+    }
+
+    /// Inject faults (tests of the recovery; None: none).
+    #[doc(hidden)]
+    pub fn inject_faults(&mut self, plan: Option<FaultPlan>) {
+        self.faults = plan;
+        self.chunks_started = 0;
+    }
+
+    /// The chunk size in use after the adapter ran out of memory (usize::MAX: not capped).
+    pub fn max_chunk(&self) -> usize {
+        self.max_chunk
     }
 
     /// The adapter in use.
@@ -195,81 +271,153 @@ impl GpuBackend {
                     .map_or(0, |b| b.capacity)
                     .min(self.chunk_limit(ring_stride)),
             );
-            self.buffers = Some(dispatch::Buffers::new(
-                &self.device,
-                &self.pipelines.layout,
-                cap,
-                ring_stride,
-            ));
+            self.buffers = None;
+            self.allocate(cap, ring_stride)?;
         }
         self.pipelines.get(&self.device, &variant)?;
         let mut out = Vec::with_capacity(items.len());
-        for part in items.chunks(chunk) {
-            // On the host's threads (a tenth of a bench.toml run on one): the adapter waits.
-            let params: Vec<layout::GpuParams> = part
-                .par_iter()
-                .map(|(i, t)| prepare::params(i, t))
-                .collect();
-            let states: Vec<layout::GpuState> = part
-                .par_iter()
-                .map(|(i, _)| prepare::initial_state(i))
-                .collect();
-            let max_steps = part.iter().map(|(_, t)| t.t_end / t.dt).fold(0.0, f64::max) + 2.0;
-            let pipeline = self.pipelines.get(&self.device, &variant)?;
-            let b = self.buffers.as_ref().expect("buffers");
-            // A limiter that counts more loop iterations than WORK_ITER estimates (llvmpipe
-            // behind OpenGL, whose GLSL keeps the constant loops) cuts a submission: the chunk
-            // is rerun from its start with half the limit, which the backend keeps. Rows do not
-            // depend on where submissions end.
-            let (st, ring) = loop {
-                let limit = self.work_limit.unwrap_or(if self.summary.is_software {
-                    dispatch::WORK_LIMIT
-                } else {
-                    0
-                });
-                match dispatch::run_chunk(
-                    &self.device,
-                    &self.queue,
-                    pipeline,
-                    b,
-                    &mut self.pacer,
-                    &params,
-                    &states,
-                    lags as u32,
-                    limit,
-                    max_steps,
-                    self.skip,
-                    self.cut_after,
-                )? {
-                    dispatch::ChunkEnd::Done(st, ring) => break (st, ring),
-                    dispatch::ChunkEnd::Cut { instance } => {
-                        let lower = if limit == 0 {
-                            dispatch::WORK_LIMIT
-                        } else {
-                            limit / 2
-                        };
-                        if lower < dispatch::MIN_WORK_LIMIT {
-                            return Err(Error::Run(format!(
-                                "GPU submission cut short by the adapter's loop limit (instance \
-                                 {instance} of the chunk) even at a work limit of {limit}; \
-                                 WORK_ITER in src/gpu/shaders.rs underestimates the shader's loops"
-                            )));
-                        }
-                        self.work_limit = Some(lower);
-                    }
+        let mut chunk = chunk;
+        let mut start = 0;
+        while start < items.len() {
+            let part = &items[start..(start + chunk).min(items.len())];
+            match self.run_part(part, variant, lags, ring_stride, marks_at, samples_at) {
+                Ok(rows) => {
+                    out.extend(rows);
+                    start += part.len();
                 }
-            };
-            if let Some(r) = self.raw.as_mut() {
-                r.extend_from_slice(&st);
+                // Smaller chunks need less of the adapter's memory: halve, and again.
+                Err(Error::GpuFault {
+                    kind: GpuFaultKind::OutOfMemory,
+                    detail,
+                }) if chunk > MIN_CHUNK => {
+                    let smaller = (chunk / 2).max(MIN_CHUNK);
+                    self.notes.push(format!(
+                        "warning: GPU out of memory on a chunk of {chunk} instances ({detail}): \
+                         retrying in chunks of {smaller}"
+                    ));
+                    chunk = smaller;
+                    self.max_chunk = smaller;
+                    self.buffers = None;
+                    self.allocate(chunk, ring_stride)?;
+                }
+                Err(e) => return Err(e),
             }
-            for (k, (inst, timing)) in part.iter().enumerate() {
-                let lane = &ring[k * ring_stride..(k + 1) * ring_stride];
-                let (md, marks) = (&lane[..3 * lags], &lane[marks_at..samples_at]);
-                let mut m = finish::metrics(inst, timing, &st[k], md, marks);
-                m.poincare =
-                    finish::poincare_samples(inst, timing, &st[k], &m, &lane[samples_at..]);
-                out.push(m);
+        }
+        Ok(out)
+    }
+
+    /// Allocate the chunk buffers for `cap` lanes (an out-of-memory is a fault to recover).
+    fn allocate(&mut self, cap: usize, ring_stride: usize) -> Result<()> {
+        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let b = dispatch::Buffers::new(&self.device, &self.pipelines.layout, cap, ring_stride);
+        if let Some(e) = pollster::block_on(oom.pop()) {
+            return Err(dispatch::scope_fault(
+                e,
+                &format!("buffers for {cap} instances"),
+            ));
+        }
+        self.buffers = Some(b);
+        Ok(())
+    }
+
+    /// An injected fault due at this chunk, or the device's loss, as the error.
+    fn fault_due(&mut self) -> Result<()> {
+        if self.lost.load(std::sync::atomic::Ordering::SeqCst) {
+            return Err(dispatch::lost("the driver reported the device lost".into()));
+        }
+        self.chunks_started += 1;
+        if let Some(f) = self.faults.as_mut() {
+            if self.chunks_started > f.after && f.count > 0 {
+                f.count = f
+                    .count
+                    .saturating_sub(if f.count == u32::MAX { 0 } else { 1 });
+                return Err(Error::GpuFault {
+                    kind: f.kind,
+                    detail: format!(
+                        "injected (VIBROSWEEP_GPU_FAULT) at chunk {}",
+                        self.chunks_started
+                    ),
+                });
             }
+        }
+        Ok(())
+    }
+
+    /// Run one chunk of a group: prepare its lanes, submit until done, finish its rows.
+    fn run_part(
+        &mut self,
+        part: &[&(Instance, Timing)],
+        variant: Variant,
+        lags: usize,
+        ring_stride: usize,
+        marks_at: usize,
+        samples_at: usize,
+    ) -> Result<Vec<Metrics>> {
+        self.fault_due()?;
+        let mut out = Vec::with_capacity(part.len());
+        // On the host's threads (a tenth of a bench.toml run on one): the adapter waits.
+        let params: Vec<layout::GpuParams> = part
+            .par_iter()
+            .map(|(i, t)| prepare::params(i, t))
+            .collect();
+        let states: Vec<layout::GpuState> = part
+            .par_iter()
+            .map(|(i, _)| prepare::initial_state(i))
+            .collect();
+        let max_steps = part.iter().map(|(_, t)| t.t_end / t.dt).fold(0.0, f64::max) + 2.0;
+        let pipeline = self.pipelines.get(&self.device, &variant)?;
+        let b = self.buffers.as_ref().expect("buffers");
+        // A limiter that counts more loop iterations than WORK_ITER estimates (llvmpipe
+        // behind OpenGL, whose GLSL keeps the constant loops) cuts a submission: the chunk
+        // is rerun from its start with half the limit, which the backend keeps. Rows do not
+        // depend on where submissions end.
+        let (st, ring) = loop {
+            let limit = self.work_limit.unwrap_or(if self.summary.is_software {
+                dispatch::WORK_LIMIT
+            } else {
+                0
+            });
+            match dispatch::run_chunk(
+                &self.device,
+                &self.queue,
+                pipeline,
+                b,
+                &mut self.pacer,
+                &params,
+                &states,
+                lags as u32,
+                limit,
+                max_steps,
+                self.skip,
+                self.cut_after,
+            )? {
+                dispatch::ChunkEnd::Done(st, ring) => break (st, ring),
+                dispatch::ChunkEnd::Cut { instance } => {
+                    let lower = if limit == 0 {
+                        dispatch::WORK_LIMIT
+                    } else {
+                        limit / 2
+                    };
+                    if lower < dispatch::MIN_WORK_LIMIT {
+                        return Err(Error::Run(format!(
+                            "GPU submission cut short by the adapter's loop limit (instance \
+                             {instance} of the chunk) even at a work limit of {limit}; \
+                             WORK_ITER in src/gpu/shaders.rs underestimates the shader's loops"
+                        )));
+                    }
+                    self.work_limit = Some(lower);
+                }
+            }
+        };
+        if let Some(r) = self.raw.as_mut() {
+            r.extend_from_slice(&st);
+        }
+        for (k, (inst, timing)) in part.iter().enumerate() {
+            let lane = &ring[k * ring_stride..(k + 1) * ring_stride];
+            let (md, marks) = (&lane[..3 * lags], &lane[marks_at..samples_at]);
+            let mut m = finish::metrics(inst, timing, &st[k], md, marks);
+            m.poincare = finish::poincare_samples(inst, timing, &st[k], &m, &lane[samples_at..]);
+            out.push(m);
         }
         Ok(out)
     }
@@ -457,6 +605,10 @@ impl Backend for GpuBackend {
             }
         }
         Ok(())
+    }
+
+    fn take_notes(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.notes)
     }
 
     fn precision(&self) -> Precision {

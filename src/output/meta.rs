@@ -67,6 +67,10 @@ pub struct RunMeta {
     pub instance_steps_per_s: f64,
     /// Of the wall time: one-off setup (shader variants compiled), s.
     pub setup_s: f64,
+    /// What went wrong on the way and was got past (a GPU fault, the CPU reference taking
+    /// over from a batch on), one line each.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 impl RunMeta {
