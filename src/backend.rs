@@ -49,6 +49,16 @@ pub trait Backend {
     fn precision(&self) -> Precision {
         Precision::F64
     }
+    /// Run ramps (MODEL.md section 8): `walks[l]` is one grid point's values in the order
+    /// visited, each starting from the state the one before ended in; `rows[l][k]` belongs to
+    /// `walks[l][k]`. Every walk has the same state layout throughout.
+    fn run_walks(&mut self, walks: &[Vec<(Instance, Timing)>]) -> Result<Vec<Vec<Metrics>>> {
+        let _ = walks;
+        Err(crate::error::Error::Usage(format!(
+            "the {} backend cannot run [ramp]",
+            self.name()
+        )))
+    }
     /// Do the one-off work `run_batch` would need for this batch (compile what it lacks),
     /// reporting each piece through `report`; callers time it apart from the run. Default:
     /// nothing to prepare.

@@ -345,6 +345,9 @@ pub fn run(
     mut on_event: impl FnMut(StudyEvent),
 ) -> std::result::Result<RunOutcome, RunFailure> {
     let sw = Sweep::load(&opts.sweep)?;
+    if sw.ramp.is_some() {
+        return run_ramp(opts, &sw, &mut on_event).map_err(RunFailure::from);
+    }
     let n = sw.instance_count();
     let range = opts.shard.map(|s| s.range(n)).unwrap_or(0..n);
     let len = range.end - range.start;
@@ -728,4 +731,87 @@ mod tests {
             other => panic!("{other:?}"),
         }
     }
+}
+
+/// `run` of a sweep with `[ramp]` (MODEL.md section 8): every grid point walks the ramp's
+/// values with its state carried; rows and findings go to the CSV and its `.jumps.csv`, and
+/// each finding is a note at the end. Neither sharded nor resumable: a walk is one sequence.
+fn run_ramp(opts: &RunOptions, sw: &Sweep, on_event: &mut dyn FnMut(StudyEvent)) -> Result<RunOutcome> {
+    use crate::analysis::ramp;
+    if opts.shard.is_some() || opts.resume {
+        return Err(Error::Usage(format!(
+            "{}: a sweep with [ramp] runs whole (each grid point's walk carries its state from \
+             value to value): it takes neither --shard nor --resume",
+            sw.path.display()
+        )));
+    }
+    let spec = sw.ramp.as_ref().expect("a sweep with [ramp]");
+    let n = sw.instance_count();
+    let rows = n.saturating_mul(spec.steps().len() as u64);
+    if rows > opts.max_instances {
+        return Err(Error::Usage(format!(
+            "{}: {rows} ramp rows to run, above the limit of {} (--max-instances)",
+            sw.path.display(),
+            opts.max_instances
+        )));
+    }
+    // Every walk is derived before anything runs: a bad value is refused up front.
+    let mut summary = Summary::default();
+    for i in 0..n {
+        for (_, inst, t) in sw.ramp_walk(i)? {
+            let steps = t.t_end / t.dt;
+            summary.instances += 1;
+            summary.total_steps += steps;
+            summary.max_steps = summary.max_steps.max(steps);
+            summary.unresolved += u64::from(t.unresolved);
+            let lump = inst.material.is_some_and(|m| m.layers == 1);
+            if lump && matches!(inst.machine, crate::model::Machine::Kinematic { .. }) {
+                summary.kinematic_lump += 1;
+            }
+        }
+    }
+    summary.checked = summary.instances;
+    let out = opts.out.clone().unwrap_or_else(|| default_output(sw));
+    crate::output::csv_sink::prepare_output(&out, opts.force)?;
+    let mut be = make_backend(
+        opts.backend,
+        opts.threads,
+        opts.adapter.as_deref(),
+        &summary,
+        &mut |line| on_event(StudyEvent::Note(line)),
+    )?;
+    on_event(StudyEvent::Started {
+        instances: rows,
+        resumed: 0,
+        steps: summary.total_steps,
+        backend: be.name(),
+        device: be.device(),
+        out: out.clone(),
+    });
+    let batch = opts.batch.unwrap_or(be.preferred_batch() as u64).max(1);
+    let done = ramp::run_all(sw, be.as_mut(), &out, batch)?;
+    on_event(StudyEvent::Progress(done.rows, rows));
+    on_event(StudyEvent::Note(format!(
+        "ramp: {} walks, {} rows in {:.2} s; {} jumps and hysteresis intervals (in {})",
+        done.walks,
+        done.rows,
+        done.wall_s,
+        done.findings.len(),
+        ramp::jumps_path(&out).display()
+    )));
+    for line in &done.findings {
+        on_event(StudyEvent::Note(line.clone()));
+    }
+    Ok(RunOutcome {
+        report: RunReport {
+            instances: done.rows,
+            stopped: done.stopped,
+            wall: std::time::Duration::from_secs_f64(done.wall_s),
+            instance_steps: done.steps,
+            ..RunReport::default()
+        },
+        out,
+        rows: done.rows,
+        of: rows,
+    })
 }

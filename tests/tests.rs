@@ -8,5 +8,6 @@ mod common;
 mod fuzz_sweep;
 mod maps;
 mod physics;
+mod ramp;
 mod studies;
 mod sweep_input;

@@ -4,6 +4,7 @@
 
 pub mod ensemble;
 pub mod poincare;
+pub mod ramp;
 
 use crate::backend::Backend;
 use crate::error::Result;

@@ -53,6 +53,17 @@ impl CpuBackend {
 }
 
 impl Backend for CpuBackend {
+    fn run_walks(&mut self, walks: &[Vec<(Instance, Timing)>]) -> Result<Vec<Vec<Metrics>>> {
+        use rayon::prelude::*;
+        if self.step_noise > 0.0 {
+            return Err(crate::Error::Usage(
+                "[ramp] runs on the reference only (no step noise)".to_string(),
+            ));
+        }
+        Ok(self
+            .pool
+            .install(|| walks.par_iter().map(|w| super::ramp::walk(w)).collect()))
+    }
     fn name(&self) -> &'static str {
         "cpu"
     }

@@ -105,6 +105,23 @@ impl Events {
     }
 }
 
+/// The state a ramp carries from the end of one value to the start of the next (MODEL.md
+/// section 8): the integrated state (the window's running integrals are zeroed at the start),
+/// the contact and friction modes, the bilinear kink sides and how the run stopped, if it did.
+#[derive(Clone, Copy, Debug)]
+pub struct Carry {
+    /// The state vector.
+    pub s: State,
+    /// Contact, friction and diode modes.
+    pub mode: Mode,
+    /// Sides of the bilinear kinks.
+    pub kink: [f64; 2],
+    /// The last impact left the material sticking.
+    pub last_impact_stuck: bool,
+    /// How the run stopped (None: it reached the end).
+    pub stop: Option<Stop>,
+}
+
 /// The integrator of one instance.
 pub struct Integrator<'a, O: Observer> {
     /// Prepared constants.
@@ -671,12 +688,30 @@ impl<'a, O: Observer> Integrator<'a, O> {
 
     /// Run to the end of the window and return the metrics.
     pub fn run(self) -> Metrics {
+        super::dynamics::with_kinds!(self.ctx, |B, C| self.run_gen::<B, C>()).0
+    }
+
+    /// [`Self::run`], and the state at the end for the next value of a ramp.
+    pub fn run_carry(self) -> (Metrics, Carry) {
         super::dynamics::with_kinds!(self.ctx, |B, C| self.run_gen::<B, C>())
+    }
+
+    /// Start from a state carried from the previous value of a ramp (MODEL.md section 8)
+    /// instead of the initial state: the machine, flux, material and modes as they were.
+    pub fn resume(inst: &Instance, timing: &Timing, obs: &'a mut O, carry: &Carry) -> Self {
+        let mut it = Self::new(inst, timing, obs);
+        it.s = carry.s;
+        it.s[..super::dynamics::quad::N].fill(0.0);
+        it.mode = carry.mode;
+        it.kink = carry.kink;
+        it.last_impact_stuck = carry.last_impact_stuck;
+        it.stop = carry.stop;
+        it
     }
 
     /// [`Self::run`] for a machine and contact kind known at compile time: the whole step loop
     /// (right-hand side, RK4, event functions) is specialised.
-    fn run_gen<const B: u8, const C: u8>(mut self) -> Metrics {
+    fn run_gen<const B: u8, const C: u8>(mut self) -> (Metrics, Carry) {
         let mut c = self.begin_run();
         // The trial end state and RK4's buffers, apart from the carried values: their address
         // goes to functions that are not inlined, and the carried values stay in registers
@@ -719,7 +754,14 @@ impl<'a, O: Observer> Integrator<'a, O> {
             }
             self.show(&c.aux0);
         }
-        self.finish()
+        let carry = Carry {
+            s: self.s,
+            mode: self.mode,
+            kink: self.kink,
+            last_impact_stuck: self.last_impact_stuck,
+            stop: self.stop,
+        };
+        (self.finish(), carry)
     }
 
     /// The step loop's carried values at time 0 (the window opened now if there is no

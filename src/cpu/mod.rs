@@ -5,6 +5,7 @@ pub mod accum;
 pub mod backend;
 pub mod dynamics;
 pub mod integrator;
+pub mod ramp;
 pub mod trace;
 
 pub use backend::CpuBackend;

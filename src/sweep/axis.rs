@@ -440,6 +440,32 @@ fn unknown_key(where_: &str, name: &str) -> String {
     msg
 }
 
+/// The ramp's key and values (`[ramp]`, MODEL.md section 8), checked as an axis column is.
+pub(crate) fn ramp_column(
+    key: Option<&str>,
+    values: Option<&[f64]>,
+    linspace: Option<&[f64]>,
+    logspace: Option<&[f64]>,
+) -> Result<(&'static ScalarKey, Vec<f64>), String> {
+    let e = ZipEntryRef {
+        key,
+        values,
+        linspace,
+        logspace,
+    };
+    let c = column("ramp", &e, 1)?;
+    let values = c.gen.expand();
+    if is_integer_key(c.key.key) {
+        if let Some(v) = values.iter().find(|v| v.fract() != 0.0) {
+            return Err(format!(
+                "ramp ({}): value {v}: must be a whole number (the key counts something)",
+                c.key.key
+            ));
+        }
+    }
+    Ok((c.key, values))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -62,6 +62,22 @@ pub(crate) struct SweepFile {
     /// `[[plot]]`: the figures a run draws beside its CSV (checked in `super::plots`).
     #[serde(default)]
     pub plot: Vec<PlotFile>,
+    /// `[ramp]`: quasi-static continuation (checked in `super::ramp`).
+    pub ramp: Option<RampFile>,
+}
+
+/// `[ramp]` as written (MODEL.md section 8, Ramp).
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RampFile {
+    pub key: Option<String>,
+    pub values: Option<Vec<f64>>,
+    pub linspace: Option<Vec<f64>>,
+    pub logspace: Option<Vec<f64>>,
+    pub direction: Option<String>,
+    pub settle_cycles: Option<f64>,
+    pub measure_cycles: Option<f64>,
+    pub first_settle_cycles: Option<f64>,
 }
 
 /// One `[[plot]]` as written.

@@ -21,6 +21,7 @@
 mod axis;
 mod file;
 mod plots;
+mod ramp;
 mod run;
 mod text;
 
@@ -37,6 +38,8 @@ use crate::model::{Instance, ParamError, Params};
 pub use axis::{linspace, logspace, Axis, MAX_AXIS_LEN};
 pub use file::StepCheck;
 pub use plots::PlotDecl;
+pub use ramp::{
+    flux_flips, kinematic_tray_start, same_structure, Branch, Direction, RampSpec, RampStep};
 pub use run::{RunSpec, Span, StepSpec, Timing};
 
 /// A loaded and validated sweep: the base parameters, the axes and the initial states.
@@ -56,6 +59,8 @@ pub struct Sweep {
     pub axes: Vec<Axis>,
     /// `[[plot]]`: the figures a run draws beside its CSV.
     pub plots: Vec<PlotDecl>,
+    /// `[ramp]`: each grid point walks this key's values with its state carried.
+    pub ramp: Option<RampSpec>,
     /// The sections as written, with the first initial state.
     base: Params,
     /// The initial states (at least one).
@@ -178,7 +183,17 @@ impl Sweep {
             path: path.to_path_buf(),
             reason,
         };
-        let raw = file::parse(text).map_err(fail)?;
+        let mut raw = file::parse(text).map_err(fail)?;
+        if let Some(r) = &raw.ramp {
+            // [run]'s spans default to the ramp's per-value spans (a ramp uses its own).
+            let run = &mut raw.run;
+            if run.settle_cycles.is_none() && run.settle_time.is_none() {
+                run.settle_cycles = r.settle_cycles;
+            }
+            if run.measure_cycles.is_none() && run.measure_time.is_none() {
+                run.measure_cycles = r.measure_cycles;
+            }
+        }
         let run = RunSpec::from_file(&raw.run).map_err(fail)?;
         let initials = match raw.initial {
             None => vec![InitialParams::default()],
@@ -191,6 +206,11 @@ impl Sweep {
         };
         let (axes, count) = axis::build(&raw.axis, initials.len()).map_err(fail)?;
         let plots = plots::build(&raw.plot, &axes).map_err(fail)?;
+        let axis_keys: Vec<&str> = axes.iter().flat_map(|a| a.keys()).collect();
+        let ramp = match &raw.ramp {
+            Some(r) => Some(RampSpec::from_file(r, &run, &axis_keys).map_err(fail)?),
+            None => None,
+        };
         let output = match raw.output {
             Some(o) if o.trim().is_empty() => {
                 return Err(fail(format!("output = {o:?}: must be a file path")))
@@ -213,6 +233,7 @@ impl Sweep {
             run,
             axes,
             plots,
+            ramp,
             base,
             initials,
             count,
@@ -288,6 +309,49 @@ impl Sweep {
                 point: self.point(index),
                 problem: Box::new(problem),
             })
+    }
+
+    /// The walk of grid point `index` under `[ramp]`: each value's instance and timing, in
+    /// the order visited; refused when a value changes the state's layout.
+    ///
+    /// # Panics
+    /// If the sweep has no `[ramp]` or `index >= self.instance_count()`.
+    pub fn ramp_walk(&self, index: u64) -> Result<Vec<(RampStep, Instance, Timing)>> {
+        let ramp = self.ramp.as_ref().expect("a sweep with [ramp]");
+        let base = self.params(index);
+        let mut out: Vec<(RampStep, Instance, Timing)> = Vec::new();
+        for (n, step) in ramp.steps().into_iter().enumerate() {
+            let mut p = base.clone();
+            (ramp.key.set)(&mut p, step.value);
+            let fail = |problem: ParamError| Error::Instance {
+                path: self.path.clone(),
+                instance: index,
+                point: format!("{} {}={}", self.point(index), ramp.key.key, step.value),
+                problem: Box::new(problem),
+            };
+            let inst = Instance::from_params(&p).map_err(fail)?;
+            let (timing, _) = ramp.timing(&self.run, &inst, n == 0).map_err(fail)?;
+            if inst.impulse.is_some() {
+                return Err(Error::Sweep {
+                    path: self.path.clone(),
+                    reason: "ramp: [impulse] is given; a ramp restarts each value's clock, so                              it takes no impulse (remove [impulse])"
+                        .to_string(),
+                });
+            }
+            if let Some((_, first, _)) = out.first() {
+                if !same_structure(first, &inst) {
+                    return Err(Error::Sweep {
+                        path: self.path.clone(),
+                        reason: format!(
+                            "ramp ({}): value {} changes the machine, drive, contact or layer                              kind of instance {index}, so its state cannot be carried",
+                            ramp.key.key, step.value
+                        ),
+                    });
+                }
+            }
+            out.push((step, inst, timing));
+        }
+        Ok(out)
     }
 
     /// The swept values of an instance as `key=value` separated by spaces (`single point`
