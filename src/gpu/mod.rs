@@ -12,6 +12,7 @@ pub mod layout;
 mod order;
 mod pipeline;
 pub mod prepare;
+mod ramp;
 pub mod shaders;
 
 use std::collections::BTreeMap;
@@ -380,6 +381,23 @@ impl Backend for GpuBackend {
             "{} ({}, {}; {})",
             self.summary.name, self.summary.device_type, self.summary.backend, self.summary.driver
         )
+    }
+
+    fn run_walks(&mut self, walks: &[Vec<(Instance, Timing)>]) -> Result<Vec<Vec<Metrics>>> {
+        // Group by option key (of a walk's first value: a walk keeps its kinds throughout).
+        let mut groups: BTreeMap<(u8, u8, u8), Vec<usize>> = BTreeMap::new();
+        for (i, w) in walks.iter().enumerate().filter(|(_, w)| !w.is_empty()) {
+            let (m, d, c) = prepare::kinds(&w[0].0);
+            groups.entry((m as u8, d as u8, c as u8)).or_default().push(i);
+        }
+        let mut rows: Vec<Vec<Metrics>> = vec![Vec::new(); walks.len()];
+        for idx in groups.values() {
+            let items: Vec<&Vec<(Instance, Timing)>> = idx.iter().map(|&i| &walks[i]).collect();
+            for (&i, r) in idx.iter().zip(self.run_walk_group(&items)?) {
+                rows[i] = r;
+            }
+        }
+        Ok(rows)
     }
 
     fn run_batch(&mut self, batch: &[(Instance, Timing)]) -> Result<Vec<Metrics>> {
