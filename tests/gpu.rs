@@ -1728,3 +1728,42 @@ pub fn gpu_poincare_samples_show_period_1_then_period_2() {
         }
     });
 }
+
+// ---------------------------------------------------------------- ramps (MODEL.md section 8)
+
+pub fn gpu_linear_ramp_follows_the_forced_response_both_ways() {
+    with_gpu("gpu_linear_ramp_follows_the_forced_response_both_ways", |gpu| {
+        crate::common::ramp::linear_up_and_down(gpu);
+        crate::common::ramp::no_kick_at_a_step(gpu);
+    });
+}
+
+pub fn gpu_ramp_of_the_loaded_machine_matches_the_reference() {
+    use vibrosweep::analysis::ramp;
+    with_gpu("gpu_ramp_of_the_loaded_machine_matches_the_reference", |gpu| {
+        let s = crate::common::ramp::loaded_ramp();
+        let g = ramp::run_range(&s, gpu, 0..2).unwrap();
+        let c = ramp::run_range(&s, &mut vibrosweep::CpuBackend::new(None).unwrap(), 0..2).unwrap();
+        crate::common::ramp::assert_loaded(&g);
+        // Row by row as ordinary rows are compared: amplitude within 1 %, speed within
+        // max(2 %, 0.5 mm/s), the same regime and period; and the same jumps.
+        for (gw, cw) in g.iter().zip(&c) {
+            for ((gs, gm), (cs, cm)) in gw.iter().zip(cw) {
+                assert_eq!(gs, cs);
+                let at = format!("{} Hz {}", gs.value, gs.branch.as_str());
+                let (a, b) = (ramp::amplitude(gm), ramp::amplitude(cm));
+                assert!((a - b).abs() <= 0.01 * b, "{at}: amplitude gpu {a} cpu {b}");
+                let (v, w) = (gm.transport_speed, cm.transport_speed);
+                assert!((v - w).abs() <= (0.02 * w.abs()).max(5e-4), "{at}: speed {v} {w}");
+                assert_eq!((gm.regime, gm.period), (cm.regime, cm.period), "{at}");
+            }
+            let key = |w: &ramp::WalkRows| {
+                ramp::jumps(w)
+                    .iter()
+                    .map(|j| (j.branch, j.from, j.to))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(key(gw), key(cw));
+        }
+    });
+}

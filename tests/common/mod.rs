@@ -2,6 +2,8 @@
 //! sweeps from TOML text, batches on the reference, and whether a GPU adapter is required.
 #![allow(dead_code)] // each test binary uses its own part
 
+pub mod ramp;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
