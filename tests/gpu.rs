@@ -1745,25 +1745,23 @@ pub fn gpu_ramp_of_the_loaded_machine_matches_the_reference() {
         let g = ramp::run_range(&s, gpu, 0..2).unwrap();
         let c = ramp::run_range(&s, &mut vibrosweep::CpuBackend::new(None).unwrap(), 0..2).unwrap();
         crate::common::ramp::assert_loaded(&g);
-        // Row by row as ordinary rows are compared: amplitude within 1 %, speed within
-        // max(2 %, 0.5 mm/s), the same regime and period; and the same jumps.
-        for (gw, cw) in g.iter().zip(&c) {
-            for ((gs, gm), (cs, cm)) in gw.iter().zip(cw) {
-                assert_eq!(gs, cs);
-                let at = format!("{} Hz {}", gs.value, gs.branch.as_str());
-                let (a, b) = (ramp::amplitude(gm), ramp::amplitude(cm));
-                assert!((a - b).abs() <= 0.01 * b, "{at}: amplitude gpu {a} cpu {b}");
-                let (v, w) = (gm.transport_speed, cm.transport_speed);
-                assert!((v - w).abs() <= (0.02 * w.abs()).max(5e-4), "{at}: speed {v} {w}");
-                assert_eq!((gm.regime, gm.period), (cm.regime, cm.period), "{at}");
+        crate::common::ramp::assert_same_rows(&g, &c);
+    });
+}
+
+pub fn gpu_ramps_carry_the_ac_phase_and_a_kinematic_lump_like_the_reference() {
+    use vibrosweep::analysis::ramp;
+    with_gpu("gpu_ramps_carry_the_ac_phase_and_a_kinematic_lump_like_the_reference", |gpu| {
+        crate::common::ramp::ac_supply_keeps_its_phase(gpu);
+        let mut cpu = vibrosweep::CpuBackend::new(None).unwrap();
+        for text in [crate::common::ramp::AC_RAMP, crate::common::ramp::KINEMATIC_RAMP] {
+            let s = sweep(text);
+            let g = ramp::run_range(&s, gpu, 0..1).unwrap();
+            let c = ramp::run_range(&s, &mut cpu, 0..1).unwrap();
+            crate::common::ramp::assert_same_rows(&g, &c);
+            if text == crate::common::ramp::KINEMATIC_RAMP {
+                crate::common::ramp::assert_kinematic_hysteresis(&g[0]);
             }
-            let key = |w: &ramp::WalkRows| {
-                ramp::jumps(w)
-                    .iter()
-                    .map(|j| (j.branch, j.from, j.to))
-                    .collect::<Vec<_>>()
-            };
-            assert_eq!(key(gw), key(cw));
         }
     });
 }

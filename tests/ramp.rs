@@ -61,3 +61,15 @@ fn a_ramp_run_writes_its_rows_and_findings() {
     assert_eq!(o.status.code(), Some(2));
     assert!(crate::common::stderr(&o).contains("neither --shard nor --resume"));
 }
+
+#[test]
+fn an_ac_electromagnet_keeps_its_supply_phase_across_a_step() {
+    crate::common::ramp::ac_supply_keeps_its_phase(&mut cpu());
+}
+
+#[test]
+fn a_kinematic_lump_ramp_finds_the_coexisting_hops() {
+    let s = crate::common::sweep(crate::common::ramp::KINEMATIC_RAMP);
+    let rows = crate::common::ramp::walk_rows(&s, &mut cpu());
+    crate::common::ramp::assert_kinematic_hysteresis(&rows);
+}

@@ -165,3 +165,122 @@ pub fn assert_loaded(walks: &[WalkRows]) {
     }
     assert_eq!(ramp::hysteresis(high), vec![]);
 }
+
+/// A one-mass machine on an `ac` electromagnet (the force pulses at 100 Hz from 50 Hz
+/// mains), its voltage stepped by 0.05 % after an odd number of cycles.
+pub const AC_RAMP: &str = r#"
+[run]
+steps_per_cycle = 400
+[machine]
+kind = "one_mass"
+vibration_angle = 90.0
+mass = 1.0
+[machine.x]
+natural_frequency = 110.0
+damping_ratio = 0.05
+[machine.y]
+natural_frequency = 110.0
+damping_ratio = 0.05
+[drive]
+kind = "electromagnetic"
+supply = "ac"
+frequency = 100.0
+turns = 200.0
+resistance = 2.0
+pole_area = 1.0e-3
+gap = 2.0e-3
+[ramp]
+key = "drive.voltage"
+values = [20.0, 20.01, 20.02]
+direction = "up"
+first_settle_cycles = 61
+settle_cycles = 0
+measure_cycles = 21
+"#;
+
+/// The `ac` supply's sign after an odd number of cycles is carried (the flux negated with
+/// it): measured at once after each step, the machine does not ring and keeps its amplitude
+/// (a supply that restarted at +U0 against the carried flux would drive it through zero).
+pub fn ac_supply_keeps_its_phase(be: &mut dyn Backend) {
+    let rows = walk_rows(&sweep(AC_RAMP), be);
+    let a0 = rows[0].1.amp_y;
+    assert!(a0 > 1e-6, "{a0}");
+    for (step, m) in &rows[1..] {
+        assert!(m.amp_spread < 0.01, "{} V: spread {}", step.value, m.amp_spread);
+        assert!((m.amp_y - a0).abs() < 0.01 * a0, "{} V: {} vs {a0}", step.value, m.amp_y);
+    }
+}
+
+/// A kinematic tray carrying a compliant lump, its amplitude ramped through lift-off and
+/// hopping (the tray's velocity at each start changes with the amplitude). Two period-1 hops
+/// coexist at 0.2-0.25 mm: going up the lump keeps a short flight (8 % of the cycle at
+/// 0.2 mm), coming down from the long hops it keeps those (98 %), at a faster speed.
+pub const KINEMATIC_RAMP: &str = r#"
+[run]
+dt = 2.0e-5
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+layers = 1
+contact = "compliant"
+stiffness = 39478417.60435743
+damping_ratio = 0.2155
+[material.friction]
+static = 0.6
+sliding = 0.5
+[ramp]
+key = "machine.amplitude"
+values = [0.1e-3, 0.2e-3, 0.25e-3, 0.3e-3, 0.35e-3]
+settle_cycles = 40
+measure_cycles = 10
+"#;
+
+/// Ramp rows of two backends compared as ordinary rows are: amplitude within 1 %, speed
+/// within max(2 %, 0.5 mm/s), the same regime and period, and the same jumps; rows the
+/// reference finds chaotic (aperiodic, unsettled) are skipped, and so are the jumps of a
+/// walk that has any.
+pub fn assert_same_rows(g: &[WalkRows], c: &[WalkRows]) {
+    use vibrosweep::metrics::Regime;
+    let mut robust = 0;
+    for (gw, cw) in g.iter().zip(c) {
+        let mut chaotic = false;
+        for ((gs, gm), (cs, cm)) in gw.iter().zip(cw) {
+            assert_eq!(gs, cs);
+            if matches!(cm.regime, Some(Regime::Aperiodic | Regime::Unsettled)) {
+                chaotic = true;
+                continue;
+            }
+            robust += 1;
+            let at = format!("{} {}", gs.value, gs.branch.as_str());
+            let (a, b) = (ramp::amplitude(gm), ramp::amplitude(cm));
+            assert!((a - b).abs() <= 0.01 * b, "{at}: amplitude gpu {a} cpu {b}");
+            let (v, w) = (gm.transport_speed, cm.transport_speed);
+            let speed_ok = (v.is_nan() && w.is_nan()) || (v - w).abs() <= (0.02 * w.abs()).max(5e-4);
+            assert!(speed_ok, "{at}: speed gpu {v} cpu {w}");
+            assert_eq!((gm.regime, gm.period), (cm.regime, cm.period), "{at}");
+        }
+        let key = |w: &WalkRows| {
+            ramp::jumps(w)
+                .iter()
+                .map(|j| (j.branch, j.from, j.to))
+                .collect::<Vec<_>>()
+        };
+        if !chaotic {
+            assert_eq!(key(gw), key(cw));
+        }
+    }
+    assert!(robust > 0, "no robust row to compare");
+}
+
+/// The kinematic ramp's coexisting hops: a hysteresis interval over 0.2 .. 0.25 mm.
+pub fn assert_kinematic_hysteresis(rows: &WalkRows) {
+    let h = ramp::hysteresis(rows);
+    assert!(
+        h.iter().any(|f| f.from <= 0.2e-3 && f.to >= 0.25e-3),
+        "no hysteresis over 0.2 .. 0.25 mm: {h:?}"
+    );
+}
