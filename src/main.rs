@@ -1004,6 +1004,18 @@ fn check_command(a: CheckArgs) -> anyhow::Result<ExitCode> {
         )?
     };
     let mut reference = CpuBackend::new(threads)?;
+    if sw.ramp.is_some() {
+        // A ramp's rows are compared walk by walk (src/check/ramp.rs).
+        let tol = vibrosweep::check::Tolerances::default();
+        let report =
+            vibrosweep::check::ramp::check_ramp(&sw, checked.as_mut(), &mut reference, sample, &tol)?;
+        println!("{report}");
+        return Ok(if report.passed() {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        });
+    }
     let opts = vibrosweep::check::CheckOptions {
         sample,
         seed,

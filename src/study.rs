@@ -756,21 +756,7 @@ fn run_ramp(opts: &RunOptions, sw: &Sweep, on_event: &mut dyn FnMut(StudyEvent))
         )));
     }
     // Every walk is derived before anything runs: a bad value is refused up front.
-    let mut summary = Summary::default();
-    for i in 0..n {
-        for (_, inst, t) in sw.ramp_walk(i)? {
-            let steps = t.t_end / t.dt;
-            summary.instances += 1;
-            summary.total_steps += steps;
-            summary.max_steps = summary.max_steps.max(steps);
-            summary.unresolved += u64::from(t.unresolved);
-            let lump = inst.material.is_some_and(|m| m.layers == 1);
-            if lump && matches!(inst.machine, crate::model::Machine::Kinematic { .. }) {
-                summary.kinematic_lump += 1;
-            }
-        }
-    }
-    summary.checked = summary.instances;
+    let summary = sw.validate_all()?;
     let out = opts.out.clone().unwrap_or_else(|| default_output(sw));
     crate::output::csv_sink::prepare_output(&out, opts.force)?;
     let mut be = make_backend(

@@ -32,6 +32,7 @@
 
 mod compare;
 pub mod perturb;
+pub mod ramp;
 pub mod ranges;
 mod report;
 mod stats;

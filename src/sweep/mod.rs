@@ -283,6 +283,12 @@ impl Sweep {
             // No axis sweeps initial.* when there are several states (refused at load).
             p.initial = self.initials[init].clone();
         }
+        if let Some(r) = &self.ramp {
+            // A ramp's grid point, as one instance, is its walk's first value.
+            if let Some(first) = r.steps().first() {
+                (r.key.set)(&mut p, first.value);
+            }
+        }
         p
     }
 
@@ -432,6 +438,17 @@ impl Sweep {
                         if i > first_fail.load(Ordering::Relaxed) {
                             // A lower index already failed: this chunk cannot hold the first error.
                             break;
+                        }
+                        if self.ramp.is_some() {
+                            // A ramp's grid point is its walk: every value is derived.
+                            match self.ramp_walk(i) {
+                                Ok(w) => w.iter().for_each(|(_, inst, t)| s.add(i, inst, t, false)),
+                                Err(e) => {
+                                    first_fail.fetch_min(i, Ordering::Relaxed);
+                                    return Err((i, e));
+                                }
+                            }
+                            continue;
                         }
                         match self.instance_detail(i) {
                             Ok((inst, t, refined)) => s.add(i, &inst, &t, refined),
