@@ -49,7 +49,7 @@ impl RunReport {
     }
 
     /// Count one row's regime and flags.
-    fn tally(&mut self, m: &Metrics) {
+    pub(crate) fn tally(&mut self, m: &Metrics) {
         for ((name, _, _), cell) in METRIC_COLUMNS.iter().zip(m.cells()) {
             match cell {
                 Cell::Text(t) if *name == "regime" => {

@@ -794,7 +794,7 @@ fn run_ramp(opts: &RunOptions, sw: &Sweep, on_event: &mut dyn FnMut(StudyEvent))
             stopped: done.stopped,
             wall: std::time::Duration::from_secs_f64(done.wall_s),
             instance_steps: done.steps,
-            ..RunReport::default()
+            ..done.tally
         },
         out,
         rows: done.rows,

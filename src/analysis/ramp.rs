@@ -332,6 +332,8 @@ pub struct RampOutcome {
     pub findings: Vec<String>,
     /// Wall time, s.
     pub wall_s: f64,
+    /// Rows per regime and flag.
+    pub tally: crate::runner::RunReport,
 }
 
 /// Run every walk of `sw` into `out` (and its `.jumps.csv`), `batch` grid points at a time.
@@ -352,6 +354,7 @@ pub fn run_all(sw: &Sweep, backend: &mut dyn Backend, out: &Path, batch: u64) ->
             sink.write(i, &sw.column_values(i), rows, &found, backend.precision())?;
             outcome.rows += rows.len() as u64;
             outcome.stopped += rows.iter().filter(|(_, m)| m.stopped()).count() as u64;
+            rows.iter().for_each(|(_, m)| outcome.tally.tally(m));
             for f in &found {
                 outcome
                     .findings
