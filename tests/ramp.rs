@@ -73,3 +73,32 @@ fn a_kinematic_lump_ramp_finds_the_coexisting_hops() {
     let rows = crate::common::ramp::walk_rows(&s, &mut cpu());
     crate::common::ramp::assert_kinematic_hysteresis(&rows);
 }
+
+#[test]
+fn bad_ramp_sections_are_refused_naming_the_key() {
+    let load = |body: &str| {
+        let text = crate::common::ramp::linear_ramp(body);
+        vibrosweep::sweep::Sweep::from_toml(&text, std::path::Path::new("r.toml"))
+            .unwrap_err()
+            .to_string()
+    };
+    let lin = "linspace = [40.0, 60.0, 5]";
+    for (body, want) in [
+        (format!("{lin}\ndirection = \"sideways\"\nsettle_cycles = 10\nmeasure_cycles = 5"), "ramp.direction = \"sideways\""),
+        (format!("{lin}\nsettle_cycles = 2.5\nmeasure_cycles = 5"), "ramp.settle_cycles = 2.5"),
+        (format!("{lin}\nsettle_cycles = 10\nmeasure_cycles = 0"), "ramp.measure_cycles = 0"),
+        (format!("values = [1.0]\n{lin}\nsettle_cycles = 10\nmeasure_cycles = 5"), "values and linspace given"),
+        (format!("{lin}\nspeed = 1\nsettle_cycles = 10\nmeasure_cycles = 5"), "speed"),
+        (format!("{lin}\nsettle_cycles = 10"), "measure_cycles: missing"),
+        ("values = [50.0, 50.0]\nsettle_cycles = 10\nmeasure_cycles = 5".to_string(), "given twice"),
+    ] {
+        let err = load(&body);
+        assert!(err.contains(want), "{body}: {err}");
+    }
+    let axis = crate::common::ramp::linear_ramp(&format!("{lin}\nsettle_cycles = 10\nmeasure_cycles = 5"))
+        + "\n[[axis]]\nkey = \"drive.frequency\"\nvalues = [1.0]\n";
+    let err = vibrosweep::sweep::Sweep::from_toml(&axis, std::path::Path::new("r.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("also swept by an [[axis]]"), "{err}");
+}

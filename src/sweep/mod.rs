@@ -186,12 +186,16 @@ impl Sweep {
         let mut raw = file::parse(text).map_err(fail)?;
         if let Some(r) = &raw.ramp {
             // [run]'s spans default to the ramp's per-value spans (a ramp uses its own).
+            // A value the ramp refuses is left for its own message (as ramp.<key>).
+            let whole = |v: f64, min: f64| if v.fract() == 0.0 && v >= min { v } else { min };
+            let settle = r.settle_cycles.map(|v| whole(v, 0.0));
+            let measure = r.measure_cycles.map(|v| whole(v, 1.0));
             let run = &mut raw.run;
             if run.settle_cycles.is_none() && run.settle_time.is_none() {
-                run.settle_cycles = r.settle_cycles;
+                run.settle_cycles = settle;
             }
             if run.measure_cycles.is_none() && run.measure_time.is_none() {
-                run.measure_cycles = r.measure_cycles;
+                run.measure_cycles = measure;
             }
         }
         let run = RunSpec::from_file(&raw.run).map_err(fail)?;
@@ -211,6 +215,13 @@ impl Sweep {
             Some(r) => Some(RampSpec::from_file(r, &run, &axis_keys).map_err(fail)?),
             None => None,
         };
+        if ramp.is_some() && !plots.is_empty() {
+            return Err(fail(
+                "plot: a ramp's rows are walks, not a grid: [[plot]] is not drawn for a sweep \
+                 with [ramp] (remove the [[plot]] tables; plot <csv> from pandas or a sheet)"
+                    .to_string(),
+            ));
+        }
         let output = match raw.output {
             Some(o) if o.trim().is_empty() => {
                 return Err(fail(format!("output = {o:?}: must be a file path")))
