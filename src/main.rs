@@ -1007,8 +1007,13 @@ fn check_command(a: CheckArgs) -> anyhow::Result<ExitCode> {
     if sw.ramp.is_some() {
         // A ramp's rows are compared walk by walk (src/check/ramp.rs).
         let tol = vibrosweep::check::Tolerances::default();
-        let report =
-            vibrosweep::check::ramp::check_ramp(&sw, checked.as_mut(), &mut reference, sample, &tol)?;
+        let report = vibrosweep::check::ramp::check_ramp(
+            &sw,
+            checked.as_mut(),
+            &mut reference,
+            sample,
+            &tol,
+        )?;
         println!("{report}");
         return Ok(if report.passed() {
             ExitCode::SUCCESS

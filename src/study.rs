@@ -736,7 +736,11 @@ mod tests {
 /// `run` of a sweep with `[ramp]` (MODEL.md section 8): every grid point walks the ramp's
 /// values with its state carried; rows and findings go to the CSV and its `.jumps.csv`, and
 /// each finding is a note at the end. Neither sharded nor resumable: a walk is one sequence.
-fn run_ramp(opts: &RunOptions, sw: &Sweep, on_event: &mut dyn FnMut(StudyEvent)) -> Result<RunOutcome> {
+fn run_ramp(
+    opts: &RunOptions,
+    sw: &Sweep,
+    on_event: &mut dyn FnMut(StudyEvent),
+) -> Result<RunOutcome> {
     use crate::analysis::ramp;
     if opts.shard.is_some() || opts.resume {
         return Err(Error::Usage(format!(

@@ -1732,36 +1732,49 @@ pub fn gpu_poincare_samples_show_period_1_then_period_2() {
 // ---------------------------------------------------------------- ramps (MODEL.md section 8)
 
 pub fn gpu_linear_ramp_follows_the_forced_response_both_ways() {
-    with_gpu("gpu_linear_ramp_follows_the_forced_response_both_ways", |gpu| {
-        crate::common::ramp::linear_up_and_down(gpu);
-        crate::common::ramp::no_kick_at_a_step(gpu);
-    });
+    with_gpu(
+        "gpu_linear_ramp_follows_the_forced_response_both_ways",
+        |gpu| {
+            crate::common::ramp::linear_up_and_down(gpu);
+            crate::common::ramp::no_kick_at_a_step(gpu);
+        },
+    );
 }
 
 pub fn gpu_ramp_of_the_loaded_machine_matches_the_reference() {
     use vibrosweep::analysis::ramp;
-    with_gpu("gpu_ramp_of_the_loaded_machine_matches_the_reference", |gpu| {
-        let s = crate::common::ramp::loaded_ramp();
-        let g = ramp::run_range(&s, gpu, 0..2).unwrap();
-        let c = ramp::run_range(&s, &mut vibrosweep::CpuBackend::new(None).unwrap(), 0..2).unwrap();
-        crate::common::ramp::assert_loaded(&g);
-        crate::common::ramp::assert_same_rows(&g, &c);
-    });
+    with_gpu(
+        "gpu_ramp_of_the_loaded_machine_matches_the_reference",
+        |gpu| {
+            let s = crate::common::ramp::loaded_ramp();
+            let g = ramp::run_range(&s, gpu, 0..2).unwrap();
+            let c =
+                ramp::run_range(&s, &mut vibrosweep::CpuBackend::new(None).unwrap(), 0..2).unwrap();
+            crate::common::ramp::assert_loaded(&g);
+            crate::common::ramp::assert_same_rows(&g, &c);
+        },
+    );
 }
 
 pub fn gpu_ramps_carry_the_ac_phase_and_a_kinematic_lump_like_the_reference() {
     use vibrosweep::analysis::ramp;
-    with_gpu("gpu_ramps_carry_the_ac_phase_and_a_kinematic_lump_like_the_reference", |gpu| {
-        crate::common::ramp::ac_supply_keeps_its_phase(gpu);
-        let mut cpu = vibrosweep::CpuBackend::new(None).unwrap();
-        for text in [crate::common::ramp::AC_RAMP, crate::common::ramp::KINEMATIC_RAMP] {
-            let s = sweep(text);
-            let g = ramp::run_range(&s, gpu, 0..1).unwrap();
-            let c = ramp::run_range(&s, &mut cpu, 0..1).unwrap();
-            crate::common::ramp::assert_same_rows(&g, &c);
-            if text == crate::common::ramp::KINEMATIC_RAMP {
-                crate::common::ramp::assert_kinematic_hysteresis(&g[0]);
+    with_gpu(
+        "gpu_ramps_carry_the_ac_phase_and_a_kinematic_lump_like_the_reference",
+        |gpu| {
+            crate::common::ramp::ac_supply_keeps_its_phase(gpu);
+            let mut cpu = vibrosweep::CpuBackend::new(None).unwrap();
+            for text in [
+                crate::common::ramp::AC_RAMP,
+                crate::common::ramp::KINEMATIC_RAMP,
+            ] {
+                let s = sweep(text);
+                let g = ramp::run_range(&s, gpu, 0..1).unwrap();
+                let c = ramp::run_range(&s, &mut cpu, 0..1).unwrap();
+                crate::common::ramp::assert_same_rows(&g, &c);
+                if text == crate::common::ramp::KINEMATIC_RAMP {
+                    crate::common::ramp::assert_kinematic_hysteresis(&g[0]);
+                }
             }
-        }
-    });
+        },
+    );
 }

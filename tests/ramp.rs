@@ -35,7 +35,14 @@ fn a_ramp_run_writes_its_rows_and_findings() {
     let out = dir.path().join("afr.csv");
     let o = crate::common::run_in(
         dir.path(),
-        &["run", sweep.to_str().unwrap(), "--backend", "cpu", "--out", "afr.csv"],
+        &[
+            "run",
+            sweep.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--out",
+            "afr.csv",
+        ],
     );
     let err = crate::common::stderr(&o);
     assert!(o.status.success(), "{err}");
@@ -51,12 +58,22 @@ fn a_ramp_run_writes_its_rows_and_findings() {
     let jumps = std::fs::read_to_string(dir.path().join("afr.csv.jumps.csv")).unwrap();
     let found = jumps.lines().count() - 1;
     assert!(found > 0);
-    assert!(err.contains(&format!("{found} jumps and hysteresis intervals")), "{err}");
+    assert!(
+        err.contains(&format!("{found} jumps and hysteresis intervals")),
+        "{err}"
+    );
     assert!(err.contains("hysteresis interval drive.frequency"), "{err}");
     // Neither shards nor resumes.
     let o = crate::common::run_in(
         dir.path(),
-        &["run", sweep.to_str().unwrap(), "--backend", "cpu", "--shard", "1/2"],
+        &[
+            "run",
+            sweep.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--shard",
+            "1/2",
+        ],
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(crate::common::stderr(&o).contains("neither --shard nor --resume"));
@@ -84,19 +101,41 @@ fn bad_ramp_sections_are_refused_naming_the_key() {
     };
     let lin = "linspace = [40.0, 60.0, 5]";
     for (body, want) in [
-        (format!("{lin}\ndirection = \"sideways\"\nsettle_cycles = 10\nmeasure_cycles = 5"), "ramp.direction = \"sideways\""),
-        (format!("{lin}\nsettle_cycles = 2.5\nmeasure_cycles = 5"), "ramp.settle_cycles = 2.5"),
-        (format!("{lin}\nsettle_cycles = 10\nmeasure_cycles = 0"), "ramp.measure_cycles = 0"),
-        (format!("values = [1.0]\n{lin}\nsettle_cycles = 10\nmeasure_cycles = 5"), "values and linspace given"),
-        (format!("{lin}\nspeed = 1\nsettle_cycles = 10\nmeasure_cycles = 5"), "speed"),
-        (format!("{lin}\nsettle_cycles = 10"), "measure_cycles: missing"),
-        ("values = [50.0, 50.0]\nsettle_cycles = 10\nmeasure_cycles = 5".to_string(), "given twice"),
+        (
+            format!("{lin}\ndirection = \"sideways\"\nsettle_cycles = 10\nmeasure_cycles = 5"),
+            "ramp.direction = \"sideways\"",
+        ),
+        (
+            format!("{lin}\nsettle_cycles = 2.5\nmeasure_cycles = 5"),
+            "ramp.settle_cycles = 2.5",
+        ),
+        (
+            format!("{lin}\nsettle_cycles = 10\nmeasure_cycles = 0"),
+            "ramp.measure_cycles = 0",
+        ),
+        (
+            format!("values = [1.0]\n{lin}\nsettle_cycles = 10\nmeasure_cycles = 5"),
+            "values and linspace given",
+        ),
+        (
+            format!("{lin}\nspeed = 1\nsettle_cycles = 10\nmeasure_cycles = 5"),
+            "speed",
+        ),
+        (
+            format!("{lin}\nsettle_cycles = 10"),
+            "measure_cycles: missing",
+        ),
+        (
+            "values = [50.0, 50.0]\nsettle_cycles = 10\nmeasure_cycles = 5".to_string(),
+            "given twice",
+        ),
     ] {
         let err = load(&body);
         assert!(err.contains(want), "{body}: {err}");
     }
-    let axis = crate::common::ramp::linear_ramp(&format!("{lin}\nsettle_cycles = 10\nmeasure_cycles = 5"))
-        + "\n[[axis]]\nkey = \"drive.frequency\"\nvalues = [1.0]\n";
+    let axis =
+        crate::common::ramp::linear_ramp(&format!("{lin}\nsettle_cycles = 10\nmeasure_cycles = 5"))
+            + "\n[[axis]]\nkey = \"drive.frequency\"\nvalues = [1.0]\n";
     let err = vibrosweep::sweep::Sweep::from_toml(&axis, std::path::Path::new("r.toml"))
         .unwrap_err()
         .to_string();

@@ -109,7 +109,10 @@ pub fn hysteresis(rows: &WalkRows) -> Vec<Finding> {
     let mut open: Option<(f64, f64, f64, f64)> = None; // (from, to, at, widest)
     let close = |open: &mut Option<(f64, f64, f64, f64)>, out: &mut Vec<Finding>| {
         if let Some((from, to, at, _)) = open.take() {
-            let (u, d) = (find(Branch::Up, at).unwrap(), find(Branch::Down, at).unwrap());
+            let (u, d) = (
+                find(Branch::Up, at).unwrap(),
+                find(Branch::Down, at).unwrap(),
+            );
             out.push(Finding {
                 kind: "hysteresis",
                 branch: "up-down",
@@ -171,9 +174,7 @@ fn csv_err(path: &Path, e: csv::Error) -> Error {
 impl RampSink {
     /// Create both files and write their headers.
     pub fn create(path: &Path, swept: &[String], key: &str) -> Result<RampSink> {
-        let open = |p: &Path| {
-            csv::Writer::from_path(p).map_err(|e| csv_err(p, e))
-        };
+        let open = |p: &Path| csv::Writer::from_path(p).map_err(|e| csv_err(p, e));
         let mut rows = open(path)?;
         let mut head: Vec<String> = vec!["instance".into()];
         head.extend(swept.iter().cloned());
@@ -186,8 +187,17 @@ impl RampSink {
         let mut head: Vec<String> = vec!["instance".into()];
         head.extend(swept.iter().cloned());
         for c in [
-            "kind", "branch", "from", "to", "at", "amp_from", "amp_to", "speed_from",
-            "speed_to", "regime_from", "regime_to",
+            "kind",
+            "branch",
+            "from",
+            "to",
+            "at",
+            "amp_from",
+            "amp_to",
+            "speed_from",
+            "speed_to",
+            "regime_from",
+            "regime_to",
         ] {
             head.push(c.into());
         }
@@ -294,7 +304,10 @@ pub fn describe(instance: u64, point: &str, key: &str, unit: &str, f: &Finding) 
 }
 
 /// The walks of a range of grid points, as the backend takes them.
-pub fn walks_of(sw: &Sweep, range: std::ops::Range<u64>) -> Result<Vec<Vec<(RampStep, Instance, Timing)>>> {
+pub fn walks_of(
+    sw: &Sweep,
+    range: std::ops::Range<u64>,
+) -> Result<Vec<Vec<(RampStep, Instance, Timing)>>> {
     range.map(|i| sw.ramp_walk(i)).collect()
 }
 
@@ -337,7 +350,12 @@ pub struct RampOutcome {
 }
 
 /// Run every walk of `sw` into `out` (and its `.jumps.csv`), `batch` grid points at a time.
-pub fn run_all(sw: &Sweep, backend: &mut dyn Backend, out: &Path, batch: u64) -> Result<RampOutcome> {
+pub fn run_all(
+    sw: &Sweep,
+    backend: &mut dyn Backend,
+    out: &Path,
+    batch: u64,
+) -> Result<RampOutcome> {
     let ramp = sw.ramp.as_ref().expect("a sweep with [ramp]");
     let started = Instant::now();
     let mut sink = RampSink::create(out, &sw.columns(), ramp.key.key)?;

@@ -52,9 +52,21 @@ impl RampCheck {
 
 impl fmt::Display for RampCheck {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "ramp check: {} walks, {} rows each side", self.walks, self.rows)?;
-        writeln!(f, "  checked:   {} ({:.2} s)", self.devices.0, self.seconds.0)?;
-        writeln!(f, "  reference: {} ({:.2} s)", self.devices.1, self.seconds.1)?;
+        writeln!(
+            f,
+            "ramp check: {} walks, {} rows each side",
+            self.walks, self.rows
+        )?;
+        writeln!(
+            f,
+            "  checked:   {} ({:.2} s)",
+            self.devices.0, self.seconds.0
+        )?;
+        writeln!(
+            f,
+            "  reference: {} ({:.2} s)",
+            self.devices.1, self.seconds.1
+        )?;
         writeln!(
             f,
             "  rows point by point: {} of {} agree (need {:.0} %); {} chaotic rows not compared",
@@ -71,7 +83,11 @@ impl fmt::Display for RampCheck {
         for e in &self.examples {
             writeln!(f, "  mismatch: {e}")?;
         }
-        write!(f, "  verdict: {}", if self.passed() { "PASS" } else { "FAIL" })
+        write!(
+            f,
+            "  verdict: {}",
+            if self.passed() { "PASS" } else { "FAIL" }
+        )
     }
 }
 

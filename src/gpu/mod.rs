@@ -388,7 +388,10 @@ impl Backend for GpuBackend {
         let mut groups: BTreeMap<(u8, u8, u8), Vec<usize>> = BTreeMap::new();
         for (i, w) in walks.iter().enumerate().filter(|(_, w)| !w.is_empty()) {
             let (m, d, c) = prepare::kinds(&w[0].0);
-            groups.entry((m as u8, d as u8, c as u8)).or_default().push(i);
+            groups
+                .entry((m as u8, d as u8, c as u8))
+                .or_default()
+                .push(i);
         }
         let mut rows: Vec<Vec<Metrics>> = vec![Vec::new(); walks.len()];
         for idx in groups.values() {

@@ -59,7 +59,10 @@ pub fn handover(end: &GpuState, prev: &(Instance, Timing), next: &Instance) -> G
 
 impl GpuBackend {
     /// Run walks of one option key: lanes = walks, one chunk run per value.
-    pub(super) fn run_walk_group(&mut self, walks: &[&Vec<(Instance, Timing)>]) -> Result<Vec<Vec<Metrics>>> {
+    pub(super) fn run_walk_group(
+        &mut self,
+        walks: &[&Vec<(Instance, Timing)>],
+    ) -> Result<Vec<Vec<Metrics>>> {
         let steps = walks[0].len();
         if walks.iter().any(|w| w.len() != steps) {
             return Err(Error::Run("ramp walks of unequal length".into()));
@@ -90,13 +93,23 @@ impl GpuBackend {
         let stop_bits = bit(STATUS, "DONE");
         let mut out = Vec::with_capacity(walks.len());
         for part in walks.chunks(chunk) {
-            let mut states: Vec<GpuState> =
-                part.iter().map(|w| prepare::initial_state(&w[0].0)).collect();
+            let mut states: Vec<GpuState> = part
+                .iter()
+                .map(|w| prepare::initial_state(&w[0].0))
+                .collect();
             let mut rows: Vec<Vec<Metrics>> = vec![Vec::with_capacity(steps); part.len()];
             for k in 0..steps {
-                let params: Vec<_> = part.iter().map(|w| prepare::params(&w[k].0, &w[k].1)).collect();
-                let max_steps = part.iter().map(|w| w[k].1.t_end / w[k].1.dt).fold(0.0, f64::max) + 2.0;
-                let (st, ring) = self.dispatch_lanes(&variant, &params, &states, lags, max_steps)?;
+                let params: Vec<_> = part
+                    .iter()
+                    .map(|w| prepare::params(&w[k].0, &w[k].1))
+                    .collect();
+                let max_steps = part
+                    .iter()
+                    .map(|w| w[k].1.t_end / w[k].1.dt)
+                    .fold(0.0, f64::max)
+                    + 2.0;
+                let (st, ring) =
+                    self.dispatch_lanes(&variant, &params, &states, lags, max_steps)?;
                 for (l, w) in part.iter().enumerate() {
                     let (inst, timing) = &w[k];
                     let m = match rows[l].last().filter(|m| m.stopped()) {

@@ -39,7 +39,8 @@ pub use axis::{linspace, logspace, Axis, MAX_AXIS_LEN};
 pub use file::StepCheck;
 pub use plots::PlotDecl;
 pub use ramp::{
-    flux_flips, kinematic_tray_start, same_structure, Branch, Direction, RampSpec, RampStep};
+    flux_flips, kinematic_tray_start, same_structure, Branch, Direction, RampSpec, RampStep,
+};
 pub use run::{RunSpec, Span, StepSpec, Timing};
 
 /// A loaded and validated sweep: the base parameters, the axes and the initial states.

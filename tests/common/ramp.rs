@@ -45,7 +45,6 @@ pub fn walk_rows(s: &Sweep, be: &mut dyn Backend) -> WalkRows {
     ramp::run_range(s, be, 0..1).unwrap().remove(0)
 }
 
-
 /// Up and down branches of the linear machine on `be`: on the forced response within 0.5 %,
 /// agreeing within 0.5 %, no jumps, no hysteresis.
 pub fn linear_up_and_down(be: &mut dyn Backend) {
@@ -62,7 +61,13 @@ pub fn linear_up_and_down(be: &mut dyn Backend) {
     for (u, d) in rows[..41].iter().zip(rows[41..].iter().rev()) {
         assert_eq!(u.0.value, d.0.value);
         let rel = (u.1.amp_y - d.1.amp_y).abs() / u.1.amp_y;
-        assert!(rel < 0.005, "{} Hz: up {} down {}", u.0.value, u.1.amp_y, d.1.amp_y);
+        assert!(
+            rel < 0.005,
+            "{} Hz: up {} down {}",
+            u.0.value,
+            u.1.amp_y,
+            d.1.amp_y
+        );
     }
     assert_eq!(ramp::jumps(&rows), vec![]);
     assert_eq!(ramp::hysteresis(&rows), vec![]);
@@ -83,13 +88,22 @@ pub fn no_kick_at_a_step(be: &mut dyn Backend) {
     assert_eq!(rows.len(), 3);
     assert_linear(&rows, 0.005, false);
     for (step, m) in &rows[1..] {
-        assert!(m.amp_spread < 0.01, "{} Hz: spread {}", step.value, m.amp_spread);
+        assert!(
+            m.amp_spread < 0.01,
+            "{} Hz: spread {}",
+            step.value,
+            m.amp_spread
+        );
     }
     let fresh = sweep(&linear_ramp(
         "values = [50.0]\ndirection = \"up\"\nsettle_cycles = 0\nmeasure_cycles = 20",
     ));
     let cold = walk_rows(&fresh, be);
-    assert!(cold[0].1.amp_spread > 0.5, "from rest: {:?}", cold[0].1.amp_spread);
+    assert!(
+        cold[0].1.amp_spread > 0.5,
+        "from rest: {:?}",
+        cold[0].1.amp_spread
+    );
 }
 
 /// Check a linear machine's rows against the forced response within `tol` (relative), and
@@ -146,15 +160,23 @@ pub fn peak_of(rows: &WalkRows, branch: Branch) -> f64 {
 /// other branch (the same pair of values), and there is no hysteresis.
 pub fn assert_loaded(walks: &[WalkRows]) {
     let (low, high) = (&walks[0], &walks[1]);
-    assert!(low.iter().all(|(_, m)| m.regime == Some(vibrosweep::metrics::Regime::Stick)));
+    assert!(low
+        .iter()
+        .all(|(_, m)| m.regime == Some(vibrosweep::metrics::Regime::Stick)));
     assert_eq!(ramp::jumps(low), vec![]);
     assert_eq!(ramp::hysteresis(low), vec![]);
     for b in [Branch::Up, Branch::Down] {
         let p = peak_of(low, b);
-        assert!((p - loaded_peak_hz()).abs() <= 0.125 + 1e-9, "{b:?} peak at {p} Hz");
+        assert!(
+            (p - loaded_peak_hz()).abs() <= 0.125 + 1e-9,
+            "{b:?} peak at {p} Hz"
+        );
     }
     let jumps = ramp::jumps(high);
-    assert!(!jumps.is_empty(), "at 1 N the lump lifts off near resonance");
+    assert!(
+        !jumps.is_empty(),
+        "at 1 N the lump lifts off near resonance"
+    );
     for j in &jumps {
         let pair = [j.regime.0, j.regime.1];
         assert!(pair.contains(&"stick") && pair.contains(&"hop"), "{j:?}");
@@ -206,8 +228,18 @@ pub fn ac_supply_keeps_its_phase(be: &mut dyn Backend) {
     let a0 = rows[0].1.amp_y;
     assert!(a0 > 1e-6, "{a0}");
     for (step, m) in &rows[1..] {
-        assert!(m.amp_spread < 0.01, "{} V: spread {}", step.value, m.amp_spread);
-        assert!((m.amp_y - a0).abs() < 0.01 * a0, "{} V: {} vs {a0}", step.value, m.amp_y);
+        assert!(
+            m.amp_spread < 0.01,
+            "{} V: spread {}",
+            step.value,
+            m.amp_spread
+        );
+        assert!(
+            (m.amp_y - a0).abs() < 0.01 * a0,
+            "{} V: {} vs {a0}",
+            step.value,
+            m.amp_y
+        );
     }
 }
 
@@ -259,7 +291,8 @@ pub fn assert_same_rows(g: &[WalkRows], c: &[WalkRows]) {
             let (a, b) = (ramp::amplitude(gm), ramp::amplitude(cm));
             assert!((a - b).abs() <= 0.01 * b, "{at}: amplitude gpu {a} cpu {b}");
             let (v, w) = (gm.transport_speed, cm.transport_speed);
-            let speed_ok = (v.is_nan() && w.is_nan()) || (v - w).abs() <= (0.02 * w.abs()).max(5e-4);
+            let speed_ok =
+                (v.is_nan() && w.is_nan()) || (v - w).abs() <= (0.02 * w.abs()).max(5e-4);
             assert!(speed_ok, "{at}: speed gpu {v} cpu {w}");
             assert_eq!((gm.regime, gm.period), (cm.regime, cm.period), "{at}");
         }
