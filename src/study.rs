@@ -779,6 +779,11 @@ fn run_ramp(
         out: out.clone(),
     });
     let batch = opts.batch.unwrap_or(be.preferred_batch() as u64).max(1);
+    // The one-off setup (a shader variant's compile) timed apart, on each walk's first value.
+    let firsts: Vec<(crate::model::Instance, crate::sweep::Timing)> = (0..n.min(batch))
+        .map(|i| sw.ramp_walk(i).map(|w| (w[0].1, w[0].2)))
+        .collect::<Result<_>>()?;
+    be.prepare(&firsts, &mut |e| on_event(StudyEvent::Setup(e)))?;
     let done = ramp::run_all(sw, be.as_mut(), &out, batch)?;
     on_event(StudyEvent::Progress(done.rows, rows));
     on_event(StudyEvent::Note(format!(

@@ -1778,3 +1778,15 @@ pub fn gpu_ramps_carry_the_ac_phase_and_a_kinematic_lump_like_the_reference() {
         },
     );
 }
+
+pub fn gpu_check_of_a_ramp_sweep_passes() {
+    with_gpu("gpu_check_of_a_ramp_sweep_passes", |gpu| {
+        let s = crate::common::ramp::loaded_ramp();
+        let mut reference = vibrosweep::CpuBackend::new(None).unwrap();
+        let tol = vibrosweep::check::Tolerances::default();
+        let r = vibrosweep::check::ramp::check_ramp(&s, gpu, &mut reference, 8, &tol).unwrap();
+        assert_eq!((r.walks, r.rows), (2, 2 * 2 * 21), "{r}");
+        assert!(r.compared > 0 && r.jump_walks.0 == 2, "{r}");
+        assert!(r.passed(), "{r}");
+    });
+}

@@ -55,6 +55,7 @@ fn main() {
         gpu_linear_ramp_follows_the_forced_response_both_ways,
         gpu_ramp_of_the_loaded_machine_matches_the_reference,
         gpu_ramps_carry_the_ac_phase_and_a_kinematic_lump_like_the_reference,
+        gpu_check_of_a_ramp_sweep_passes,
     );
     t.run()
 }
