@@ -391,3 +391,62 @@ pub fn run_all(
     outcome.wall_s = started.elapsed().as_secs_f64();
     Ok(outcome)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::Regime;
+
+    fn row(v: f64, branch: Branch, amp: f64, speed: f64, regime: Regime) -> (RampStep, Metrics) {
+        let m = Metrics {
+            amp_x: 0.0,
+            amp_y: amp,
+            transport_speed: speed,
+            regime: Some(regime),
+            ..Metrics::nan()
+        };
+        (RampStep { value: v, branch }, m)
+    }
+
+    #[test]
+    fn a_jump_is_a_factor_1_25_or_a_regime_change_between_neighbours_of_one_branch() {
+        use Branch::{Down, Up};
+        let h = Regime::Hop;
+        let rows = vec![
+            row(1.0, Up, 1.0, 0.0, h),
+            row(2.0, Up, 1.24, 0.0, h),              // x1.24: no jump
+            row(3.0, Up, 1.56, 0.0, h),              // x1.258: a jump
+            row(4.0, Up, 1.56, 0.0, Regime::Stick),  // regime: a jump
+            row(4.0, Down, 5.0, 0.0, Regime::Stick), // across branches: never
+            row(3.0, Down, 4.1, 0.0, Regime::Stick), // 5/4.1 = 1.22: none
+        ];
+        let j = jumps(&rows);
+        let pairs: Vec<(f64, f64)> = j.iter().map(|f| (f.from, f.to)).collect();
+        assert_eq!(pairs, vec![(2.0, 3.0), (3.0, 4.0)]);
+        assert_eq!(j[1].regime, ("hop", "stick"));
+    }
+
+    #[test]
+    fn hysteresis_is_2_percent_in_amplitude_or_the_speed_tolerance_over_adjacent_values() {
+        use Branch::{Down, Up};
+        let h = Regime::Hop;
+        let up = [
+            (1.0, 1.0, 0.010),
+            (2.0, 1.0, 0.010),
+            (3.0, 1.0, 0.010),
+            (4.0, 1.0, 0.010),
+        ];
+        let down = [
+            (4.0, 1.019, 0.010), // 1.9 %: the same
+            (3.0, 1.03, 0.010),  // 3 %: differs
+            (2.0, 1.0, 0.0106),  // 0.6 mm/s > 0.5 mm/s: differs
+            (1.0, 1.0, 0.0104),  // 0.4 mm/s: the same
+        ];
+        let mut rows: Vec<_> = up.iter().map(|&(v, a, s)| row(v, Up, a, s, h)).collect();
+        rows.extend(down.iter().map(|&(v, a, s)| row(v, Down, a, s, h)));
+        let found = hysteresis(&rows);
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert_eq!((found[0].from, found[0].to, found[0].at), (2.0, 3.0, 3.0));
+        assert_eq!(found[0].amp, (1.0, 1.03));
+    }
+}
