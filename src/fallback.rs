@@ -114,6 +114,18 @@ impl Backend for Fallback {
         }
     }
 
+    fn run_walks(&mut self, walks: &[Vec<(Instance, Timing)>]) -> Result<Vec<Vec<Metrics>>> {
+        loop {
+            if self.gpu.is_none() {
+                return self.current().run_walks(walks);
+            }
+            match self.current().run_walks(walks) {
+                Err(e) if is_fault(&e) => self.recover(&e, walks.len())?,
+                other => return other,
+            }
+        }
+    }
+
     fn preferred_batch(&self) -> usize {
         match (&self.gpu, &self.cpu) {
             (Some(g), _) => g.preferred_batch(),

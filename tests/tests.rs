@@ -9,5 +9,6 @@ mod common;
 mod fuzz_sweep;
 mod maps;
 mod physics;
+mod ramp;
 mod studies;
 mod sweep_input;
