@@ -91,6 +91,38 @@ pub const POINCARE_COLUMNS: &[(&str, &str)] = &[
     ("machine_velocity", "m/s"),
 ];
 
+/// One attractor of a point (MODEL.md section 8, "Basins"): the members of `[basins]` that
+/// reached it, grouped by [`crate::analysis::basins::group`]; a row of `<csv>.attractors.csv`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Attractor {
+    /// Mean transport speed of its members, m/s (NaN for the members that stopped).
+    pub transport_speed: f64,
+    /// Its period, cycles (0: none found).
+    pub period: u32,
+    /// Its regime (`stopped` for the members that stopped: not an attractor).
+    pub regime: Option<Regime>,
+    /// Mean amp_x_cycle and amp_y_cycle of its members, m.
+    pub amp_x_cycle: f64,
+    /// See `amp_x_cycle`.
+    pub amp_y_cycle: f64,
+    /// Members (random initial states) that reached it.
+    pub states: u32,
+    /// states / N: the share of the point's random initial states in its basin.
+    pub share: f64,
+}
+
+/// Columns of `<csv>.attractors.csv` after `instance`, with their units.
+pub const ATTRACTOR_COLUMNS: &[(&str, &str)] = &[
+    ("attractor", "-"),
+    ("states", "-"),
+    ("share", "1"),
+    ("transport_speed", "m/s"),
+    ("period", "cycles"),
+    ("regime", "-"),
+    ("amp_x_cycle", "m"),
+    ("amp_y_cycle", "m"),
+];
+
 /// One CSV cell of a metric.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Cell {
@@ -113,6 +145,9 @@ macro_rules! metrics {
             /// `run.poincare = K`: the last K Poincare points of the run (not a column: the
             /// side table `<csv>.poincare.csv`), oldest first.
             pub poincare: Vec<PoincarePoint>,
+            /// `[basins] states = N`: every attractor the N random initial states reached
+            /// (not a column: the side table `<csv>.attractors.csv`), largest basin first.
+            pub attractor_list: Vec<Attractor>,
         }
 
         /// Name, unit and meaning of every metric column, in order.
@@ -239,6 +274,9 @@ metrics! {
     transport_speed_min: f64, "m/s", "run.ensemble = k: least transport_speed over the instance and its k perturbed members; NaN without an ensemble";
     transport_speed_max: f64, "m/s", "run.ensemble = k: greatest transport_speed over the instance and its k members; NaN without an ensemble";
     sensitive: f64, "0/1", "run.ensemble = k: 1 when max - min exceeds max(2 % of |mean|, 0.5 mm/s) or a member stopped; NaN without an ensemble";
+    attractors: f64, "1", "[basins] states = N: attractors the N random initial states reach (members that stopped excluded); NaN without basins";
+    basin_speed: f64, "m/s", "[basins]: transport_speed of the attractor with the largest basin; NaN without basins";
+    basin_share: f64, "1", "[basins]: share of the N random initial states in the largest basin; NaN without basins";
 }
 
 impl Metrics {
@@ -281,7 +319,11 @@ impl Metrics {
             transport_speed_min: f64::NAN,
             transport_speed_max: f64::NAN,
             sensitive: f64::NAN,
+            attractors: f64::NAN,
+            basin_speed: f64::NAN,
+            basin_share: f64::NAN,
             poincare: Vec::new(),
+            attractor_list: Vec::new(),
         }
     }
 

@@ -157,6 +157,20 @@ pub fn run_plan(
             sweep.run.poincare
         )));
     }
+    if sweep.run.basins.states > 0 && sink.rows() > 0 {
+        // Its rows are not part of the run's commit record either.
+        return Err(crate::error::Error::Usage(format!(
+            "{}: [basins] states = {}: a run with an attractor side table cannot be resumed; \
+             run it again with --force",
+            sink.path().display(),
+            sweep.run.basins.states
+        )));
+    }
+    let mut attractors = if sweep.run.basins.states > 0 {
+        Some(crate::analysis::basins::AttractorSink::create(sink.path())?)
+    } else {
+        None
+    };
     let mut poincare = if sweep.run.poincare > 0 {
         Some(crate::analysis::poincare::PoincareSink::create(
             sink.path(),
@@ -180,6 +194,9 @@ pub fn run_plan(
             if let Some(p) = poincare.as_mut() {
                 p.write(i, m, precision)?;
             }
+            if let Some(a) = attractors.as_mut() {
+                a.write(i, m, precision)?;
+            }
             report.stopped += m.stopped() as u64;
             report.tally(m);
             let (_, timing) = &batch[k];
@@ -188,6 +205,9 @@ pub fn run_plan(
         }
         if let Some(p) = poincare.as_mut() {
             p.flush()?;
+        }
+        if let Some(a) = attractors.as_mut() {
+            a.flush()?;
         }
         let flow = after_batch(sink, last)?;
         report.instances += last - first;

@@ -436,7 +436,11 @@ pub fn run(
     });
     let plan = Plan {
         range: range.start + resumed..range.end,
-        batch: opts.batch.unwrap_or(be.preferred_batch() as u64).max(1),
+        // A backend's batch is of runs: an instance with analyses is several.
+        batch: opts
+            .batch
+            .unwrap_or(be.preferred_batch() as u64 / crate::analysis::runs_per_instance(&sw.run))
+            .max(1),
     };
     let result = stream(
         &sw,

@@ -2,6 +2,7 @@
 //! command line, and the check machinery (the GPU's tests: tests/gpu_main.rs).
 
 mod analysis;
+mod basins;
 mod check;
 mod cli;
 mod common;

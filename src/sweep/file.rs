@@ -62,6 +62,16 @@ pub(crate) struct SweepFile {
     /// `[[plot]]`: the figures a run draws beside its CSV (checked in `super::plots`).
     #[serde(default)]
     pub plot: Vec<PlotFile>,
+    /// `[basins]`: random initial states per point (checked in `crate::analysis::basins`).
+    pub basins: Option<BasinsFile>,
+}
+
+/// `[basins]` as written; numbers as f64 so that `32.5` gets a key-named message.
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct BasinsFile {
+    pub states: Option<f64>,
+    pub seed: Option<f64>,
 }
 
 /// One `[[plot]]` as written.

@@ -19,7 +19,7 @@
 //! <- `axis` (the grid's axes) and `run` (the `[run]` section); this module assembles them.
 
 mod axis;
-mod file;
+pub(crate) mod file;
 mod plots;
 mod run;
 mod text;
@@ -179,7 +179,8 @@ impl Sweep {
             reason,
         };
         let raw = file::parse(text).map_err(fail)?;
-        let run = RunSpec::from_file(&raw.run).map_err(fail)?;
+        let mut run = RunSpec::from_file(&raw.run).map_err(fail)?;
+        run.basins = crate::analysis::basins::BasinSpec::from_file(raw.basins.as_ref()).map_err(fail)?;
         let initials = match raw.initial {
             None => vec![InitialParams::default()],
             Some(file::Initials(v)) if v.is_empty() => {

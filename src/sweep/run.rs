@@ -51,6 +51,8 @@ pub struct RunSpec {
     pub ensemble: u32,
     /// Poincare points kept per instance for the side table (0: none).
     pub poincare: u32,
+    /// `[basins]`: random initial states per point (MODEL.md section 8, basins; 0: none).
+    pub basins: crate::analysis::basins::BasinSpec,
 }
 
 /// What a backend needs to know about time for one instance.
@@ -159,6 +161,7 @@ impl RunSpec {
             period_max,
             ensemble,
             poincare,
+            basins: crate::analysis::basins::BasinSpec::NONE,
         })
     }
 

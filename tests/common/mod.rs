@@ -379,3 +379,49 @@ pub fn assert_samples_have_period(
         );
     }
 }
+
+/// Basins (MODEL.md section 8): a rigid lump with restitution 0.5 that sticks where it lands
+/// (friction 1e6) on a kinematic tray at 30 degrees, 50 Hz, at the throw numbers of the axis,
+/// with 32 random initial states per point. At throw number 1.25 a chatter-and-lock
+/// attractor (the lump's own run: about 9 impacts per cycle, then it rides the tray) coexists
+/// with the period-1 orbit of one flight per cycle (Holmes 1982; Luck and Mehta 1993), whose
+/// speed is known in closed form ([`one_flight_per_cycle_speed`]); at 0.5 the lump never
+/// leaves the tray and every state comes to rest on it.
+pub fn bouncing_basins(throw_numbers: &str) -> String {
+    format!(
+        r#"
+[run]
+settle_cycles = 40
+measure_cycles = 20
+steps_per_cycle = 400
+[machine]
+kind = "kinematic"
+vibration_angle = 30.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.5
+[material.friction]
+static = 1e6
+sliding = 1e6
+[basins]
+states = 32
+seed = 1
+[[axis]]
+key = "machine.throw_number"
+values = {throw_numbers}
+"#
+    )
+}
+
+/// The transport speed of the period-1 orbit of one flight per cycle of a lump that sticks
+/// where it lands: a flight of one period T = 1/f leaves with normal speed g T / 2 and lands
+/// at the same phase, so the restitution law fixes the tray's normal velocity there,
+/// V = g T (1 - e) / (2 (1 + e)); the lump leaves with the tray's along-tray velocity
+/// V cot(beta) and keeps it all cycle.
+pub fn one_flight_per_cycle_speed(e: f64, frequency: f64, beta_deg: f64) -> f64 {
+    let t = 1.0 / frequency;
+    vibrosweep::model::G * t * (1.0 - e) / (2.0 * (1.0 + e)) / beta_deg.to_radians().tan()
+}
