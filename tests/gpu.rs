@@ -119,7 +119,7 @@ thread_local! {
 
 /// Run `f` with this thread's backend (a failure without an adapter: the harness ignores GPU
 /// tests where none is found and none is required).
-fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
+pub(crate) fn with_gpu(test: &str, f: impl FnOnce(&mut GpuBackend)) {
     GPU.with_borrow_mut(|g| with_backend(test, g, f))
 }
 

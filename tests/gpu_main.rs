@@ -3,6 +3,7 @@
 
 mod common;
 mod gpu;
+mod gpu_basins;
 
 /// Register each listed function of `gpu` as a trial of the given kind.
 macro_rules! trials {
@@ -52,6 +53,10 @@ fn main() {
         gpu_landing_transient_is_unsettled_until_it_dies,
         gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop,
         gpu_poincare_samples_show_period_1_then_period_2,
+    );
+    t.gpu(
+        "gpu_basins_find_the_chatter_and_the_one_flight_orbit_as_the_reference_does",
+        gpu_basins::gpu_basins_find_the_chatter_and_the_one_flight_orbit_as_the_reference_does,
     );
     t.run()
 }

@@ -33,6 +33,14 @@
 //! - `stop_time` (instances that stopped): three steps.
 //! - `period`, `regime` (`unsettled` included), `direction`, the flags and an ensemble's
 //!   `sensitive`: equal.
+//! - basins (`[basins] states = N`): `attractors` equal; `basin_share` within one state plus
+//!   three standard errors of the difference of two independent samples of N states,
+//!   `1/N + 3 sqrt(2 p (1 - p) / N)` ([`share_tolerance`]): both backends start from the same
+//!   draws, but a member whose transient chatters is sensitive to rounding, and near a basin
+//!   boundary the f32 members may land as if drawn afresh; a closer agreement than the share's
+//!   own sampling error would not mean more. `basin_speed` with the speed's tolerance, where
+//!   the reference's largest basin leads the next by more than that share tolerance (else
+//!   either could be the largest, and the speed is left out).
 //!
 //! NaN: both NaN is equal, one NaN is a mismatch. Where either side stopped only the flags
 //! (and, both stopped, `stop_time`) are compared. `speed_ratio` is left out where the
@@ -91,6 +99,8 @@ pub enum Rule {
     Residual,
     /// `stop_time`.
     StopTime,
+    /// `basin_share`.
+    Share,
     /// A count, category or flag: equal.
     Equal,
 }
@@ -99,7 +109,10 @@ pub enum Rule {
 pub fn rule(name: &str) -> Option<Rule> {
     use Rule::*;
     Some(match name {
-        "transport_speed" | "transport_speed_min" | "transport_speed_max" => Speed,
+        "transport_speed" | "transport_speed_min" | "transport_speed_max" | "basin_speed" => {
+            Speed
+        }
+        "basin_share" => Share,
         "speed_ratio" => SpeedRatio,
         "amp_x" | "amp_y" | "amp_s" | "amp_x_cycle" | "amp_y_cycle" | "max_flight_height" => Amp,
         "throw_number" => Throw(1),
@@ -114,7 +127,7 @@ pub fn rule(name: &str) -> Option<Rule> {
         "energy_residual" => Residual,
         "stop_time" => StopTime,
         "period" | "regime" | "direction" | "gap_closed" | "nonfinite" | "unresolved_contact"
-        | "painleve" | "sensitive" => Equal,
+        | "painleve" | "sensitive" | "attractors" => Equal,
         _ => return None,
     })
 }
@@ -202,7 +215,41 @@ fn tolerance(rule: Rule, v: f64, r: &Metrics, tol: &Tolerances, sc: &RowScales) 
         Rule::Lift => sc.lift_force.abs() * tol.speed(finite(r.transport_speed)),
         Rule::Residual => 1e-3,
         Rule::StopTime => 3.0 * sc.dt,
+        Rule::Share => share_tolerance(v, basin_states(r)),
         Rule::Equal => 0.0,
+    }
+}
+
+/// The random initial states of a row's basins (0 without).
+fn basin_states(r: &Metrics) -> u32 {
+    r.attractor_list.iter().map(|a| a.states).sum()
+}
+
+/// How far two backends' shares of a basin around `p` of `n` states may differ: one state
+/// plus three standard errors of the difference of two independent samples (module doc).
+pub fn share_tolerance(p: f64, n: u32) -> f64 {
+    if n == 0 {
+        return 0.0;
+    }
+    let n = n as f64;
+    let p = p.clamp(0.0, 1.0);
+    1.0 / n + 3.0 * (2.0 * p * (1.0 - p) / n).sqrt()
+}
+
+/// Whether the reference's largest basin leads the next one by more than the share's
+/// tolerance (so that `basin_speed` names one attractor on both backends).
+fn largest_basin_is_clear(r: &Metrics) -> bool {
+    let n = basin_states(r);
+    let live: Vec<f64> = r
+        .attractor_list
+        .iter()
+        .filter(|a| a.regime != Some(crate::metrics::Regime::Stopped))
+        .map(|a| a.share)
+        .collect();
+    match live[..] {
+        [] => true,
+        [_] => true,
+        [a, b, ..] => a - b > share_tolerance(a, n),
     }
 }
 
@@ -279,6 +326,9 @@ pub fn point_mismatches(
         // amp_x NaN or below the floor: the ratio divides by rounding.
         let amp_x_resolved = r.amp_x >= tol.amp_floor * a_ref(r);
         if rule == Rule::SpeedRatio && !amp_x_resolved {
+            continue;
+        }
+        if name == "basin_speed" && !largest_basin_is_clear(r) {
             continue;
         }
         let ok = match (ca[k], cr[k]) {
