@@ -210,3 +210,46 @@ fn bad_basins_input_is_refused_in_one_line() {
     refused("[basins]\nstates = 8\nseed = -1\n", &["basins.seed = -1", "whole number"]);
     refused("[basins]\nstates = 8\nseed = 0.5\n", &["basins.seed = 0.5"]);
 }
+
+#[test]
+fn check_compares_the_basin_columns() {
+    use vibrosweep::check::{check_sweep, point_mismatches, CheckOptions, RowScales, Tolerances};
+    let s = sweep(&bouncing_basins("[0.5, 1.25]"));
+    let (mut a, mut r) = (CpuBackend::new(None).unwrap(), CpuBackend::new(None).unwrap());
+    let opts = CheckOptions {
+        sample: 2,
+        ensemble: 8,
+        ..Default::default()
+    };
+    let rep = check_sweep(&s, &mut a, &mut r, &opts).unwrap();
+    assert!(rep.passed(), "{:?}", rep.failed_verdicts());
+    let got: Vec<(f64, f64)> = rep
+        .instances
+        .iter()
+        .map(|i| (i.gpu.attractors, i.reference.attractors))
+        .collect();
+    assert_eq!(got, [(1.0, 1.0), (2.0, 2.0)]);
+    // The rules: attractors equal, the share within 1/N + 3 sqrt(2 p (1 - p) / N).
+    let b = batch(&s);
+    let row = &rep.instances[1].reference;
+    let sc = RowScales::of(&b[1].0, &b[1].1);
+    let tol = Tolerances::default();
+    let names = |m: &Metrics| -> Vec<&str> {
+        point_mismatches(m, row, &tol, &sc)
+            .iter()
+            .map(|x| x.metric)
+            .collect()
+    };
+    assert!(names(row).is_empty());
+    let p = row.basin_share;
+    let allowed = vibrosweep::check::share_tolerance(p, 32);
+    assert!((1.0 / 32.0 + 3.0 * (2.0 * p * (1.0 - p) / 32.0).sqrt() - allowed).abs() < 1e-15);
+    let mut off = row.clone();
+    off.attractors = 3.0;
+    off.basin_share = p - 1.05 * allowed;
+    assert_eq!(names(&off), ["attractors", "basin_share"]);
+    off.attractors = 2.0;
+    off.basin_share = p - 0.95 * allowed;
+    off.basin_speed *= 1.5;
+    assert_eq!(names(&off), ["basin_speed"]);
+}

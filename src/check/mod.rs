@@ -49,7 +49,9 @@ use crate::metrics::{Metrics, Regime};
 use crate::model::Instance;
 use crate::sweep::{Sweep, Timing};
 
-pub use compare::{point_mismatches, range_mismatches, rule, RowScales, Rule, RANGE_COLUMNS};
+pub use compare::{
+    point_mismatches, range_mismatches, rule, share_tolerance, RowScales, Rule, RANGE_COLUMNS,
+};
 pub use perturb::{perturb, F32_EPS};
 pub use ranges::{random_candidates, RangeTable};
 use stats::median;
@@ -132,6 +134,9 @@ pub struct CheckOptions {
     pub member_step_noise: f64,
     /// Tolerances and required rates.
     pub tolerances: Tolerances,
+    /// `[basins]`: random initial states per candidate, run on both sides (the sweep's, by
+    /// [`check_sweep`]; none by default).
+    pub basins: crate::analysis::basins::BasinSpec,
 }
 
 impl Default for CheckOptions {
@@ -144,6 +149,7 @@ impl Default for CheckOptions {
             perturbation: F32_EPS,
             member_step_noise: MEMBER_STEP_NOISE,
             tolerances: Tolerances::default(),
+            basins: crate::analysis::basins::BasinSpec::NONE,
         }
     }
 }
@@ -482,14 +488,57 @@ pub fn check(
     let gpu_out = run_chunked(gpu, &plain)?;
     let gpu_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let ens = run_ensembles(reference, &ensemble_inputs(cands, opts), opts)?;
+    let mut ens = run_ensembles(reference, &ensemble_inputs(cands, opts), opts)?;
     let reference_seconds = t1.elapsed().as_secs_f64();
+    let mut gpu_out = gpu_out;
+    if opts.basins.states > 0 {
+        basins_of_both(cands, gpu, &mut gpu_out, reference, &mut ens, opts)?;
+    }
     let mut report = judge(cands, &gpu_out, &ens, opts);
     report.gpu_device = format!("{}: {}", gpu.name(), gpu.device());
     report.reference_device = format!("{}: {}", reference.name(), reference.device());
     report.gpu_seconds = gpu_seconds;
     report.reference_seconds = reference_seconds;
     Ok(report)
+}
+
+/// `[basins]` on both sides: each candidate's members (drawn at the reference's amplitude, so
+/// the draws are the same) on `gpu` and on the reference, their basin columns set on the GPU
+/// row and on every member of the reference's ensemble (the ensemble decides whether the
+/// instance is robust; only then are the basin columns compared, point by point).
+fn basins_of_both(
+    cands: &[Candidate],
+    gpu: &mut dyn Backend,
+    gpu_out: &mut [Metrics],
+    reference: &mut CpuBackend,
+    ens: &mut [Metrics],
+    opts: &CheckOptions,
+) -> Result<()> {
+    use crate::analysis::basins;
+    let e = opts.ensemble;
+    let batch: Vec<(Instance, Timing)> = cands.iter().map(|c| (c.instance, c.timing)).collect();
+    let a_ref: Vec<Option<f64>> = batch
+        .iter()
+        .enumerate()
+        .map(|(c, (inst, _))| basins::amplitude(inst, &ens[c * e]))
+        .collect();
+    let (members, counts) = basins::members(&batch, &a_ref, 0, &opts.basins);
+    let g = run_chunked(gpu, &members)?;
+    let r = run_chunked(reference, &members)?;
+    let mut at = 0;
+    for (c, n) in counts.into_iter().enumerate() {
+        basins::reduce(&mut gpu_out[c], &g[at..at + n]);
+        let mut own = ens[c * e].clone();
+        basins::reduce(&mut own, &r[at..at + n]);
+        for m in &mut ens[c * e..(c + 1) * e] {
+            m.attractors = own.attractors;
+            m.basin_speed = own.basin_speed;
+            m.basin_share = own.basin_share;
+            m.attractor_list = own.attractor_list.clone();
+        }
+        at += n;
+    }
+    Ok(())
 }
 
 /// The ensembles' runs (`inputs` as [`ensemble_inputs`] lays them out): member 0 on the
@@ -538,7 +587,15 @@ pub fn check_sweep(
         ));
     }
     let cands = sample_sweep(sweep, opts.sample, opts.seed)?;
-    check(&cands, gpu, reference, opts)
+    let opts = CheckOptions {
+        basins: if opts.basins.states > 0 {
+            opts.basins
+        } else {
+            sweep.run.basins
+        },
+        ..*opts
+    };
+    check(&cands, gpu, reference, &opts)
 }
 
 fn metric_diffs(results: &[InstanceResult]) -> Vec<MetricDiff> {
