@@ -99,7 +99,7 @@ pub struct Attractor {
     pub transport_speed: f64,
     /// Its period, cycles (0: none found).
     pub period: u32,
-    /// Its regime (`stopped` for the members that stopped: not an attractor).
+    /// Its regime (`stopped` or `unsettled` for the members that reached no attractor).
     pub regime: Option<Regime>,
     /// Mean amp_x_cycle and amp_y_cycle of its members, m.
     pub amp_x_cycle: f64,
@@ -274,7 +274,7 @@ metrics! {
     transport_speed_min: f64, "m/s", "run.ensemble = k: least transport_speed over the instance and its k perturbed members; NaN without an ensemble";
     transport_speed_max: f64, "m/s", "run.ensemble = k: greatest transport_speed over the instance and its k members; NaN without an ensemble";
     sensitive: f64, "0/1", "run.ensemble = k: 1 when max - min exceeds max(2 % of |mean|, 0.5 mm/s) or a member stopped; NaN without an ensemble";
-    attractors: f64, "1", "[basins] states = N: attractors the N random initial states reach (members that stopped excluded); NaN without basins";
+    attractors: f64, "1", "[basins] states = N: attractors the N random initial states reach (members that stopped or were unsettled excluded); NaN without basins";
     basin_speed: f64, "m/s", "[basins]: transport_speed of the attractor with the largest basin; NaN without basins";
     basin_share: f64, "1", "[basins]: share of the N random initial states in the largest basin; NaN without basins";
 }

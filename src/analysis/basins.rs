@@ -3,7 +3,9 @@
 //! in [0, 4 A_ref] with normal and along-tray velocities uniform in [-A_ref omega, A_ref
 //! omega], absolute, the machine at rest), groups the members' rows into attractors
 //! ([`group`]), and the row adds `attractors`, `basin_speed` and `basin_share`; the side table
-//! `<csv>.attractors.csv` ([`AttractorSink`]) lists every attractor of every instance.
+//! `<csv>.attractors.csv` ([`AttractorSink`]) lists every attractor of every instance. Members
+//! that reached no attractor, stopped or `unsettled` (lengthen the settling), are a row each
+//! of the side table, in the shares, and not counted in `attractors`.
 //!
 //! A_ref is the kinematic tray's max(ax, ay), known before the run; for a machine with
 //! dynamics (whose amplitude is an outcome) it is max(amp_x, amp_y) of the instance's own run,
@@ -153,12 +155,25 @@ fn close(a: f64, b: f64, floor: f64) -> bool {
     (a.is_nan() && b.is_nan()) || (a - b).abs() <= 0.01 * (0.5 * (a.abs() + b.abs())).max(floor)
 }
 
-/// Whether two members reached one attractor: both stopped, or equal period and regime,
-/// amp_x_cycle and amp_y_cycle within 1 % (of at least 1e-3 A_ref) and transport speeds
-/// within max(2 %, 0.5 mm/s) of their mean.
+/// A member that reached no attractor: stopped, or `unsettled` (its transient had not died
+/// by the window: MODEL.md section 8, "Settled"); None for one that did.
+fn unreached(m: &Metrics) -> Option<Regime> {
+    if m.stopped() {
+        Some(Regime::Stopped)
+    } else if m.regime == Some(Regime::Unsettled) {
+        Some(Regime::Unsettled)
+    } else {
+        None
+    }
+}
+
+/// Whether two members reached one attractor: equal period and regime, amp_x_cycle and
+/// amp_y_cycle within 1 % (of at least 1e-3 A_ref) and transport speeds within max(2 %,
+/// 0.5 mm/s) of their mean; or both reached none in the same way (both stopped, or both
+/// unsettled: one row each).
 fn same_attractor(a: &Metrics, b: &Metrics) -> bool {
-    if a.stopped() || b.stopped() {
-        return a.stopped() && b.stopped();
+    if unreached(a).is_some() || unreached(b).is_some() {
+        return unreached(a) == unreached(b);
     }
     let floor = 1e-3 * a.amp_x.max(a.amp_y).max(b.amp_x.max(b.amp_y));
     let (va, vb) = (a.transport_speed, b.transport_speed);
@@ -177,8 +192,8 @@ fn mean_sorted(mut v: Vec<f64>) -> f64 {
 
 /// The attractors of the members' rows: the connected sets of members linked by
 /// [`same_attractor`] (single linkage, so the grouping depends on the set of rows and not on
-/// their order), largest basin first (ties: shorter period, regime, slower), the members that
-/// stopped last (regime `stopped`).
+/// their order), largest basin first (ties: shorter period, regime, slower), then the members
+/// that reached none: `unsettled`, then `stopped`.
 pub fn group(rows: &[Metrics]) -> Vec<Attractor> {
     let n = rows.len();
     let mut root: Vec<usize> = (0..n).collect();
@@ -211,7 +226,7 @@ pub fn group(rows: &[Metrics]) -> Vec<Attractor> {
             Attractor {
                 transport_speed: mean(|r| r.transport_speed),
                 period: m.period,
-                regime: if m.stopped() { Some(Regime::Stopped) } else { m.regime },
+                regime: unreached(m).or(m.regime),
                 amp_x_cycle: mean(|r| r.amp_x_cycle),
                 amp_y_cycle: mean(|r| r.amp_y_cycle),
                 states: s.len() as u32,
@@ -221,9 +236,13 @@ pub fn group(rows: &[Metrics]) -> Vec<Attractor> {
         .collect();
     let name = |a: &Attractor| a.regime.map_or("", |r| r.as_str());
     out.sort_by(|a, b| {
-        let stopped = |a: &Attractor| a.regime == Some(Regime::Stopped);
-        stopped(a)
-            .cmp(&stopped(b))
+        let rank = |a: &Attractor| match a.regime {
+            Some(Regime::Unsettled) => 1,
+            Some(Regime::Stopped) => 2,
+            _ => 0,
+        };
+        rank(a)
+            .cmp(&rank(b))
             .then(b.states.cmp(&a.states))
             .then(a.period.cmp(&b.period))
             .then(name(a).cmp(name(b)))
@@ -232,16 +251,18 @@ pub fn group(rows: &[Metrics]) -> Vec<Attractor> {
     out
 }
 
+/// Whether a row of [`group`] is an attractor (not the members that stopped or were unsettled).
+pub fn is_attractor(a: &Attractor) -> bool {
+    !matches!(a.regime, Some(Regime::Stopped | Regime::Unsettled))
+}
+
 /// The row `own` with the basin columns from its members' rows (none: NaN columns).
 pub fn reduce(own: &mut Metrics, members: &[Metrics]) {
     if members.is_empty() {
         return;
     }
     let list = group(members);
-    let live: Vec<&Attractor> = list
-        .iter()
-        .filter(|a| a.regime != Some(Regime::Stopped))
-        .collect();
+    let live: Vec<&Attractor> = list.iter().filter(|a| is_attractor(a)).collect();
     own.attractors = live.len() as f64;
     if let Some(a) = live.first() {
         own.basin_speed = a.transport_speed;
@@ -337,18 +358,29 @@ mod tests {
             row(0.050, 2, 1e-3),
             row(0.1, 1, 1e-3),
             Metrics::stopped_at(0.1, |m| m.painleve = true),
+            Metrics {
+                regime: Some(Regime::Unsettled),
+                period: 0,
+                ..row(0.03, 0, 1e-3)
+            },
+            Metrics {
+                regime: Some(Regime::Unsettled),
+                period: 0,
+                ..row(0.3, 0, 1e-3)
+            },
         ];
         let g = group(&rows);
         let states: Vec<u32> = g.iter().map(|a| a.states).collect();
-        assert_eq!(states, [3, 2, 1, 1]);
+        assert_eq!(states, [3, 2, 1, 2, 1]);
         assert_eq!(g[0].period, 1);
         assert!((g[0].transport_speed - (0.2015 + 0.1) / 3.0).abs() < 1e-15);
         assert_eq!(g[1].period, 2);
-        assert_eq!(g[3].regime, Some(Regime::Stopped));
+        assert_eq!(g[3].regime, Some(Regime::Unsettled));
+        assert_eq!(g[4].regime, Some(Regime::Stopped));
         assert!((g.iter().map(|a| a.share).sum::<f64>() - 1.0).abs() < 1e-15);
         let mut own = row(0.1, 1, 1e-3);
         reduce(&mut own, &rows);
-        assert_eq!((own.attractors, own.basin_share), (3.0, 3.0 / 7.0));
+        assert_eq!((own.attractors, own.basin_share), (3.0, 3.0 / 9.0));
         // The speed's floor: 0.5 mm/s apart at 1 mm/s is one speed, 0.6 mm/s is not.
         assert_eq!(group(&[row(0.001, 1, 1e-3), row(0.0015, 1, 1e-3)]).len(), 1);
         assert_eq!(group(&[row(0.001, 1, 1e-3), row(0.0016, 1, 1e-3)]).len(), 2);

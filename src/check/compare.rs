@@ -243,7 +243,7 @@ fn largest_basin_is_clear(r: &Metrics) -> bool {
     let live: Vec<f64> = r
         .attractor_list
         .iter()
-        .filter(|a| a.regime != Some(crate::metrics::Regime::Stopped))
+        .filter(|a| crate::analysis::basins::is_attractor(a))
         .map(|a| a.share)
         .collect();
     match live[..] {
