@@ -10,8 +10,8 @@
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use vibrosweep::analysis::{run_batch, runs_per_instance};
 use vibrosweep::analysis::basins::BasinSpec;
+use vibrosweep::analysis::{run_batch, runs_per_instance};
 use vibrosweep::backend::Backend;
 use vibrosweep::gpu::GpuBackend;
 use vibrosweep::sweep::Sweep;
@@ -32,7 +32,10 @@ fn bench_basins(c: &mut Criterion) {
     let steps: f64 = batch.iter().map(|(_, t)| t.t_end / t.dt).sum();
     let plain = sweep.run;
     let mut basins = sweep.run;
-    basins.basins = BasinSpec { states: 32, seed: 1 };
+    basins.basins = BasinSpec {
+        states: 32,
+        seed: 1,
+    };
     let mut backends: Vec<Box<dyn Backend>> = vec![Box::new(CpuBackend::new(None).unwrap())];
     match GpuBackend::new(None) {
         Ok(g) => backends.push(Box::new(g)),

@@ -50,7 +50,10 @@ fn a_bouncing_lump_has_a_chatter_and_lock_attractor_beside_a_one_flight_orbit() 
         slow.transport_speed, slow.share, fast.transport_speed, fast.share
     );
     // The row names the largest basin.
-    assert_eq!((r.basin_speed, r.basin_share), (list[0].transport_speed, list[0].share));
+    assert_eq!(
+        (r.basin_speed, r.basin_share),
+        (list[0].transport_speed, list[0].share)
+    );
     assert!(list[0].states >= list[1].states);
     // Deterministic: the same rows again, and in another batch position the same draws.
     let mut be = CpuBackend::new(None).unwrap();
@@ -99,7 +102,10 @@ fn members_start_inside_the_ranges_of_the_model() {
     assert_eq!(same, members);
     let (other, _) = basins::members(&b, &[Some(a_ref)], 8, &s.run.basins);
     assert_ne!(other[0].0.initial, members[0].0.initial);
-    let reseeded = basins::BasinSpec { seed: 2, ..s.run.basins };
+    let reseeded = basins::BasinSpec {
+        seed: 2,
+        ..s.run.basins
+    };
     let (other, _) = basins::members(&b, &[Some(a_ref)], 7, &reseeded);
     assert_ne!(other[0].0.initial, members[0].0.initial);
 }
@@ -141,9 +147,16 @@ states = 4
     assert!(r.attractors >= 1.0, "{r:?}");
     assert_eq!(r.attractor_list.iter().map(|a| a.states).sum::<u32>(), 4);
     // With an ensemble too: both analyses fill their columns.
-    let both = text.replace("steps_per_cycle = 200", "steps_per_cycle = 200\nensemble = 2");
+    let both = text.replace(
+        "steps_per_cycle = 200",
+        "steps_per_cycle = 200\nensemble = 2",
+    );
     let (_, rows) = with_basins(&both);
-    assert!(rows[0].sensitive.is_finite() && rows[0].attractors >= 1.0, "{:?}", rows[0]);
+    assert!(
+        rows[0].sensitive.is_finite() && rows[0].attractors >= 1.0,
+        "{:?}",
+        rows[0]
+    );
 }
 
 #[test]
@@ -157,7 +170,10 @@ fn the_attractor_side_table_has_a_row_per_attractor_per_point() {
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = std::fs::read_to_string(dir.path().join("b.csv")).unwrap();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
-    assert_eq!(header[header.len() - 3..], ["attractors", "basin_speed", "basin_share"]);
+    assert_eq!(
+        header[header.len() - 3..],
+        ["attractors", "basin_speed", "basin_share"]
+    );
     let side = std::fs::read_to_string(dir.path().join("b.csv.attractors.csv")).unwrap();
     let mut lines = side.lines();
     assert_eq!(
@@ -202,12 +218,24 @@ fn bad_basins_input_is_refused_in_one_line() {
     let range = "1..=4096";
     refused("[basins]\nstates = 0\n", &["basins.states = 0", range]);
     refused("[basins]\nstates = -3\n", &["basins.states = -3", range]);
-    refused("[basins]\nstates = 2.5\n", &["basins.states = 2.5", "whole number"]);
-    refused("[basins]\nstates = 5000\n", &["basins.states = 5000", range]);
+    refused(
+        "[basins]\nstates = 2.5\n",
+        &["basins.states = 2.5", "whole number"],
+    );
+    refused(
+        "[basins]\nstates = 5000\n",
+        &["basins.states = 5000", range],
+    );
     refused("[basins]\nstates = \"many\"\n", &["basins.states", "many"]);
     refused("[basins]\nseed = 3\n", &["basins.states: missing"]);
-    refused("[basins]\nstates = 8\nstate = 8\n", &["basins.state", "unknown key", "states"]);
-    refused("[basins]\nstates = 8\nseed = -1\n", &["basins.seed = -1", "whole number"]);
+    refused(
+        "[basins]\nstates = 8\nstate = 8\n",
+        &["basins.state", "unknown key", "states"],
+    );
+    refused(
+        "[basins]\nstates = 8\nseed = -1\n",
+        &["basins.seed = -1", "whole number"],
+    );
     refused("[basins]\nstates = 8\nseed = 0.5\n", &["basins.seed = 0.5"]);
 }
 
@@ -215,7 +243,10 @@ fn bad_basins_input_is_refused_in_one_line() {
 fn check_compares_the_basin_columns() {
     use vibrosweep::check::{check_sweep, point_mismatches, CheckOptions, RowScales, Tolerances};
     let s = sweep(&bouncing_basins("[0.5, 1.25]"));
-    let (mut a, mut r) = (CpuBackend::new(None).unwrap(), CpuBackend::new(None).unwrap());
+    let (mut a, mut r) = (
+        CpuBackend::new(None).unwrap(),
+        CpuBackend::new(None).unwrap(),
+    );
     let opts = CheckOptions {
         sample: 2,
         ensemble: 8,

@@ -19,7 +19,12 @@ pub fn gpu_basins_find_the_chatter_and_the_one_flight_orbit_as_the_reference_doe
             let mut cpu = CpuBackend::new(None).unwrap();
             let c = vibrosweep::analysis::run_batch(&mut cpu, &b, 0, &s.run).unwrap();
             // Stuck: one attractor of every state.
-            assert_eq!((g[0].attractors, g[0].basin_share), (1.0, 1.0), "{:?}", g[0]);
+            assert_eq!(
+                (g[0].attractors, g[0].basin_share),
+                (1.0, 1.0),
+                "{:?}",
+                g[0]
+            );
             assert_eq!(g[0].attractor_list[0].regime, Some(Regime::Stick));
             // Bouncing: the chatter-and-lock and the one-flight orbit.
             let list = &g[1].attractor_list;
@@ -60,7 +65,10 @@ pub fn gpu_basins_find_the_chatter_and_the_one_flight_orbit_as_the_reference_doe
                 "basins at throw 1.25: GPU shares {:?}, reference {:?}; {moved} of 32 members \
                  land on another attractor",
                 list.iter().map(|a| a.share).collect::<Vec<_>>(),
-                c[1].attractor_list.iter().map(|a| a.share).collect::<Vec<_>>()
+                c[1].attractor_list
+                    .iter()
+                    .map(|a| a.share)
+                    .collect::<Vec<_>>()
             );
             // check's rules on the basin columns (and every other one).
             for (k, (x, y)) in g.iter().zip(&c).enumerate() {

@@ -192,7 +192,7 @@ fn mean_sorted(mut v: Vec<f64>) -> f64 {
 
 /// The attractors of the members' rows: the connected sets of members linked by
 /// [`same_attractor`] (single linkage, so the grouping depends on the set of rows and not on
-/// their order), largest basin first (ties: shorter period, regime, slower), then the members
+/// their order), largest basin first (ties: shorter period, regime, slower, smaller), then the members
 /// that reached none: `unsettled`, then `stopped`.
 pub fn group(rows: &[Metrics]) -> Vec<Attractor> {
     let n = rows.len();
@@ -222,7 +222,8 @@ pub fn group(rows: &[Metrics]) -> Vec<Attractor> {
         .filter(|s| !s.is_empty())
         .map(|s| {
             let m = &rows[s[0]];
-            let mean = |f: fn(&Metrics) -> f64| mean_sorted(s.iter().map(|&i| f(&rows[i])).collect());
+            let mean =
+                |f: fn(&Metrics) -> f64| mean_sorted(s.iter().map(|&i| f(&rows[i])).collect());
             Attractor {
                 transport_speed: mean(|r| r.transport_speed),
                 period: m.period,
@@ -247,6 +248,8 @@ pub fn group(rows: &[Metrics]) -> Vec<Attractor> {
             .then(a.period.cmp(&b.period))
             .then(name(a).cmp(name(b)))
             .then(a.transport_speed.total_cmp(&b.transport_speed))
+            .then(a.amp_x_cycle.total_cmp(&b.amp_x_cycle))
+            .then(a.amp_y_cycle.total_cmp(&b.amp_y_cycle))
     });
     out
 }
@@ -339,7 +342,11 @@ mod tests {
         Metrics {
             transport_speed: v,
             period,
-            regime: Some(if period > 0 { Regime::Hop } else { Regime::Aperiodic }),
+            regime: Some(if period > 0 {
+                Regime::Hop
+            } else {
+                Regime::Aperiodic
+            }),
             amp_x: amp,
             amp_y: amp,
             amp_x_cycle: amp,

@@ -27,10 +27,13 @@ pub fn run_batch(
     }
     // Basins: on a kinematic tray A_ref is known, and the members run in the instances' pass;
     // a machine with dynamics needs the instance's own amplitude first.
-    let known: Vec<Option<f64>> = batch.iter().map(|(i, _)| basins::known_amplitude(i)).collect();
-    let dynamic = batch
+    let known: Vec<Option<f64>> = batch
         .iter()
-        .any(|(i, _)| i.material.is_some() && !matches!(i.machine, crate::model::Machine::Kinematic { .. }));
+        .map(|(i, _)| basins::known_amplitude(i))
+        .collect();
+    let dynamic = batch.iter().any(|(i, _)| {
+        i.material.is_some() && !matches!(i.machine, crate::model::Machine::Kinematic { .. })
+    });
     let (mut rows, member_rows, counts) = if dynamic {
         let rows = reduce_own(backend.run_batch(&own)?, run);
         let a_ref: Vec<Option<f64>> = batch

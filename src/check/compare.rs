@@ -109,9 +109,7 @@ pub enum Rule {
 pub fn rule(name: &str) -> Option<Rule> {
     use Rule::*;
     Some(match name {
-        "transport_speed" | "transport_speed_min" | "transport_speed_max" | "basin_speed" => {
-            Speed
-        }
+        "transport_speed" | "transport_speed_min" | "transport_speed_max" | "basin_speed" => Speed,
         "basin_share" => Share,
         "speed_ratio" => SpeedRatio,
         "amp_x" | "amp_y" | "amp_s" | "amp_x_cycle" | "amp_y_cycle" | "max_flight_height" => Amp,

@@ -180,7 +180,8 @@ impl Sweep {
         };
         let raw = file::parse(text).map_err(fail)?;
         let mut run = RunSpec::from_file(&raw.run).map_err(fail)?;
-        run.basins = crate::analysis::basins::BasinSpec::from_file(raw.basins.as_ref()).map_err(fail)?;
+        run.basins =
+            crate::analysis::basins::BasinSpec::from_file(raw.basins.as_ref()).map_err(fail)?;
         let initials = match raw.initial {
             None => vec![InitialParams::default()],
             Some(file::Initials(v)) if v.is_empty() => {
