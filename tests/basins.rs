@@ -130,7 +130,7 @@ damping_ratio = 0.05
 [drive]
 kind = "force"
 frequency = 45.0
-force = 30.0
+force = 2.0
 [material]
 mass = 0.25
 contact = "rigid"
@@ -141,11 +141,16 @@ sliding = 0.4
 [basins]
 states = 4
 "#;
-    let (_, rows) = with_basins(text);
+    let (s, rows) = with_basins(text);
     let r = &rows[0];
-    assert!(!r.stopped(), "{r:?}");
-    assert!(r.attractors >= 1.0, "{r:?}");
-    assert_eq!(r.attractor_list.iter().map(|a| a.states).sum::<u32>(), 4);
+    // A_ref is the machine's own amplitude: no member before its run.
+    let inst = batch(&s)[0].0;
+    assert_eq!(basins::known_amplitude(&inst), None);
+    assert_eq!(basins::amplitude(&inst, r), Some(r.amp_x.max(r.amp_y)));
+    // Here (throw number 1.27, slow aperiodic hopping) every state ends on the lump's own motion.
+    assert_eq!((r.attractors, r.basin_share), (1.0, 1.0), "{r:?}");
+    let tol = vibrosweep::metrics::speed_tolerance(r.transport_speed);
+    assert!((r.basin_speed - r.transport_speed).abs() <= tol, "{r:?}");
     // With an ensemble too: both analyses fill their columns.
     let both = text.replace(
         "steps_per_cycle = 200",
@@ -153,7 +158,7 @@ states = 4
     );
     let (_, rows) = with_basins(&both);
     assert!(
-        rows[0].sensitive.is_finite() && rows[0].attractors >= 1.0,
+        rows[0].sensitive.is_finite() && rows[0].attractors == 1.0,
         "{:?}",
         rows[0]
     );
@@ -283,4 +288,68 @@ fn check_compares_the_basin_columns() {
     off.basin_share = p - 0.95 * allowed;
     off.basin_speed *= 1.5;
     assert_eq!(names(&off), ["basin_speed"]);
+}
+
+#[test]
+fn a_run_with_basins_is_not_resumed() {
+    use std::process::Stdio;
+    use vibrosweep::output::RunMeta;
+    let dir = tempfile::tempdir().unwrap();
+    let values = format!(
+        "{:?}",
+        (0..24).map(|k| 1.0 + 0.02 * k as f64).collect::<Vec<_>>()
+    );
+    std::fs::write(dir.path().join("b.toml"), bouncing_basins(&values)).unwrap();
+    let out = dir.path().join("b.csv");
+    let mut child = crate::common::bin()
+        .current_dir(dir.path())
+        .args([
+            "run",
+            "b.toml",
+            "--backend",
+            "cpu",
+            "--out",
+            "b.csv",
+            "--batch",
+            "1",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    while RunMeta::read(&out)
+        .ok()
+        .flatten()
+        .is_none_or(|m| m.completed == 0)
+    {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status();
+    let code = child.wait().unwrap().code();
+    let o = run_in(
+        dir.path(),
+        &[
+            "run",
+            "b.toml",
+            "--backend",
+            "cpu",
+            "--out",
+            "b.csv",
+            "--resume",
+        ],
+    );
+    let e = stderr(&o);
+    if code == Some(130) {
+        assert_eq!(o.status.code(), Some(2), "{e}");
+        assert!(
+            e.lines()
+                .any(|l| l.contains("[basins] states = 32") && l.contains("--force")),
+            "{e}"
+        );
+    } else {
+        // It finished before the signal: nothing left to resume.
+        assert!(e.contains("already complete"), "{e}");
+    }
 }
