@@ -806,9 +806,14 @@ fn validate_command(a: ValidateArgs) -> anyhow::Result<ExitCode> {
             }
         );
     }
+    // Each instance is this many runs (ensemble members, basin states).
+    let runs = vibrosweep::analysis::runs_per_instance(&sw.run);
+    if runs > 1 {
+        println!("  runs:           {runs} per instance ([run] ensemble, [basins] states)");
+    }
     println!(
             "  work:           about {} on {} ({}), setup apart: {:.2e} instance-steps/s measured on {} probe instances of up to {} steps",
-            human::duration(summary.total_steps / probe.steps_per_s),
+            human::duration(summary.total_steps * runs as f64 / probe.steps_per_s),
             be.name(),
             be.device(),
             probe.steps_per_s,
