@@ -353,3 +353,13 @@ fn a_run_with_basins_is_not_resumed() {
         assert!(e.contains("already complete"), "{e}");
     }
 }
+
+#[test]
+fn validate_counts_the_basin_states_in_the_work() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("b.toml"), bouncing_basins("[1.25]")).unwrap();
+    let o = run_in(dir.path(), &["validate", "b.toml", "--backend", "cpu"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.contains("runs:           33 per instance"), "{out}");
+}
