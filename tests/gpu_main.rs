@@ -4,6 +4,7 @@
 mod common;
 mod gpu;
 mod gpu_faults;
+mod gpu_basins;
 
 /// Register each listed function of `gpu` as a trial of the given kind.
 macro_rules! trials {
@@ -65,6 +66,10 @@ fn main() {
     t.gpu(
         "a_lost_gpu_falls_back_to_the_reference_from_the_command_line",
         gpu_faults::a_lost_gpu_falls_back_to_the_reference_from_the_command_line,
+    );
+    t.gpu(
+        "gpu_basins_find_the_chatter_and_the_one_flight_orbit_as_the_reference_does",
+        gpu_basins::gpu_basins_find_the_chatter_and_the_one_flight_orbit_as_the_reference_does,
     );
     t.run()
 }

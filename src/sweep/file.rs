@@ -64,6 +64,8 @@ pub(crate) struct SweepFile {
     pub plot: Vec<PlotFile>,
     /// `[ramp]`: quasi-static continuation (checked in `super::ramp`).
     pub ramp: Option<RampFile>,
+    /// `[basins]`: random initial states per point (checked in `crate::analysis::basins`).
+    pub basins: Option<BasinsFile>,
 }
 
 /// `[ramp]` as written (MODEL.md section 8, Ramp).
@@ -78,6 +80,14 @@ pub(crate) struct RampFile {
     pub settle_cycles: Option<f64>,
     pub measure_cycles: Option<f64>,
     pub first_settle_cycles: Option<f64>,
+}
+
+/// `[basins]` as written; numbers as f64 so that `32.5` gets a key-named message.
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct BasinsFile {
+    pub states: Option<f64>,
+    pub seed: Option<f64>,
 }
 
 /// One `[[plot]]` as written.
