@@ -239,6 +239,7 @@ metrics! {
     transport_speed_min: f64, "m/s", "run.ensemble = k: least transport_speed over the instance and its k perturbed members; NaN without an ensemble";
     transport_speed_max: f64, "m/s", "run.ensemble = k: greatest transport_speed over the instance and its k members; NaN without an ensemble";
     sensitive: f64, "0/1", "run.ensemble = k: 1 when max - min exceeds max(2 % of |mean|, 0.5 mm/s) or a member stopped; NaN without an ensemble";
+    lyapunov: f64, "1/s", "run.lyapunov: largest Lyapunov exponent, two-trajectory estimate on the Poincare point over the window's whole cycles (< 0: attracting, > 0: chaotic); NaN when off";
 }
 
 impl Metrics {
@@ -281,6 +282,7 @@ impl Metrics {
             transport_speed_min: f64::NAN,
             transport_speed_max: f64::NAN,
             sensitive: f64::NAN,
+            lyapunov: f64::NAN,
             poincare: Vec::new(),
         }
     }

@@ -6,6 +6,7 @@ mod check;
 mod cli;
 mod common;
 mod fuzz_sweep;
+mod lyapunov;
 mod maps;
 mod physics;
 mod studies;

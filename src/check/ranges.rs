@@ -265,6 +265,7 @@ impl RangeTable {
             period_max: self.run.period_max,
             ensemble: 0,
             poincare: 0,
+            lyapunov: false,
         }
     }
 }

@@ -243,6 +243,12 @@ impl Window {
         }
     }
 
+    /// A_ref as the run goes on (the impact rule's scale: the last whole cycle's, or a
+    /// kinematic tray's prescribed amplitude); NaN before any motion is seen.
+    pub fn running_a_ref(&self) -> f64 {
+        self.impact_scale.a_ref()
+    }
+
     /// Displacement along the vibration direction (for the per-cycle amplitude).
     fn along_drive(ctx: &Ctx, s: &State, aux: &Aux) -> f64 {
         match ctx.body {

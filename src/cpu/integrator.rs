@@ -16,6 +16,9 @@ use crate::model::{Drive, Instance, Machine, Supply, MAX_LAYERS};
 use crate::sweep::Timing;
 use crate::trace::TraceEvents;
 
+#[path = "lyapunov.rs"]
+pub(crate) mod lyapunov;
+
 /// What a trace sees at each accepted step end and at each event.
 pub struct Sample<'a> {
     /// Time, s.
@@ -677,16 +680,36 @@ impl<'a, O: Observer> Integrator<'a, O> {
     /// [`Self::run`] for a machine and contact kind known at compile time: the whole step loop
     /// (right-hand side, RK4, event functions) is specialised.
     fn run_gen<const B: u8, const C: u8>(mut self) -> Metrics {
-        let mut c = self.begin_run();
+        let (mut c, mut trial) = self.begin_gen();
+        self.advance_gen::<B, C>(&mut c, &mut trial, u64::MAX);
+        self.finish()
+    }
+
+    /// The step loop's carried values and buffers at time 0 (see [`Self::begin_run`]).
+    fn begin_gen(&mut self) -> (StepCarry, Trial) {
+        let c = self.begin_run();
         // The trial end state and RK4's buffers, apart from the carried values: their address
         // goes to functions that are not inlined, and the carried values stay in registers
         // only while theirs does not.
-        let mut trial = Trial {
+        let trial = Trial {
             s1: [0.0; NS],
             scratch: Scratch::new(),
         };
+        (c, trial)
+    }
+
+    /// The step loop from where it stands until cycle boundary `until` has been passed (its
+    /// marks done), the window's end or a stop. True when the run is over. Pausing between
+    /// two turns of the loop changes nothing: everything it carries is in `c` and `trial`.
+    #[inline(always)]
+    fn advance_gen<const B: u8, const C: u8>(
+        &mut self,
+        c: &mut StepCarry,
+        trial: &mut Trial,
+        until: u64,
+    ) -> bool {
         while self.stop.is_none() {
-            if self.may_fly_lean::<B, C>(&c) {
+            if self.may_fly_lean::<B, C>(c) {
                 self.lean_flight_gen::<B, C>(
                     c.t_cycle,
                     &c.rot_full,
@@ -704,22 +727,25 @@ impl<'a, O: Observer> Integrator<'a, O> {
             // Next time to reach: the grid point or a mark, whichever comes first.
             let (t_next, on_grid, on_mark) = self.next_stop(c.grid, c.t_cycle);
             let h = t_next - self.t;
-            if !self.land_if_below_surface(&mut c) {
-                break;
+            if !self.land_if_below_surface(c) {
+                return true;
             }
             if h > 0.0 {
-                match self.smooth_step::<B, C>(&mut c, &mut trial, t_next, h) {
-                    StepEnd::Stopped => break,
+                match self.smooth_step::<B, C>(c, trial, t_next, h) {
+                    StepEnd::Stopped => return true,
                     StepEnd::AtEvent => continue,
                     StepEnd::Reached => {}
                 }
             }
-            if self.reach_stop(&mut c, t_next, on_grid, on_mark) {
-                break;
+            if self.reach_stop(c, t_next, on_grid, on_mark) {
+                return true;
             }
             self.show(&c.aux0);
+            if c.next_cycle > until {
+                return false;
+            }
         }
-        self.finish()
+        true
     }
 
     /// The step loop's carried values at time 0 (the window opened now if there is no

@@ -26,11 +26,25 @@ pub(crate) fn splitmix(mut z: u64) -> u64 {
 
 /// Integrate one instance over its settling and measured parts; returns its metrics.
 pub fn simulate(inst: &Instance, timing: &Timing) -> Metrics {
+    if timing.lyapunov {
+        return with_twin(inst, timing, &mut NoObserver);
+    }
     integrator::Integrator::new(inst, timing, &mut NoObserver).run()
+}
+
+/// The instance run in lockstep with its twin (`run.lyapunov`, MODEL.md section 8).
+fn with_twin<O: Observer>(inst: &Instance, timing: &Timing, obs: &mut O) -> Metrics {
+    let mut quiet = NoObserver;
+    let main = integrator::Integrator::new(inst, timing, obs);
+    let twin = integrator::Integrator::new(inst, timing, &mut quiet);
+    integrator::lyapunov::run(main, twin)
 }
 
 /// Integrate one instance, showing every step and event to `obs` (for traces).
 pub fn simulate_observed<O: Observer>(inst: &Instance, timing: &Timing, obs: &mut O) -> Metrics {
+    if timing.lyapunov {
+        return with_twin(inst, timing, obs);
+    }
     integrator::Integrator::new(inst, timing, obs).run()
 }
 
@@ -44,7 +58,12 @@ pub fn simulate_with_step_noise(inst: &Instance, timing: &Timing, eps: f64) -> M
         .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
             (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
         });
-    integrator::Integrator::new(inst, timing, &mut NoObserver)
-        .with_step_noise(eps, key)
-        .run()
+    let mut obs = NoObserver;
+    let main = integrator::Integrator::new(inst, timing, &mut obs).with_step_noise(eps, key);
+    if !timing.lyapunov {
+        return main.run();
+    }
+    let mut quiet = NoObserver;
+    let twin = integrator::Integrator::new(inst, timing, &mut quiet).with_step_noise(eps, !key);
+    integrator::lyapunov::run(main, twin)
 }

@@ -92,6 +92,7 @@ pub(crate) struct RunFile {
     pub period_max: Option<f64>,
     pub ensemble: Option<f64>,
     pub poincare: Option<f64>,
+    pub lyapunov: Option<bool>,
 }
 
 /// One `[[axis]]`: a key with one generator, or a `zip` of such entries.

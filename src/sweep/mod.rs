@@ -606,7 +606,8 @@ values = [0.0, 5.0, 10.0]
                 t_end: 0.1 + 0.3,
                 period_max: 4,
                 poincare: 0,
-                unresolved: false
+                unresolved: false,
+                lyapunov: false
             }
         );
     }

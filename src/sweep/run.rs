@@ -51,6 +51,8 @@ pub struct RunSpec {
     pub ensemble: u32,
     /// Poincare points kept per instance for the side table (0: none).
     pub poincare: u32,
+    /// Estimate the largest Lyapunov exponent (MODEL.md section 8; a twin per instance).
+    pub lyapunov: bool,
 }
 
 /// What a backend needs to know about time for one instance.
@@ -68,6 +70,8 @@ pub struct Timing {
     pub poincare: u32,
     /// The step is coarser than the contact needs (only under `step_check = "flag"`).
     pub unresolved: bool,
+    /// Estimate the largest Lyapunov exponent (`run.lyapunov`).
+    pub lyapunov: bool,
 }
 
 /// The most ensemble members per instance (each costs a run).
@@ -159,6 +163,7 @@ impl RunSpec {
             period_max,
             ensemble,
             poincare,
+            lyapunov: r.lyapunov.unwrap_or(false),
         })
     }
 
@@ -189,6 +194,7 @@ impl RunSpec {
             period_max: self.period_max,
             poincare: self.poincare,
             unresolved: false,
+            lyapunov: self.lyapunov,
         };
         let Some(hmax) = inst.max_contact_step() else {
             return Ok((timing, false));

@@ -379,3 +379,67 @@ pub fn assert_samples_have_period(
         );
     }
 }
+
+/// A linear one_mass machine without material (f0 = 50 Hz on both axes, zeta = 0.05) driven
+/// at 50 Hz, with `run.lyapunov`: its exponent is -zeta omega_n = -15.708 1/s.
+pub const LYAPUNOV_LINEAR: &str = r#"
+[run]
+settle_time = 0.2
+measure_time = 1.0
+steps_per_cycle = 200
+lyapunov = true
+[machine]
+kind = "one_mass"
+vibration_angle = 90.0
+mass = 1.0
+[machine.x]
+natural_frequency = 50.0
+damping_ratio = 0.05
+[machine.y]
+natural_frequency = 50.0
+damping_ratio = 0.05
+[drive]
+kind = "force"
+force = 10.0
+frequency = 50.0
+[[axis]]
+key = "drive.frequency"
+values = [30.0, 50.0]
+"#;
+
+/// A rigid lump on a vertical kinematic tray at 50 Hz with `run.lyapunov` (the bouncing ball
+/// on a sinusoidally vibrating table: Holmes 1982, J. Sound Vib. 84, 173-189; Tufillaro et
+/// al. 1986, J. Physique 47, 1477-1482), one instance per (throw number, restitution, drop
+/// height) row, in order:
+/// 0. Gamma 0.5, e 0.5: stuck to the tray (every cycle merges);
+/// 1. Gamma 1.3, e 0.5: the period-1 chatter that ends in a plastic landing each cycle;
+/// 2. Gamma 1.2, e 0.7 dropped from 0.7 mm: one impact a cycle, period 2 (a stable focus of
+///    the impact map, whose Jacobian has determinant e^2 per impact: exponent f ln e);
+/// 3. Gamma 3.3, e 0.5 and 4. Gamma 5.0, e 0.5: chaotic bouncing (period 0, exponent > 0).
+pub const LYAPUNOV_BOUNCING: &str = r#"
+[run]
+settle_cycles = 300
+measure_cycles = 200
+steps_per_cycle = 200
+lyapunov = true
+[machine]
+kind = "kinematic"
+vibration_angle = 90.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "rigid"
+restitution = 0.5
+[material.friction]
+static = 0.5
+sliding = 0.4
+[initial]
+drop_height = 0.0
+[[axis]]
+zip = [
+  { key = "machine.throw_number", values = [0.5, 1.3, 1.2, 3.3, 5.0] },
+  { key = "material.restitution", values = [0.5, 0.5, 0.7, 0.5, 0.5] },
+  { key = "initial.drop_height", values = [0.0, 0.0, 0.7e-3, 0.0, 0.0] },
+]
+"#;
