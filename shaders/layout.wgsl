@@ -100,7 +100,8 @@ struct Dispatch {
     skip: u32,
     // Read only by the test-only shaders/cut_hook.wgsl.
     cut_after: u32,
-    _pad0: u32,
+    // Cycle at whose start every lane stops, ready (0: none): run.lyapunov's pauses.
+    pause_cycle: u32,
     _pad1: u32,
     _pad2: u32,
 }

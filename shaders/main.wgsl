@@ -157,8 +157,10 @@ fn accept_step() {
 fn hot() {
     if (ready) {
         ready = false;
-        if (steps >= disp.budget || work >= stop_at) {
+        let pause = disp.pause_cycle != 0u && cyc >= disp.pause_cycle;
+        if (steps >= disp.budget || work >= stop_at || pause) {
             stop = true;
+            paused = pause;
             flags |= F_K1_VALID;
             return;
         }
@@ -467,6 +469,8 @@ fn rare_phase() {
 
 var<private> stop: bool;
 var<private> stop_at: u32;
+/// Stopped at the start of the pause cycle (`Dispatch::pause_cycle`): not counted as left.
+var<private> paused: bool;
 
 @compute @workgroup_size(WG_SIZE)
 fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -509,6 +513,7 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     steps = 0u;
     work = 0u;
     stop = false;
+    paused = false;
     // llvmpipe ends an invocation's loops after 65,535 iterations in all; the host sets a
     // limit below that on software adapters (0 = none). A lane stops only where it is ready
     // to plan a piece, which is never more than STRETCH iterations away.
@@ -545,7 +550,7 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
         atomicMax(&progress[3], idx + 1u);
     }
     store();
-    if ((status & S_DONE) == 0u) {
+    if ((status & S_DONE) == 0u && !paused) {
         atomicAdd(&progress[0], 1u);
     }
     let lo = atomicAdd(&progress[1], steps);

@@ -1728,3 +1728,42 @@ pub fn gpu_poincare_samples_show_period_1_then_period_2() {
         }
     });
 }
+
+/// tests/lyapunov.rs on the GPU: -zeta omega_n within 2 %, merged (stuck, chatter) cycles as on
+/// the reference, f ln e on the one-impact period-2 bounce within 5 % (f32 impact phases and
+/// the twin at 1e-4), chaotic bouncing > 0; the rows' other columns as without the twin.
+pub fn gpu_lyapunov_matches_the_linear_rate_and_the_signs_of_the_reference() {
+    with_gpu(
+        "gpu_lyapunov_matches_the_linear_rate_and_the_signs_of_the_reference",
+        |gpu| {
+            let linear = -0.05 * 2.0 * std::f64::consts::PI * 50.0;
+            let b = batch(&sweep(crate::common::LYAPUNOV_LINEAR));
+            for (i, m) in gpu.run_batch(&b).unwrap().iter().enumerate() {
+                let rel = (m.lyapunov / linear - 1.0).abs();
+                assert!(rel < 0.02, "row {i}: {} vs {linear} 1/s", m.lyapunov);
+            }
+            let text = crate::common::LYAPUNOV_BOUNCING;
+            let b = batch(&sweep(text));
+            let g = gpu.run_batch(&b).unwrap();
+            let merged = 50.0 * (1e-16f64 / 1e-7).ln();
+            for m in &g[..2] {
+                assert!((m.lyapunov / merged - 1.0).abs() < 1e-6, "{m:?}");
+            }
+            let expect = 50.0 * 0.7f64.ln();
+            assert_eq!((g[2].period, g[2].impacts_per_cycle), (2, 1.0), "{:?}", g[2]);
+            assert!((g[2].lyapunov / expect - 1.0).abs() < 0.05, "{} vs {expect}", g[2].lyapunov);
+            for m in &g[3..] {
+                assert_eq!(m.period, 0, "{m:?}");
+                assert!(m.lyapunov > 5.0, "chaotic bouncing: {m:?}");
+            }
+            // The instance's lanes do not see their twins: every other column as without.
+            let off = batch(&sweep(&text.replace("lyapunov = true", "")));
+            for (i, (a, o)) in g.iter().zip(gpu.run_batch(&off).unwrap()).enumerate() {
+                assert!(o.lyapunov.is_nan());
+                let mut a = a.clone();
+                a.lyapunov = f64::NAN;
+                assert_eq!(format!("{a:?}"), format!("{o:?}"), "row {i}");
+            }
+        },
+    );
+}

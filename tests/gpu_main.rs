@@ -52,6 +52,7 @@ fn main() {
         gpu_landing_transient_is_unsettled_until_it_dies,
         gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop,
         gpu_poincare_samples_show_period_1_then_period_2,
+        gpu_lyapunov_matches_the_linear_rate_and_the_signs_of_the_reference,
     );
     t.run()
 }

@@ -59,3 +59,23 @@ fn lyapunov_must_be_true_or_false() {
         .expect("refused");
     assert!(e.to_string().contains("lyapunov"), "{e}");
 }
+
+#[test]
+fn the_f32_backends_larger_start_distance_gives_the_same_exponents() {
+    // The GPU's twin starts at 1e-4 (f32 cannot hold 1e-7 of the state): on the reference
+    // that gives the same exponents, so 1e-4 A_ref is still the linear regime.
+    use vibrosweep::analysis::lyapunov::D0_F32;
+    for text in [LYAPUNOV_LINEAR, LYAPUNOV_BOUNCING] {
+        for (i, (inst, timing)) in batch(&sweep(text)).iter().enumerate() {
+            let model = vibrosweep::cpu::simulate(inst, timing);
+            let wide = vibrosweep::cpu::simulate_lyapunov_at(inst, timing, D0_F32).lyapunov;
+            let l = model.lyapunov;
+            if model.period == 0 && inst.material.is_some() {
+                // Chaotic: the same sign and size (a finite window's estimate).
+                assert!(wide > 0.5 * l && wide < 1.5 * l, "row {i}: {l} vs {wide}");
+            } else {
+                assert!((wide / l - 1.0).abs() < 1e-3, "row {i}: {l} vs {wide}");
+            }
+        }
+    }
+}

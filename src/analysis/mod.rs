@@ -3,6 +3,7 @@
 //! instance before the sink.
 
 pub mod ensemble;
+pub mod lyapunov;
 pub mod poincare;
 
 use crate::backend::Backend;

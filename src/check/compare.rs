@@ -31,6 +31,14 @@
 //! - `lift_power` (= m_t g sin(theta) transport_speed): the speed's tolerance times m_t g sin.
 //! - `energy_residual`: 1e-3 absolute, the f32 backend's floor (the reference's is far below).
 //! - `stop_time` (instances that stopped): three steps.
+//! - `lyapunov` (1/s): 10 % of the reference plus 0.05 f (0.05 per cycle), 50 % where the
+//!   reference has impacts: the f32 backend's twin starts at 1e-4 rather than 1e-7 (which
+//!   the reference shows to change nothing) and rounds its state at 2^-24 per step, a finite
+//!   window's estimate carries a bounded O(1/T) term, and where the material chatters the
+//!   exponent is dominated by its finite-time convergence, which the GPU ends a step early
+//!   (MODEL.md section 3): the period-8 chatter of a bouncing lump gave -43 and -63 1/s.
+//!   Either way the sign agrees wherever |lyapunov| > 0.1 f; a merged cycle counts the same
+//!   ln(1e-16/1e-7) on both. Chaotic instances are sensitive, judged on their range only.
 //! - `period`, `regime` (`unsettled` included), `direction`, the flags and an ensemble's
 //!   `sensitive`: equal.
 //!
@@ -91,6 +99,8 @@ pub enum Rule {
     Residual,
     /// `stop_time`.
     StopTime,
+    /// `lyapunov`.
+    Lyapunov,
     /// A count, category or flag: equal.
     Equal,
 }
@@ -113,6 +123,7 @@ pub fn rule(name: &str) -> Option<Rule> {
         "lift_power" => Lift,
         "energy_residual" => Residual,
         "stop_time" => StopTime,
+        "lyapunov" => Lyapunov,
         "period" | "regime" | "direction" | "gap_closed" | "nonfinite" | "unresolved_contact"
         | "painleve" | "sensitive" => Equal,
         _ => return None,
@@ -202,6 +213,10 @@ fn tolerance(rule: Rule, v: f64, r: &Metrics, tol: &Tolerances, sc: &RowScales) 
         Rule::Lift => sc.lift_force.abs() * tol.speed(finite(r.transport_speed)),
         Rule::Residual => 1e-3,
         Rule::StopTime => 3.0 * sc.dt,
+        Rule::Lyapunov => {
+            let rel = if r.impacts_per_cycle > 0.0 { 0.5 } else { 0.1 };
+            rel * v.abs() + 0.05 * sc.omega / std::f64::consts::TAU
+        }
         Rule::Equal => 0.0,
     }
 }

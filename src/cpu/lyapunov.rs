@@ -1,76 +1,38 @@
-//! The largest Lyapunov exponent on the reference (MODEL.md section 8): a twin integrator runs
-//! in lockstep with the instance, cycle by cycle, each locating its own events; at every
-//! cycle boundary the scaled distance of their Poincare points is measured and the twin is
-//! pulled back to [`D0`] along the same direction (Benettin's two-trajectory method).
-//!
-//! - The point is section 4's (machine positions and velocities, |Phi|, and per layer u' - x',
-//!   w_j - y, w_j' - y'; never u), scaled by A_ref, A_ref omega and max |Phi|. The scales are
-//!   the running ones until the window opens (A_ref of the last whole cycle, the largest |Phi|
-//!   seen at a cycle start; a kinematic tray's prescribed amplitude) and frozen from then on,
-//!   so that the window's sum telescopes to the growth of one tangent vector.
-//! - The twin starts at the first cycle boundary with a valid scale (t = 0 for a kinematic
-//!   tray, the end of the first cycle for a machine that starts at rest), so its direction has
-//!   aligned with the most unstable one by the time the window opens if there is settling.
-//! - Contact mode: a pulled-back twin takes the instance's discrete state (contact phases,
-//!   friction, bilinear kink sides, blocked flux, impulse done), and the components that mode
-//!   constrains are snapped onto the constraint (rigid contact: w_1 = y, w_1' = y'; stick:
-//!   u' = x'); the rest of the displacement is rescaled to exactly D0. A twin whose free
-//!   components all vanish is left on the instance and counts as merged at the next boundary.
-//! - A merge (d_k = 0) counts ln(MERGED / D0) and restarts the twin along the first
-//!   direction (equal weights on every component).
-//! - lyapunov = sum ln(d_k / d_start) over the window's whole cycles / their time, 1/s; NaN
-//!   when the window holds no whole cycle or the twin stopped where the instance did not.
+//! The largest Lyapunov exponent on the reference (MODEL.md section 8; the estimate itself:
+//! [`crate::analysis::lyapunov`]): a twin integrator runs in lockstep with the instance, cycle
+//! by cycle, each locating its own events; at every cycle boundary the pair goes to the
+//! estimate, which measures their distance and pulls the twin back.
 
 use super::{Integrator, NoObserver, Observer, StepCarry};
-use crate::cpu::dynamics::{vw, w, Clock, Friction, MACH, PHI, VU};
+use crate::analysis::lyapunov::{classes, Estimate, TwinPair, PMAX};
+use crate::cpu::dynamics::{vw, w, Body, Clock, Friction, MACH, PHI, U, VU};
 use crate::metrics::Metrics;
 use crate::model::Drive;
 
-/// Scaled distance the twin starts at and is pulled back to.
-pub const D0: f64 = 1e-7;
-
-/// The distance a merged cycle counts (MODEL.md section 8).
-pub const MERGED: f64 = 1e-16;
-
-/// Components of the point: 4 machine, |Phi|, slip, 2 per layer.
-const PMAX: usize = 6 + 2 * crate::model::MAX_LAYERS;
-
-/// What a component is scaled by.
-#[derive(Clone, Copy, PartialEq)]
-enum Class {
-    Pos,
-    Vel,
-    Phi,
-}
-
-/// The estimate as it builds up.
-struct Estimate {
-    classes: Vec<Class>,
-    /// Scale of each class: A_ref, A_ref omega, max |Phi| (None: not yet valid).
-    scale: Option<[f64; 3]>,
-    phi_seen: f64,
-    /// Twin started (its distance at the last pull-back is `d_start`).
-    d_start: f64,
-    started: bool,
-    frozen: bool,
-    sum: f64,
-    counted: u64,
-    failed: bool,
-}
-
-/// Run the instance with its twin; the instance's metrics with `lyapunov` filled.
-pub fn run<O: Observer>(main: Integrator<'_, O>, twin: Integrator<'_, NoObserver>) -> Metrics {
-    crate::cpu::dynamics::with_kinds!(main.ctx, |B, C| run_gen::<B, C, O>(main, twin))
+/// Run the instance with its twin at scaled distance `d0`; the instance's metrics with
+/// `lyapunov` filled.
+pub fn run<O: Observer>(
+    main: Integrator<'_, O>,
+    twin: Integrator<'_, NoObserver>,
+    d0: f64,
+) -> Metrics {
+    crate::cpu::dynamics::with_kinds!(main.ctx, |B, C| run_gen::<B, C, O>(main, twin, d0))
 }
 
 fn run_gen<const B: u8, const C: u8, O: Observer>(
     mut main: Integrator<'_, O>,
     mut twin: Integrator<'_, NoObserver>,
+    d0: f64,
 ) -> Metrics {
     let (mut cm, mut tm) = main.begin_gen();
     let (mut ct, mut tt) = twin.begin_gen();
-    let mut est = Estimate::new(&main);
-    est.boundary(0, &main, &mut twin, &mut ct);
+    let ctx = &main.ctx;
+    let kinds = classes(
+        matches!(ctx.body, Body::Kinematic { .. }),
+        matches!(ctx.inst.drive, Drive::Electromagnetic { .. }),
+        ctx.k,
+    );
+    let mut est = Estimate::new(kinds, d0, ctx.inst.frequency, &main.timing);
     loop {
         let next = cm.next_cycle;
         let over = main.advance_gen::<B, C>(&mut cm, &mut tm, next);
@@ -85,181 +47,40 @@ fn run_gen<const B: u8, const C: u8, O: Observer>(
             break;
         }
         if cm.next_cycle > next {
-            est.boundary(next, &main, &mut twin, &mut ct);
+            let a_ref = main.window.running_a_ref();
+            let mut pair = Pair {
+                main: &main,
+                twin: &mut twin,
+                carry: &mut ct,
+            };
+            est.boundary(next, a_ref, &mut pair);
         }
         if over {
             break;
         }
     }
-    let value = est.value(main.ctx.inst.frequency);
     let mut m = main.finish();
     if !m.stopped() {
-        m.lyapunov = value;
+        m.lyapunov = est.value();
     }
     m
 }
 
-impl Estimate {
-    fn new<O: Observer>(main: &Integrator<'_, O>) -> Estimate {
-        let ctx = &main.ctx;
-        let mut classes = Vec::new();
-        if !matches!(ctx.body, crate::cpu::dynamics::Body::Kinematic { .. }) {
-            classes.extend([Class::Pos, Class::Vel, Class::Pos, Class::Vel]);
-        }
-        if matches!(ctx.inst.drive, Drive::Electromagnetic { .. }) {
-            classes.push(Class::Phi);
-        }
-        if ctx.k > 0 {
-            classes.push(Class::Vel);
-            for _ in 0..ctx.k {
-                classes.extend([Class::Pos, Class::Vel]);
-            }
-        }
-        Estimate {
-            classes,
-            scale: None,
-            phi_seen: 0.0,
-            d_start: 0.0,
-            started: false,
-            frozen: false,
-            sum: 0.0,
-            counted: 0,
-            failed: false,
-        }
-    }
+/// The instance and its twin at a boundary, with the twin's carried step values.
+struct Pair<'p, 'a, 'b, O: Observer> {
+    main: &'p Integrator<'a, O>,
+    twin: &'p mut Integrator<'b, NoObserver>,
+    carry: &'p mut StepCarry,
+}
 
-    /// lyapunov, 1/s.
-    fn value(&self, frequency: f64) -> f64 {
-        if self.failed || self.counted == 0 {
-            return f64::NAN;
-        }
-        self.sum * frequency / self.counted as f64
+impl<O: Observer> TwinPair for Pair<'_, '_, '_, O> {
+    fn points(&self) -> ([f64; PMAX], [f64; PMAX]) {
+        (point(self.main), point(self.twin))
     }
-
-    /// Cycle boundary `k` (t = k/f), both integrators on it.
-    fn boundary<O: Observer>(
-        &mut self,
-        k: u64,
-        main: &Integrator<'_, O>,
-        twin: &mut Integrator<'_, NoObserver>,
-        ct: &mut StepCarry,
-    ) {
-        let f = main.ctx.inst.frequency;
-        let t = k as f64 / f;
-        let merge = 1e-9 * main.timing.dt;
-        let pm = point(main);
-        if self.started {
-            let d = self.distance(&pm, &point(twin));
-            let t_prev = (k - 1) as f64 / f;
-            let whole_in_window =
-                t_prev >= main.timing.t_settle - merge && t <= main.timing.t_end + merge;
-            if whole_in_window {
-                self.sum += if d == 0.0 {
-                    (MERGED / D0).ln()
-                } else {
-                    (d / self.d_start).ln()
-                };
-                self.counted += 1;
-            }
-            if !d.is_finite() {
-                self.failed = true;
-            }
-        }
-        let twin_point = point(twin);
-        if !self.frozen {
-            self.update_scale(main, &pm);
-            self.frozen = t >= main.timing.t_settle - merge;
-        }
-        let Some(scale) = self.scale else {
-            return;
-        };
-        let n = self.classes.len();
-        let mut dir = [0.0; PMAX];
-        let d = if self.started {
-            self.distance(&pm, &twin_point)
-        } else {
-            0.0
-        };
-        if d > 0.0 && d.is_finite() {
-            for i in 0..n {
-                let s = scale[self.classes[i] as usize];
-                if s > 0.0 {
-                    dir[i] = (twin_point[i] - pm[i]) / (s * d);
-                }
-            }
-        }
-        self.started = true;
-        self.d_start = self.pull_back(main, twin, ct, &pm, &dir);
-        if self.d_start == 0.0 {
-            // Merged, or a direction the mode constrains away: the first direction.
-            let mut first = [0.0; PMAX];
-            let live = (0..n)
-                .filter(|&i| scale[self.classes[i] as usize] > 0.0)
-                .count()
-                .max(1);
-            for i in 0..n {
-                if scale[self.classes[i] as usize] > 0.0 {
-                    first[i] = 1.0 / (live as f64).sqrt();
-                }
-            }
-            self.d_start = self.pull_back(main, twin, ct, &pm, &first);
-        }
-    }
-
-    /// The running scales (until the window opens).
-    fn update_scale<O: Observer>(&mut self, main: &Integrator<'_, O>, pm: &[f64; PMAX]) {
-        let a_ref = main.window.running_a_ref();
-        for (i, c) in self.classes.iter().enumerate() {
-            if *c == Class::Phi {
-                self.phi_seen = self.phi_seen.max(pm[i]);
-            }
-        }
-        if a_ref.is_finite() && a_ref > 0.0 {
-            self.scale = Some([a_ref, a_ref * main.ctx.omega, self.phi_seen]);
-        }
-    }
-
-    /// Scaled distance of two points.
-    fn distance(&self, a: &[f64; PMAX], b: &[f64; PMAX]) -> f64 {
-        let Some(scale) = self.scale else {
-            return f64::NAN;
-        };
-        let mut sum = 0.0;
-        for (i, c) in self.classes.iter().enumerate() {
-            let s = scale[*c as usize];
-            if s > 0.0 {
-                sum += ((a[i] - b[i]) / s).powi(2);
-            }
-        }
-        sum.sqrt()
-    }
-
-    /// Put the twin at the instance's point plus D0 along `dir` (scaled units), in the
-    /// instance's mode, with the constrained components snapped; the displacement left is
-    /// rescaled to D0. Returns the twin's scaled distance (0: none left).
-    fn pull_back<O: Observer>(
-        &self,
-        main: &Integrator<'_, O>,
-        twin: &mut Integrator<'_, NoObserver>,
-        ct: &mut StepCarry,
-        pm: &[f64; PMAX],
-        dir: &[f64; PMAX],
-    ) -> f64 {
-        let scale = self.scale.expect("pulled back with a scale");
-        let mut delta = [0.0; PMAX];
-        for i in 0..self.classes.len() {
-            delta[i] = D0 * dir[i] * scale[self.classes[i] as usize];
-        }
-        place(main, twin, pm, &delta);
-        let d = self.distance(pm, &point(twin));
-        if d > 0.0 && d.is_finite() && (d / D0 - 1.0).abs() > 1e-9 {
-            for v in delta.iter_mut() {
-                *v *= D0 / d;
-            }
-            place(main, twin, pm, &delta);
-        }
-        refresh(twin, ct);
-        self.distance(pm, &point(twin))
+    fn place(&mut self, delta: &[f64; PMAX]) {
+        let pm = point(self.main);
+        place(self.main, self.twin, &pm, delta);
+        refresh(self.twin, self.carry);
     }
 }
 
@@ -271,7 +92,7 @@ fn point<O: Observer>(it: &Integrator<'_, O>) -> [f64; PMAX] {
     let ([_, y, vx, vy, _, _], _) = ctx.tray(&clk, s, 0.0);
     let mut p = [0.0; PMAX];
     let mut n = 0;
-    if !matches!(ctx.body, crate::cpu::dynamics::Body::Kinematic { .. }) {
+    if !matches!(ctx.body, Body::Kinematic { .. }) {
         p[..4].copy_from_slice(&s[MACH..MACH + 4]);
         n = 4;
     }
@@ -311,7 +132,7 @@ fn place<O: Observer>(
     twin.impulse_done = main.impulse_done;
     twin.last_impact_stuck = main.last_impact_stuck;
     let mut i = 0;
-    if !matches!(ctx.body, crate::cpu::dynamics::Body::Kinematic { .. }) {
+    if !matches!(ctx.body, Body::Kinematic { .. }) {
         for c in 0..4 {
             twin.s[MACH + c] += delta[c];
         }
@@ -323,7 +144,7 @@ fn place<O: Observer>(
         i += 1;
     }
     if ctx.k > 0 {
-        twin.s[crate::cpu::dynamics::U] = own[crate::cpu::dynamics::U];
+        twin.s[U] = own[U];
         let clk = Clock::at(ctx.inst.frequency, twin.t);
         let ([_, y, vx, vy, _, _], _) = ctx.tray(&clk, &twin.s, 0.0);
         twin.s[VU] = vx + pm[i] + delta[i];

@@ -37,7 +37,7 @@ fn with_twin<O: Observer>(inst: &Instance, timing: &Timing, obs: &mut O) -> Metr
     let mut quiet = NoObserver;
     let main = integrator::Integrator::new(inst, timing, obs);
     let twin = integrator::Integrator::new(inst, timing, &mut quiet);
-    integrator::lyapunov::run(main, twin)
+    integrator::lyapunov::run(main, twin, crate::analysis::lyapunov::D0)
 }
 
 /// Integrate one instance, showing every step and event to `obs` (for traces).
@@ -65,5 +65,15 @@ pub fn simulate_with_step_noise(inst: &Instance, timing: &Timing, eps: f64) -> M
     }
     let mut quiet = NoObserver;
     let twin = integrator::Integrator::new(inst, timing, &mut quiet).with_step_noise(eps, !key);
-    integrator::lyapunov::run(main, twin)
+    integrator::lyapunov::run(main, twin, crate::analysis::lyapunov::D0)
+}
+
+/// [`simulate`] with `run.lyapunov`'s twin started at scaled distance `d0` in place of the
+/// model's 1e-7 (tests: the f32 backend's d0 gives the reference's exponents).
+#[doc(hidden)]
+pub fn simulate_lyapunov_at(inst: &Instance, timing: &Timing, d0: f64) -> Metrics {
+    let (mut a, mut b) = (NoObserver, NoObserver);
+    let main = integrator::Integrator::new(inst, timing, &mut a);
+    let twin = integrator::Integrator::new(inst, timing, &mut b);
+    integrator::lyapunov::run(main, twin, d0)
 }

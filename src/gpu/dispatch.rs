@@ -220,6 +220,7 @@ pub(crate) fn run_chunk(
     max_steps: f64,
     skip: u32,
     cut_after: u32,
+    mut pause: Option<&mut dyn FnMut(&mut [GpuState]) -> u32>,
 ) -> Result<ChunkEnd> {
     // Every submission advances each unfinished instance by at least one piece; this many
     // submissions without finishing means something is wrong (reported as nonfinite).
@@ -239,6 +240,9 @@ pub(crate) fn run_chunk(
     queue.submit([enc.finish()]);
     let groups = (n as u32).div_ceil(WORKGROUP_SIZE);
     let mut passes = 0u64;
+    // With a pause hook every lane stops at each cycle start in turn (pause_cycle 1, 2, ...);
+    // the hook sees and changes the states there and names the next pause (0: none).
+    let mut pause_cycle = if pause.is_some() { 1 } else { 0 };
     loop {
         let budget = pacer.budget(n);
         let d = GpuDispatch {
@@ -250,6 +254,7 @@ pub(crate) fn run_chunk(
             hot_iters: HOT_ITERS,
             skip,
             cut_after,
+            pause_cycle,
             ..GpuDispatch::default()
         };
         queue.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&d));
@@ -288,6 +293,14 @@ pub(crate) fn run_chunk(
             return Ok(ChunkEnd::Cut {
                 instance: cut as usize - 1,
             });
+        }
+        if left == 0 && pause_cycle != 0 && passes <= max_passes {
+            let bytes = map_read_states(device, queue, b, n)?;
+            let mut st: Vec<GpuState> = bytemuck::pod_collect_to_vec(&bytes);
+            let hook = pause.as_mut().expect("a pause hook");
+            pause_cycle = hook(&mut st);
+            queue.write_buffer(&b.states, 0, bytemuck::cast_slice(&st));
+            continue;
         }
         if left == 0 || passes > max_passes {
             let bytes = map_read_states(device, queue, b, n)?;

@@ -397,8 +397,9 @@ pub struct GpuDispatch {
     /// is, as the loop limiter of Mesa 22.3's llvmpipe does (0: never). Tests use it to cut
     /// submissions on drivers without such a limiter: the chunk must be rerun, rows unchanged.
     pub cut_after: u32,
-    /// Padding to 16 bytes.
-    pub _pad0: u32,
+    /// Cycle at whose start every lane stops, ready to plan (0: none): the pauses of
+    /// `run.lyapunov`, where the host pulls each twin back (src/gpu/lyapunov.rs).
+    pub pause_cycle: u32,
     /// Padding.
     pub _pad1: u32,
     /// Padding.
@@ -451,7 +452,7 @@ pub fn field_offsets() -> Vec<StructOffsets> {
             "Dispatch",
             size_of::<GpuDispatch>(),
             fields!(GpuDispatch; n, budget, ring_stride, ring_lags, work_limit, hot_iters, opaque_zero, skip,
-                cut_after, _pad0, _pad1, _pad2),
+                cut_after, pause_cycle, _pad1, _pad2),
         ),
     ]
 }

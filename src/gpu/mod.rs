@@ -9,6 +9,7 @@ mod context;
 mod dispatch;
 pub mod finish;
 pub mod layout;
+mod lyapunov;
 mod order;
 mod pipeline;
 pub mod prepare;
@@ -171,6 +172,15 @@ impl GpuBackend {
         items: &[&(Instance, Timing)],
         variant: Variant,
     ) -> Result<Vec<Metrics>> {
+        // run.lyapunov: each instance as two lanes, the instance and its twin (lyapunov.rs).
+        let lyap = items.iter().any(|(_, t)| t.lyapunov);
+        let doubled: Vec<&(Instance, Timing)>;
+        let items = if lyap {
+            doubled = items.iter().flat_map(|x| [*x, *x]).collect();
+            &doubled[..]
+        } else {
+            items
+        };
         let lags = items
             .iter()
             .map(|(_, t)| t.period_max.clamp(1, 64))
@@ -183,7 +193,10 @@ impl GpuBackend {
         let samples_at = marks_at + lags + 1;
         let kept = items.iter().map(|(_, t)| t.poincare).max().unwrap_or(0) as usize;
         let ring_stride = samples_at + 5 * kept;
-        let chunk = self.chunk_limit(ring_stride).min(items.len());
+        let mut chunk = self.chunk_limit(ring_stride).min(items.len());
+        if lyap {
+            chunk = (chunk & !1).max(2);
+        }
         let fits = self
             .buffers
             .as_ref()
@@ -217,6 +230,7 @@ impl GpuBackend {
             let max_steps = part.iter().map(|(_, t)| t.t_end / t.dt).fold(0.0, f64::max) + 2.0;
             let pipeline = self.pipelines.get(&self.device, &variant)?;
             let b = self.buffers.as_ref().expect("buffers");
+            let mut pairs: Option<lyapunov::Pairs>;
             // A limiter that counts more loop iterations than WORK_ITER estimates (llvmpipe
             // behind OpenGL, whose GLSL keeps the constant loops) cuts a submission: the chunk
             // is rerun from its start with half the limit, which the backend keeps. Rows do not
@@ -227,6 +241,14 @@ impl GpuBackend {
                 } else {
                     0
                 });
+                // A rerun starts its pairs afresh.
+                pairs = lyap.then(|| lyapunov::Pairs::new(part, &params));
+                let mut hook = |st: &mut [layout::GpuState]| pairs.as_mut().map_or(0, |p| p.pause(st));
+                let pause = if lyap {
+                    Some(&mut hook as &mut dyn FnMut(&mut [layout::GpuState]) -> u32)
+                } else {
+                    None
+                };
                 match dispatch::run_chunk(
                     &self.device,
                     &self.queue,
@@ -240,6 +262,7 @@ impl GpuBackend {
                     max_steps,
                     self.skip,
                     self.cut_after,
+                    pause,
                 )? {
                     dispatch::ChunkEnd::Done(st, ring) => break (st, ring),
                     dispatch::ChunkEnd::Cut { instance } => {
@@ -263,11 +286,19 @@ impl GpuBackend {
                 r.extend_from_slice(&st);
             }
             for (k, (inst, timing)) in part.iter().enumerate() {
+                if lyap && k % 2 == 1 {
+                    continue;
+                }
                 let lane = &ring[k * ring_stride..(k + 1) * ring_stride];
                 let (md, marks) = (&lane[..3 * lags], &lane[marks_at..samples_at]);
                 let mut m = finish::metrics(inst, timing, &st[k], md, marks);
                 m.poincare =
                     finish::poincare_samples(inst, timing, &st[k], &m, &lane[samples_at..]);
+                if let Some(p) = pairs.as_ref() {
+                    if !m.stopped() {
+                        m.lyapunov = p.value(k / 2);
+                    }
+                }
                 out.push(m);
             }
         }

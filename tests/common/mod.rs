@@ -415,7 +415,9 @@ values = [30.0, 50.0]
 /// 1. Gamma 1.3, e 0.5: the period-1 chatter that ends in a plastic landing each cycle;
 /// 2. Gamma 1.2, e 0.7 dropped from 0.7 mm: one impact a cycle, period 2 (a stable focus of
 ///    the impact map, whose Jacobian has determinant e^2 per impact: exponent f ln e);
-/// 3. Gamma 3.3, e 0.5 and 4. Gamma 5.0, e 0.5: chaotic bouncing (period 0, exponent > 0).
+/// 3. Gamma 2.5, e 0.8 and 4. Gamma 3.0, e 0.8: chaotic bouncing without sticking (period 0,
+///    exponent > 0 on both backends; at e = 0.5 the chaotic motion sticks now and then, and
+///    each cycle that merges counts ln(1e-9)).
 pub const LYAPUNOV_BOUNCING: &str = r#"
 [run]
 settle_cycles = 300
@@ -438,8 +440,8 @@ sliding = 0.4
 drop_height = 0.0
 [[axis]]
 zip = [
-  { key = "machine.throw_number", values = [0.5, 1.3, 1.2, 3.3, 5.0] },
-  { key = "material.restitution", values = [0.5, 0.5, 0.7, 0.5, 0.5] },
+  { key = "machine.throw_number", values = [0.5, 1.3, 1.2, 2.5, 3.0] },
+  { key = "material.restitution", values = [0.5, 0.5, 0.7, 0.8, 0.8] },
   { key = "initial.drop_height", values = [0.0, 0.0, 0.7e-3, 0.0, 0.0] },
 ]
 "#;
