@@ -32,7 +32,8 @@ pub fn run_batch(
         .collect())
 }
 
-/// Instances a backend runs per sweep instance under `run` (for the rate).
+/// Instances a backend runs per sweep instance under `run` (for the rate): `lyapunov` runs
+/// a twin beside each.
 pub fn runs_per_instance(run: &RunSpec) -> u64 {
-    run.ensemble as u64 + 1
+    (run.ensemble as u64 + 1) * if run.lyapunov { 2 } else { 1 }
 }
