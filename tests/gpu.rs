@@ -1750,8 +1750,17 @@ pub fn gpu_lyapunov_matches_the_linear_rate_and_the_signs_of_the_reference() {
                 assert!((m.lyapunov / merged - 1.0).abs() < 1e-6, "{m:?}");
             }
             let expect = 50.0 * 0.7f64.ln();
-            assert_eq!((g[2].period, g[2].impacts_per_cycle), (2, 1.0), "{:?}", g[2]);
-            assert!((g[2].lyapunov / expect - 1.0).abs() < 0.05, "{} vs {expect}", g[2].lyapunov);
+            assert_eq!(
+                (g[2].period, g[2].impacts_per_cycle),
+                (2, 1.0),
+                "{:?}",
+                g[2]
+            );
+            assert!(
+                (g[2].lyapunov / expect - 1.0).abs() < 0.05,
+                "{} vs {expect}",
+                g[2].lyapunov
+            );
             for m in &g[3..] {
                 assert_eq!(m.period, 0, "{m:?}");
                 assert!(m.lyapunov > 5.0, "chaotic bouncing: {m:?}");

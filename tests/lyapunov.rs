@@ -11,7 +11,11 @@ pub const LINEAR_EXPONENT: f64 = -0.05 * 2.0 * std::f64::consts::PI * 50.0;
 fn a_linear_damped_machine_decays_at_zeta_omega_n() {
     for (i, m) in cpu(&batch(&sweep(LYAPUNOV_LINEAR))).iter().enumerate() {
         let rel = (m.lyapunov / LINEAR_EXPONENT - 1.0).abs();
-        assert!(rel < 0.02, "row {i}: {} vs {LINEAR_EXPONENT} 1/s", m.lyapunov);
+        assert!(
+            rel < 0.02,
+            "row {i}: {} vs {LINEAR_EXPONENT} 1/s",
+            m.lyapunov
+        );
     }
 }
 
@@ -44,7 +48,11 @@ fn stuck_and_periodic_bouncing_are_negative_and_chaotic_bouncing_positive() {
     let p2 = &rows[2];
     assert_eq!((p2.period, p2.impacts_per_cycle), (2, 1.0), "{p2:?}");
     let expect = f * 0.7f64.ln();
-    assert!((p2.lyapunov / expect - 1.0).abs() < 0.01, "{} vs {expect}", p2.lyapunov);
+    assert!(
+        (p2.lyapunov / expect - 1.0).abs() < 0.01,
+        "{} vs {expect}",
+        p2.lyapunov
+    );
     for m in &rows[3..] {
         assert_eq!(m.period, 0, "{m:?}");
         assert!(m.lyapunov > 5.0, "chaotic bouncing: {m:?}");

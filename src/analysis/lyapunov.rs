@@ -97,7 +97,12 @@ pub struct Estimate {
 
 impl Estimate {
     /// An estimate with a twin at `d0`, for an instance of these components and timing.
-    pub fn new(classes: Vec<Class>, d0: f64, frequency: f64, timing: &crate::sweep::Timing) -> Self {
+    pub fn new(
+        classes: Vec<Class>,
+        d0: f64,
+        frequency: f64,
+        timing: &crate::sweep::Timing,
+    ) -> Self {
         Estimate {
             classes,
             d0,

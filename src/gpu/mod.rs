@@ -243,7 +243,8 @@ impl GpuBackend {
                 });
                 // A rerun starts its pairs afresh.
                 pairs = lyap.then(|| lyapunov::Pairs::new(part, &params));
-                let mut hook = |st: &mut [layout::GpuState]| pairs.as_mut().map_or(0, |p| p.pause(st));
+                let mut hook =
+                    |st: &mut [layout::GpuState]| pairs.as_mut().map_or(0, |p| p.pause(st));
                 let pause = if lyap {
                     Some(&mut hook as &mut dyn FnMut(&mut [layout::GpuState]) -> u32)
                 } else {
