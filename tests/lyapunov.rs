@@ -62,9 +62,9 @@ fn stuck_and_periodic_bouncing_are_negative_and_chaotic_bouncing_positive() {
 #[test]
 fn lyapunov_must_be_true_or_false() {
     let text = LYAPUNOV_LINEAR.replace("lyapunov = true", "lyapunov = 1");
-    let e = vibrosweep::sweep::Sweep::from_toml(&text, std::path::Path::new("t.toml"))
-        .err()
-        .expect("refused");
+    let Err(e) = vibrosweep::sweep::Sweep::from_toml(&text, std::path::Path::new("t.toml")) else {
+        panic!("lyapunov = 1 accepted");
+    };
     assert!(e.to_string().contains("lyapunov"), "{e}");
 }
 

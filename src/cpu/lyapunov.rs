@@ -133,8 +133,8 @@ fn place<O: Observer>(
     twin.last_impact_stuck = main.last_impact_stuck;
     let mut i = 0;
     if !matches!(ctx.body, Body::Kinematic { .. }) {
-        for c in 0..4 {
-            twin.s[MACH + c] += delta[c];
+        for (v, d) in twin.s[MACH..MACH + 4].iter_mut().zip(&delta[..4]) {
+            *v += d;
         }
         i = 4;
     }

@@ -37,6 +37,10 @@ pub(crate) const WORK_LIMIT: u32 = 60_000;
 /// iterations past its limit before it can stop.
 pub(crate) const MIN_WORK_LIMIT: u32 = 3_200;
 
+/// What sees (and changes) every lane's state at a pause, and names the next pause cycle (0:
+/// none): run.lyapunov's twins (src/gpu/lyapunov.rs).
+pub(crate) type PauseHook<'a> = &'a mut dyn FnMut(&mut [GpuState]) -> u32;
+
 /// How a chunk ended.
 pub(crate) enum ChunkEnd {
     /// Every instance finished: final states and Poincare rings.
@@ -220,7 +224,7 @@ pub(crate) fn run_chunk(
     max_steps: f64,
     skip: u32,
     cut_after: u32,
-    mut pause: Option<&mut dyn FnMut(&mut [GpuState]) -> u32>,
+    mut pause: Option<PauseHook<'_>>,
 ) -> Result<ChunkEnd> {
     // Every submission advances each unfinished instance by at least one piece; this many
     // submissions without finishing means something is wrong (reported as nonfinite).

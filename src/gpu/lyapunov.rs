@@ -164,8 +164,8 @@ fn point(s: &GpuState, sh: &Shape) -> [f64; PMAX] {
     let mut p = [0.0; PMAX];
     let mut n = 0;
     if sh.machine != 0 {
-        for c in 0..4 {
-            p[c] = s.y[slot::M + c] as f64;
+        for (v, y) in p[..4].iter_mut().zip(&s.y[slot::M..slot::M + 4]) {
+            *v = *y as f64;
         }
         n = 4;
     }
@@ -197,8 +197,9 @@ impl TwinPair for Pair<'_> {
         let add = |v: f32, d: f64| (v as f64 + d) as f32;
         let mut i = 0;
         if sh.machine != 0 {
-            for c in 0..4 {
-                t.y[slot::M + c] = add(m.y[slot::M + c], delta[c]);
+            for (c, d) in delta[..4].iter().enumerate() {
+                let k = slot::M + c;
+                t.y[k] = add(m.y[k], *d);
             }
             i = 4;
         }

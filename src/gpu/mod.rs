@@ -246,7 +246,7 @@ impl GpuBackend {
                 let mut hook =
                     |st: &mut [layout::GpuState]| pairs.as_mut().map_or(0, |p| p.pause(st));
                 let pause = if lyap {
-                    Some(&mut hook as &mut dyn FnMut(&mut [layout::GpuState]) -> u32)
+                    Some(&mut hook as dispatch::PauseHook<'_>)
                 } else {
                     None
                 };
