@@ -277,6 +277,7 @@ metrics! {
     attractors: f64, "1", "[basins] states = N: attractors the N random initial states reach (members that stopped or were unsettled excluded); NaN without basins";
     basin_speed: f64, "m/s", "[basins]: transport_speed of the attractor with the largest basin; NaN without basins";
     basin_share: f64, "1", "[basins]: share of the N random initial states in the largest basin; NaN without basins";
+    lyapunov: f64, "1/s", "run.lyapunov: largest Lyapunov exponent, two-trajectory estimate on the Poincare point over the window's whole cycles (< 0: attracting, > 0: chaotic); NaN when off";
 }
 
 impl Metrics {
@@ -322,6 +323,7 @@ impl Metrics {
             attractors: f64::NAN,
             basin_speed: f64::NAN,
             basin_share: f64::NAN,
+            lyapunov: f64::NAN,
             poincare: Vec::new(),
             attractor_list: Vec::new(),
         }

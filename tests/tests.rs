@@ -8,6 +8,7 @@ mod cli;
 mod faults;
 mod common;
 mod fuzz_sweep;
+mod lyapunov;
 mod maps;
 mod physics;
 mod ramp;

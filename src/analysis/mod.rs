@@ -4,6 +4,7 @@
 
 pub mod basins;
 pub mod ensemble;
+pub mod lyapunov;
 pub mod poincare;
 pub mod ramp;
 
@@ -85,7 +86,8 @@ fn reduce_own(rows: Vec<Metrics>, run: &RunSpec) -> Vec<Metrics> {
         .collect()
 }
 
-/// Instances a backend runs per sweep instance under `run` (for the rate).
+/// Instances a backend runs per sweep instance under `run` (for the rate): `lyapunov` runs
+/// a twin beside each.
 pub fn runs_per_instance(run: &RunSpec) -> u64 {
-    run.ensemble as u64 + 1 + run.basins.states as u64
+    (run.ensemble as u64 + 1 + run.basins.states as u64) * if run.lyapunov { 2 } else { 1 }
 }

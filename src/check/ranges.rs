@@ -266,6 +266,7 @@ impl RangeTable {
             ensemble: 0,
             poincare: 0,
             basins: crate::analysis::basins::BasinSpec::NONE,
+            lyapunov: false,
         }
     }
 }

@@ -169,6 +169,7 @@ impl GpuBackend {
                 max_steps,
                 self.skip,
                 self.cut_after,
+                None,
             )? {
                 dispatch::ChunkEnd::Done(st, ring) => return Ok((st, ring)),
                 dispatch::ChunkEnd::Cut { instance } => {

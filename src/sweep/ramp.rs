@@ -183,6 +183,13 @@ impl RampSpec {
                 run.ensemble, run.poincare
             ));
         }
+        if run.lyapunov || run.basins.states > 0 {
+            return Err(format!(
+                "ramp: [run] lyapunov = {}, [basins] states = {}: a ramp's walk carries one state \
+                 from value to value and takes neither twins nor basin states; remove them",
+                run.lyapunov, run.basins.states
+            ));
+        }
         Ok(RampSpec {
             key,
             values,

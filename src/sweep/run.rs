@@ -53,6 +53,8 @@ pub struct RunSpec {
     pub poincare: u32,
     /// `[basins]`: random initial states per point (MODEL.md section 8, basins; 0: none).
     pub basins: crate::analysis::basins::BasinSpec,
+    /// Estimate the largest Lyapunov exponent (MODEL.md section 8; a twin per instance).
+    pub lyapunov: bool,
 }
 
 /// What a backend needs to know about time for one instance.
@@ -70,6 +72,8 @@ pub struct Timing {
     pub poincare: u32,
     /// The step is coarser than the contact needs (only under `step_check = "flag"`).
     pub unresolved: bool,
+    /// Estimate the largest Lyapunov exponent (`run.lyapunov`).
+    pub lyapunov: bool,
 }
 
 /// The most ensemble members per instance (each costs a run).
@@ -162,6 +166,7 @@ impl RunSpec {
             ensemble,
             poincare,
             basins: crate::analysis::basins::BasinSpec::NONE,
+            lyapunov: r.lyapunov.unwrap_or(false),
         })
     }
 
@@ -192,6 +197,7 @@ impl RunSpec {
             period_max: self.period_max,
             poincare: self.poincare,
             unresolved: false,
+            lyapunov: self.lyapunov,
         };
         let Some(hmax) = inst.max_contact_step() else {
             return Ok((timing, false));
