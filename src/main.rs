@@ -132,10 +132,13 @@ enum Command {
 struct PlotArgs {
     /// The results CSV of `vibrosweep run`.
     result: PathBuf,
-    /// The metric column drawn (see `vibrosweep metrics`).
-    #[arg(long, default_value = "transport_speed")]
-    metric: String,
-    /// heatmap (two axes), line (one axis), or auto: a heatmap where two axes vary.
+    /// The metric column drawn (see `vibrosweep metrics`; default transport_speed); for a
+    /// bifurcation diagram a Poincare component (w1_minus_y, vu_minus_vx, machine,
+    /// machine_velocity; default auto: the one that varies most).
+    #[arg(long)]
+    metric: Option<String>,
+    /// heatmap (two axes), line (one axis), auto (a heatmap where two axes vary), or
+    /// bifurcation (the Poincare samples of `[run] poincare` against one axis).
     #[arg(long, default_value = "auto")]
     kind: String,
     /// The horizontal axis (a swept key; default: the first that varies).
@@ -296,13 +299,22 @@ fn plot_command(a: PlotArgs) -> anyhow::Result<ExitCode> {
             vibrosweep::plot::PlotKind::NAMES
         ))
     })?;
+    let bifurcation = kind == vibrosweep::plot::PlotKind::Bifurcation;
+    let metric = a.metric.clone().unwrap_or_else(|| {
+        if bifurcation {
+            vibrosweep::plot::bifurcation::AUTO.into()
+        } else {
+            "transport_speed".into()
+        }
+    });
+    let stem = if bifurcation { "bifurcation" } else { &metric };
     let out = a
         .out
         .clone()
-        .unwrap_or_else(|| beside(&a.result, &format!("-{}.png", a.metric)));
+        .unwrap_or_else(|| beside(&a.result, &format!("-{stem}.png")));
     let table = vibrosweep::results::Table::load(&a.result)?;
     let req = vibrosweep::plot::PlotRequest {
-        metric: a.metric,
+        metric,
         kind,
         x: a.x,
         y: a.y,

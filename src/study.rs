@@ -592,6 +592,17 @@ fn finish_aside(target: &Path, out: &Path) -> Result<()> {
         std::fs::rename(&from, &to).map_err(|cause| Error::Output { path: to, cause })
     };
     rename(target.to_path_buf(), out.to_path_buf())?;
+    // Its side tables with it; a side table the old results had and these lack goes.
+    for side in [
+        crate::analysis::poincare::side_path,
+        crate::analysis::basins::side_path,
+    ] {
+        if side(target).exists() {
+            rename(side(target), side(out))?;
+        } else if side(out).exists() {
+            let _ = std::fs::remove_file(side(out));
+        }
+    }
     rename(RunMeta::path_for(target), RunMeta::path_for(out))?;
     meta::sync_parent(out);
     Ok(())

@@ -72,3 +72,10 @@ fn poincare_samples_show_period_1_then_period_2_along_the_throw_number() {
     crate::common::assert_samples_have_period(&rows[0], 1, 1e-9, "cpu");
     crate::common::assert_samples_have_period(&rows[1], 2, 1e-9, "cpu");
 }
+
+#[test]
+fn the_bundled_bifurcation_sweep_doubles_its_period_at_gamma_3_72() {
+    let s = crate::common::bundled("bifurcation");
+    let rows = cpu(&batch(&s));
+    crate::common::assert_period_doubling(&rows, &crate::common::bifurcation_gammas(&s), "cpu");
+}

@@ -175,8 +175,12 @@ fn the_attractor_side_table_has_a_row_per_attractor_per_point() {
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = std::fs::read_to_string(dir.path().join("b.csv")).unwrap();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let at = header
+        .iter()
+        .position(|c| *c == "attractors")
+        .expect("attractors");
     assert_eq!(
-        header[header.len() - 3..],
+        header[at..at + 3],
         ["attractors", "basin_speed", "basin_share"]
     );
     let side = std::fs::read_to_string(dir.path().join("b.csv.attractors.csv")).unwrap();

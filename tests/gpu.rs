@@ -1838,3 +1838,20 @@ pub fn gpu_lyapunov_matches_the_linear_rate_and_the_signs_of_the_reference() {
         },
     );
 }
+
+/// sweeps/bifurcation.toml on the GPU: the period doubles near Gamma = 3.72 as on the
+/// reference (tests/analysis.rs), one Poincare point per throw number below, two above.
+pub fn gpu_bifurcation_sweep_doubles_its_period_at_gamma_3_72() {
+    with_gpu(
+        "gpu_bifurcation_sweep_doubles_its_period_at_gamma_3_72",
+        |gpu| {
+            let s = crate::common::bundled("bifurcation");
+            let rows = gpu.run_batch(&batch(&s)).unwrap();
+            crate::common::assert_period_doubling(
+                &rows,
+                &crate::common::bifurcation_gammas(&s),
+                "gpu",
+            );
+        },
+    );
+}

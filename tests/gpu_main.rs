@@ -54,6 +54,7 @@ fn main() {
         gpu_landing_transient_is_unsettled_until_it_dies,
         gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop,
         gpu_poincare_samples_show_period_1_then_period_2,
+        gpu_bifurcation_sweep_doubles_its_period_at_gamma_3_72,
         gpu_lyapunov_matches_the_linear_rate_and_the_signs_of_the_reference,
         gpu_linear_ramp_follows_the_forced_response_both_ways,
         gpu_ramp_of_the_loaded_machine_matches_the_reference,

@@ -650,3 +650,77 @@ fn several_initial_states_are_an_axis_of_a_plot_and_one_point_of_a_region() {
     assert_eq!(r.grid_points, 6);
     assert_eq!(r.axes.len(), 2);
 }
+
+#[test]
+fn a_bifurcation_diagram_draws_every_poincare_sample_against_its_axis() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = crate::common::root().join("sweeps/bifurcation.toml");
+    let o = run_in(
+        dir.path(),
+        &["run", sweep.to_str().unwrap(), "--out", "b.csv"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The sweep declares the figure: run drew it beside the CSV.
+    assert!(
+        stderr(&o).contains("bifurcation diagram of 4512 Poincare samples"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(png_size(&dir.path().join("b-bifurcation.png")), (1000, 700));
+    // Run again over it: the side table goes with the results it belongs to.
+    let o = run_in(
+        dir.path(),
+        &["run", sweep.to_str().unwrap(), "--out", "b.csv", "--force"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!dir.path().join("b.csv.new.poincare.csv").exists());
+    let table = Table::load(&dir.path().join("b.csv")).unwrap();
+    let mut req = PlotRequest::new("auto");
+    req.kind = PlotKind::Bifurcation;
+    let svg = dir.path().join("b.svg");
+    let done = plot(&table, &req, &svg).unwrap();
+    // 141 throw numbers x 32 samples; auto takes the slip (a plastic lump rests at the
+    // section: its gap is zero), whose samples span 0 to -0.156 m/s.
+    assert_eq!((done.kind, done.points), (PlotKind::Bifurcation, 141 * 32));
+    let s = done.scale.unwrap();
+    assert!(s.max <= 1e-12 && (-0.16..-0.15).contains(&s.min), "{s:?}");
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        text.contains("vu_minus_vx") && text.contains("<circle"),
+        "svg"
+    );
+    // Bad requests: one line each, exit 2.
+    for (args, says) in [
+        (vec!["--metric", "speed"], "a Poincare component"),
+        (vec!["--y", "machine.throw_number"], "one axis"),
+    ] {
+        let mut a = vec!["plot", "b.csv", "--kind", "bifurcation", "--out", "x.png"];
+        a.extend(args);
+        let o = run_in(dir.path(), &a);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains(says) && stderr(&o).trim().lines().count() == 1,
+            "{}",
+            stderr(&o)
+        );
+    }
+    std::fs::remove_file(dir.path().join("b.csv.poincare.csv")).unwrap();
+    let o = run_in(
+        dir.path(),
+        &["plot", "b.csv", "--kind", "bifurcation", "--out", "y.png"],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("[run] poincare = K"), "{}", stderr(&o));
+    // A declared diagram needs the samples.
+    let (_d, path) = temp_with(
+        "p.toml",
+        &format!("{SMALL}\n[[plot]]\nkind = \"bifurcation\"\n"),
+    );
+    let e = vibrosweep::sweep::Sweep::load(&path)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("plot 1.kind = \"bifurcation\"") && e.contains("poincare"),
+        "{e}"
+    );
+}

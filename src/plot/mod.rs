@@ -5,6 +5,7 @@
 //! ([`oscillogram`]). PNG or SVG (by the file's extension) through `plotters`; text in the
 //! embedded DejaVu Sans (assets/fonts), so a PNG reads the same without system fonts.
 
+pub mod bifurcation;
 pub mod colour;
 pub mod contour;
 mod draw;
@@ -48,11 +49,13 @@ pub enum PlotKind {
     Heatmap,
     /// The metric against one axis (one line per value of a facet axis).
     Line,
+    /// Every Poincare sample (`[run] poincare`) against one axis.
+    Bifurcation,
 }
 
 impl PlotKind {
     /// The spellings, for messages.
-    pub const NAMES: &'static str = "auto, heatmap, line";
+    pub const NAMES: &'static str = "auto, heatmap, line, bifurcation";
 
     /// Parse a kind; None for another word.
     pub fn parse(s: &str) -> Option<PlotKind> {
@@ -60,6 +63,7 @@ impl PlotKind {
             "auto" => Some(PlotKind::Auto),
             "heatmap" => Some(PlotKind::Heatmap),
             "line" => Some(PlotKind::Line),
+            "bifurcation" => Some(PlotKind::Bifurcation),
             _ => None,
         }
     }
@@ -116,6 +120,8 @@ pub struct PlotOutcome {
     pub contour_segments: usize,
     /// Image size in pixels.
     pub size: (u32, u32),
+    /// Points drawn (a bifurcation diagram's samples; 0 for the other kinds).
+    pub points: usize,
 }
 
 /// One axis as drawn: its label with the unit shown, its positions in plot coordinates
@@ -129,7 +135,7 @@ pub(crate) struct AxisView {
 }
 
 impl AxisView {
-    fn of(axis: &GridAxis) -> AxisView {
+    pub(crate) fn of(axis: &GridAxis) -> AxisView {
         let log = axis.is_geometric();
         let max = axis.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let (factor, unit) = display_unit(unit_of(&axis.key).unwrap_or("?"), max);
@@ -217,6 +223,9 @@ pub(crate) struct Figure {
 
 /// Plot a metric of a results table to `out` (`.png` or `.svg`).
 pub fn plot(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome> {
+    if req.kind == PlotKind::Bifurcation {
+        return bifurcation::bifurcation(table, req, out);
+    }
     let format = ImageFormat::of(out)?;
     let fig = select(table, req)?;
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -240,6 +249,7 @@ pub fn plot(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome>
         categories: drawn.categories,
         contour_segments: drawn.contour_segments,
         size: drawn.size,
+        points: 0,
     })
 }
 
@@ -315,6 +325,7 @@ fn select(table: &Table, req: &PlotRequest) -> Result<Figure> {
             usage("a heatmap needs a second axis that varies; use --kind line".into())
         })?),
         (PlotKind::Auto, None) => free.next(),
+        (PlotKind::Bifurcation, None) => unreachable!("drawn by plot::bifurcation"),
     };
     if let Some(a) = free.next() {
         let axis = &table.axes[a];
@@ -439,6 +450,13 @@ impl PlotOutcome {
             ),
             (None, true) => "no values".into(),
         };
+        if self.kind == PlotKind::Bifurcation {
+            return format!(
+                "bifurcation diagram of {} Poincare samples, {what} -> {}",
+                self.points,
+                self.file.display()
+            );
+        }
         let kind = if self.kind == PlotKind::Line {
             "line plot"
         } else {
@@ -488,7 +506,12 @@ pub fn figure_path(d: &crate::sweep::PlotDecl, csv: &Path) -> PathBuf {
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "results".into());
-            dir.join(format!("{stem}-{}.png", d.metric))
+            let what = if d.kind == "bifurcation" {
+                "bifurcation"
+            } else {
+                &d.metric
+            };
+            dir.join(format!("{stem}-{what}.png"))
         }
     }
 }

@@ -213,6 +213,15 @@ impl Sweep {
         };
         let (axes, count) = axis::build(&raw.axis, initials.len()).map_err(fail)?;
         let plots = plots::build(&raw.plot, &axes).map_err(fail)?;
+        if let Some(k) = plots.iter().position(|p| p.kind == "bifurcation") {
+            if run.poincare == 0 {
+                return Err(fail(format!(
+                    "plot {}.kind = \"bifurcation\": it draws the Poincare samples; give [run] \
+                     poincare = K (K > 0, e.g. 32)",
+                    k + 1
+                )));
+            }
+        }
         let axis_keys: Vec<&str> = axes.iter().flat_map(|a| a.keys()).collect();
         let ramp = match &raw.ramp {
             Some(r) => Some(RampSpec::from_file(r, &run, &axis_keys).map_err(fail)?),

@@ -1,5 +1,6 @@
 //! `[[plot]]` tables: the figures a sweep file declares, drawn by `run` beside its CSV. Each
-//! names a `kind` (auto, heatmap, line), a `metric`, optionally the `axes` (x, then y of a
+//! names a `kind` (auto, heatmap, line, bifurcation: the Poincare samples of `[run] poincare`
+//! against one axis), a `metric` (a bifurcation's: a Poincare component or `auto`), optionally the `axes` (x, then y of a
 //! heatmap), a `facet` axis, `where = { key = value }` fixing other axes, a `title`, and the
 //! `file` (.png or .svg, relative to the CSV's folder; default `<csv stem>-<metric>.png`).
 
@@ -11,7 +12,7 @@ use super::text::closest;
 use crate::metrics::METRIC_COLUMNS;
 
 /// The figure kinds a `[[plot]]` may name (`crate::plot::PlotKind` draws them).
-pub const PLOT_KINDS: [&str; 3] = ["auto", "heatmap", "line"];
+pub const PLOT_KINDS: [&str; 4] = ["auto", "heatmap", "line", "bifurcation"];
 
 /// One declared figure, checked against the sweep's axes.
 #[derive(Clone, Debug, PartialEq)]
@@ -71,10 +72,29 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
             PLOT_KINDS.join(", ")
         ));
     }
-    let metric = p.metric.clone().ok_or_else(|| {
-        format!("plot {n}: give metric = \"...\" (a metric column, e.g. transport_speed)")
-    })?;
-    if !METRIC_COLUMNS.iter().any(|(m, _, _)| *m == metric) {
+    let bifurcation = kind == "bifurcation";
+    let metric = match p.metric.clone() {
+        Some(m) => m,
+        None if bifurcation => crate::plot::bifurcation::AUTO.to_string(),
+        None => {
+            return Err(format!(
+                "plot {n}: give metric = \"...\" (a metric column, e.g. transport_speed)"
+            ))
+        }
+    };
+    if bifurcation {
+        let names: Vec<&str> = crate::plot::bifurcation::components()
+            .map(|(n, _)| n)
+            .chain([crate::plot::bifurcation::AUTO])
+            .collect();
+        if !names.contains(&metric.as_str()) {
+            return Err(format!(
+                "{} = {metric:?}: a bifurcation diagram draws a Poincare component: {}",
+                at("metric"),
+                names.join(", ")
+            ));
+        }
+    } else if !METRIC_COLUMNS.iter().any(|(m, _, _)| *m == metric) {
         let names: Vec<&str> = METRIC_COLUMNS.iter().map(|(m, _, _)| *m).collect();
         let close = closest(&metric, names.iter().copied());
         let hint = if close.is_empty() {
@@ -88,19 +108,23 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
         ));
     }
     let given = p.axes.clone().unwrap_or_default();
-    let most = if kind == "line" { 1 } else { 2 };
+    let most = if kind == "line" || bifurcation { 1 } else { 2 };
     if given.len() > most || (kind == "heatmap" && given.len() == 1) {
         return Err(format!(
             "{} = {given:?}: a {kind} plot takes {} (x{})",
             at("axes"),
-            if kind == "line" {
+            if kind == "line" || bifurcation {
                 "one axis"
             } else if kind == "heatmap" {
                 "two axes"
             } else {
                 "one or two axes"
             },
-            if kind == "line" { "" } else { ", y" }
+            if kind == "line" || bifurcation {
+                ""
+            } else {
+                ", y"
+            }
         ));
     }
     let mut used = Vec::new();
@@ -108,6 +132,12 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
         used.push(check_key("axes", k)?);
     }
     if let Some(f) = &p.facet {
+        if bifurcation {
+            return Err(format!(
+                "{} = {f:?}: a bifurcation diagram has one axis; fix the others with where",
+                at("facet")
+            ));
+        }
         used.push(check_key("facet", f)?);
     }
     let mut conditions = Vec::new();

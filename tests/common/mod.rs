@@ -493,3 +493,39 @@ zip = [
   { key = "initial.drop_height", values = [0.0, 0.0, 0.7e-3, 0.0, 0.0] },
 ]
 "#;
+
+/// sweeps/bifurcation.toml: a plastic lump hopping at 30 degrees doubles its period where the
+/// completely inelastic bouncing ball does (Gilet, Vandewalle and Dorbolo, Phys. Rev. E 79,
+/// 055201, 2009: Gamma = 3.72): one Poincare point per throw number below, two above.
+pub fn assert_period_doubling(rows: &[vibrosweep::metrics::Metrics], gammas: &[f64], side: &str) {
+    let distinct = |m: &vibrosweep::metrics::Metrics| {
+        let mut v: Vec<f64> = m.poincare.iter().map(|p| p.slip).collect();
+        v.sort_by(f64::total_cmp);
+        1 + v.windows(2).filter(|w| w[1] - w[0] > 1e-6).count()
+    };
+    let first_doubled = gammas
+        .iter()
+        .zip(rows)
+        .find(|(_, m)| m.period == 2)
+        .map(|(g, _)| *g)
+        .unwrap_or_else(|| panic!("{side}: no period 2"));
+    assert!(
+        (first_doubled - 3.7245).abs() < 0.05,
+        "{side}: the period doubles at Gamma = {first_doubled}, not near 3.72"
+    );
+    for (g, m) in gammas.iter().zip(rows) {
+        assert_eq!(m.poincare.len(), 32, "{side}: Gamma {g}");
+        if *g <= 3.65 {
+            assert_eq!((m.period, distinct(m)), (1, 1), "{side}: Gamma {g}: {m:?}");
+        } else if (3.8..=4.4).contains(g) {
+            assert_eq!((m.period, distinct(m)), (2, 2), "{side}: Gamma {g}: {m:?}");
+        }
+    }
+}
+
+/// The throw numbers of sweeps/bifurcation.toml, instance by instance.
+pub fn bifurcation_gammas(s: &vibrosweep::sweep::Sweep) -> Vec<f64> {
+    (0..s.instance_count())
+        .map(|i| s.column_values(i as u64)[0])
+        .collect()
+}

@@ -1,0 +1,295 @@
+//! Bifurcation diagrams: every Poincare sample of each instance (the side table
+//! `<csv>.poincare.csv` of `[run] poincare = K`) against one swept axis, so that period-1
+//! states read as one point per parameter value, period-2 as two, and chaos as a band.
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::draw::{err, DrawResult};
+use super::{display_unit, snap, with_unit, AxisView, ImageFormat, PlotKind, PlotOutcome};
+use super::{PlotRequest, Scale, FONT};
+use crate::error::{Error, Result};
+use crate::metrics::POINCARE_COLUMNS;
+use crate::results::{short_number, Table};
+
+/// The Poincare components a diagram can draw (every side-table column but `cycle`).
+pub fn components() -> impl Iterator<Item = (&'static str, &'static str)> {
+    POINCARE_COLUMNS
+        .iter()
+        .copied()
+        .filter(|(n, _)| *n != "cycle")
+}
+
+/// `metric` of a bifurcation request that picks the component with the most distinct values.
+pub const AUTO: &str = "auto";
+
+/// The points of a diagram: x in the axis's plot coordinates, y in the component's unit.
+struct Points {
+    x: AxisView,
+    component: String,
+    unit: String,
+    xy: Vec<(f64, f64)>,
+    subtitle: String,
+}
+
+/// Draw the bifurcation diagram of `req.metric` (a Poincare component, or [`AUTO`]) over
+/// `req.x` (default: the axis that varies) from the results `table` and its side table.
+pub fn bifurcation(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome> {
+    let format = ImageFormat::of(out)?;
+    let pts = gather(table, req)?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
+            path: dir.to_path_buf(),
+            cause,
+        })?;
+    }
+    super::register_font();
+    let stem = table
+        .path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let title = req
+        .title
+        .clone()
+        .unwrap_or_else(|| format!("{stem}: Poincare samples of {}", pts.component));
+    let size = (1000u32, 700u32);
+    let scale = Scale::of(pts.xy.iter().map(|p| p.1));
+    let drawn = match format {
+        ImageFormat::Png => {
+            let root = BitMapBackend::new(out, size).into_drawing_area();
+            draw(&root, &pts, &title, scale.as_ref()).and_then(|_| root.present().map_err(err))
+        }
+        ImageFormat::Svg => {
+            let root = SVGBackend::new(out, size).into_drawing_area();
+            draw(&root, &pts, &title, scale.as_ref()).and_then(|_| root.present().map_err(err))
+        }
+    };
+    drawn.map_err(|e| Error::Run(format!("{}: drawing the plot: {e}", out.display())))?;
+    Ok(PlotOutcome {
+        file: out.to_path_buf(),
+        kind: PlotKind::Bifurcation,
+        panels: 1,
+        scale,
+        categories: Vec::new(),
+        contour_segments: 0,
+        size,
+        points: pts.xy.len(),
+    })
+}
+
+/// The side table's samples of the rows the request selects, against its x axis.
+fn gather(table: &Table, req: &PlotRequest) -> Result<Points> {
+    let usage = |m: String| Error::Usage(format!("{}: {m}", table.path.display()));
+    if req.y.is_some() || req.facet.is_some() {
+        return Err(usage(
+            "a bifurcation diagram has one axis (--x); fix the others with --where".into(),
+        ));
+    }
+    let fixed = table.conditions(&req.conditions)?;
+    let is_fixed = |a: usize| fixed.iter().any(|(b, _)| *b == a);
+    let varying: Vec<usize> = (0..table.axes.len())
+        .filter(|&a| !is_fixed(a) && table.axes[a].len() > 1)
+        .collect();
+    let x = match &req.x {
+        Some(key) => table.axis(key)?,
+        None => *varying.first().ok_or_else(|| {
+            usage(format!(
+                "nothing to plot against: no axis left that varies (axes: {})",
+                table.axis_names()
+            ))
+        })?,
+    };
+    if let Some(&a) = varying.iter().find(|&&a| a != x) {
+        let axis = &table.axes[a];
+        return Err(usage(format!(
+            "axis {} has {} values: fix it with --where {}=VALUE (one of {})",
+            axis.key,
+            axis.len(),
+            axis.key,
+            crate::results::value_list(&axis.values)
+        )));
+    }
+    let side = crate::analysis::poincare::side_path(&table.path);
+    let samples = read_samples(&side)?;
+    let inst_col = 0; // `instance` (Table::load checks it is the first column)
+    let mut per_instance: std::collections::HashMap<u64, usize> = Default::default();
+    for (r, row) in table.rows.iter().enumerate() {
+        if fixed.iter().all(|&(a, p)| table.positions[r][a] == p) {
+            if let Ok(i) = row[inst_col].parse::<u64>() {
+                per_instance.insert(i, table.positions[r][x]);
+            }
+        }
+    }
+    let component = match req.metric.as_str() {
+        AUTO => most_varied(&samples),
+        m => components().position(|(n, _)| n == m).ok_or_else(|| {
+            let names: Vec<&str> = components().map(|(n, _)| n).collect();
+            usage(format!(
+                "--metric {m}: a bifurcation diagram draws a Poincare component: {} or {AUTO}",
+                names.join(", ")
+            ))
+        })?,
+    };
+    let (name, unit) = components().nth(component).expect("a component");
+    let view = AxisView::of(&table.axes[x]);
+    let xy: Vec<(f64, f64)> = samples
+        .iter()
+        .filter_map(|(i, v)| per_instance.get(i).map(|&p| (view.coords[p], v[component])))
+        .filter(|(_, y)| y.is_finite())
+        .collect();
+    if xy.is_empty() {
+        return Err(usage(format!(
+            "{}: no Poincare samples of the rows drawn",
+            side.display()
+        )));
+    }
+    let subtitle = fixed
+        .iter()
+        .map(|&(a, p)| {
+            format!(
+                "{} = {}",
+                table.axes[a].key,
+                short_number(table.axes[a].values[p])
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    Ok(Points {
+        x: view,
+        component: name.to_string(),
+        unit: unit.to_string(),
+        xy,
+        subtitle,
+    })
+}
+
+/// `(instance, [w1_minus_y, vu_minus_vx, machine, machine_velocity])` per row of a side table.
+fn read_samples(path: &Path) -> Result<Vec<(u64, [f64; 4])>> {
+    let bad = |m: String| Error::Usage(format!("{}: {m}", path.display()));
+    let mut reader = csv::Reader::from_path(path).map_err(|_| {
+        bad("no Poincare samples to draw: run the sweep with [run] poincare = K (K > 0)".into())
+    })?;
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(|e| bad(format!("not a Poincare side table: {e}")))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| bad(format!("not a Poincare side table: no `{name}` column")))
+    };
+    let inst = col("instance")?;
+    let comps: Vec<usize> = components().map(|(n, _)| col(n)).collect::<Result<_>>()?;
+    let mut out = Vec::new();
+    for (k, rec) in reader.records().enumerate() {
+        let rec = rec.map_err(|e| bad(format!("row {}: {e}", k + 1)))?;
+        let i = rec[inst]
+            .parse::<u64>()
+            .map_err(|_| bad(format!("row {}: instance {:?}", k + 1, &rec[inst])))?;
+        let mut v = [f64::NAN; 4];
+        for (j, &c) in comps.iter().enumerate() {
+            v[j] = crate::results::number(&rec[c]);
+        }
+        out.push((i, v));
+    }
+    Ok(out)
+}
+
+/// The component with the most distinct values, to a millionth of its largest magnitude: the
+/// one that shows the branches (a vertical tray's slip is 0 throughout, a resting lump's gap
+/// is rounding). A component under a nanometre (or nm/s) everywhere counts as constant.
+fn most_varied(samples: &[(u64, [f64; 4])]) -> usize {
+    (0..4)
+        .max_by_key(|&j| {
+            let max = samples
+                .iter()
+                .map(|s| s.1[j].abs())
+                .filter(|v| v.is_finite())
+                .fold(0.0, f64::max);
+            if max < 1e-9 {
+                return (0usize, std::cmp::Reverse(j));
+            }
+            let mut q: Vec<i64> = samples
+                .iter()
+                .filter(|s| s.1[j].is_finite())
+                .map(|s| (s.1[j] / max * 1e6).round() as i64)
+                .collect();
+            q.sort_unstable();
+            q.dedup();
+            (q.len(), std::cmp::Reverse(j))
+        })
+        .unwrap_or(0)
+}
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    pts: &Points,
+    title: &str,
+    scale: Option<&Scale>,
+) -> DrawResult<()> {
+    root.fill(&WHITE).map_err(err)?;
+    let (head, body) = root.split_vertically(70);
+    head.draw(&Text::new(
+        title.to_string(),
+        (16, 10),
+        (FONT, 24).into_font(),
+    ))
+    .map_err(err)?;
+    if !pts.subtitle.is_empty() {
+        head.draw(&Text::new(
+            format!("where {}", pts.subtitle),
+            (16, 42),
+            (FONT, 16).into_font(),
+        ))
+        .map_err(err)?;
+    }
+    let (lo, hi) = match scale {
+        Some(s) if s.max > s.min => {
+            let pad = 0.05 * (s.max - s.min);
+            (s.min - pad, s.max + pad)
+        }
+        Some(s) => (
+            s.min - 0.5 * s.min.abs().max(1e-30),
+            s.max + 0.5 * s.max.abs().max(1e-30),
+        ),
+        None => (0.0, 1.0),
+    };
+    let (factor, shown) = display_unit(&pts.unit, lo.abs().max(hi.abs()));
+    let c = &pts.x.coords;
+    let (x0, x1) = (c[0].min(c[c.len() - 1]), c[0].max(c[c.len() - 1]));
+    let pad = if x1 > x0 { 0.02 * (x1 - x0) } else { 0.5 };
+    let mut chart = ChartBuilder::on(&body)
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0 - pad..x1 + pad, lo..hi)
+        .map_err(err)?;
+    let fx = |v: &f64| pts.x.tick(*v);
+    let fy = |v: &f64| short_number(snap(*v, lo.abs().max(hi.abs())) * factor);
+    chart
+        .configure_mesh()
+        .x_desc(pts.x.label.clone())
+        .y_desc(with_unit(&pts.component, &shown))
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(RGBColor(244, 244, 244))
+        .draw()
+        .map_err(err)?;
+    let ink = RGBColor(31, 119, 180).mix(0.7);
+    chart
+        .draw_series(
+            pts.xy
+                .iter()
+                .map(|&(x, y)| Circle::new((x, y), 2, ink.filled())),
+        )
+        .map_err(err)?;
+    Ok(())
+}
