@@ -131,7 +131,7 @@ pub struct CheckOptions {
     /// f32's unit roundoff, by default; 0: members differ from the reference value by their
     /// inputs only). At the f32 scale it makes the members round as an f32 run does all
     /// along, not once at the start: on chaotic instances whose runs part only late, a single
-    /// kick leaves the ensemble agreeing where any f32 run departs (see docs/performance.md).
+    /// kick leaves the ensemble agreeing where any f32 run departs (see docs/check.md).
     pub member_step_noise: f64,
     /// Tolerances and required rates.
     pub tolerances: Tolerances,
