@@ -193,7 +193,7 @@ fn the_attractor_side_table_has_a_row_per_attractor_per_point() {
     let attractors: Vec<f64> = csv
         .lines()
         .skip(1)
-        .map(|l| l.split(',').nth(header.len() - 3).unwrap().parse().unwrap())
+        .map(|l| l.split(',').nth(at).unwrap().parse().unwrap())
         .collect();
     assert_eq!(attractors, [1.0, 2.0]);
     for (i, n) in attractors.iter().enumerate() {
