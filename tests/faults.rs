@@ -62,9 +62,10 @@ fn a_lost_gpu_reopens_once_then_hands_the_rest_to_the_reference_losing_no_row() 
     let want = cpu(&b);
     for kind in [GpuFaultKind::Lost, GpuFaultKind::OutOfMemory] {
         // The first device fails in its second batch, the reopened one in its first.
-        let mut reopened = 0;
+        let reopened = std::rc::Rc::new(std::cell::Cell::new(0));
+        let count = reopened.clone();
         let reopen: vibrosweep::fallback::Reopen = Box::new(move || {
-            reopened += 1;
+            count.set(count.get() + 1);
             Ok(flaky(0, kind))
         });
         let mut fb = Fallback::new(flaky(1, kind), reopen, Some(1));
@@ -82,6 +83,11 @@ fn a_lost_gpu_reopens_once_then_hands_the_rest_to_the_reference_losing_no_row() 
             );
         }
         assert!(fb.fell_back(), "{kind:?}");
+        assert_eq!(
+            reopened.get(),
+            1,
+            "{kind:?}: the adapter is opened again once"
+        );
         assert_eq!(
             format!("{rows:?}"),
             format!("{want:?}"),

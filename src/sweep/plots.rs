@@ -73,40 +73,7 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
         ));
     }
     let bifurcation = kind == "bifurcation";
-    let metric = match p.metric.clone() {
-        Some(m) => m,
-        None if bifurcation => crate::plot::bifurcation::AUTO.to_string(),
-        None => {
-            return Err(format!(
-                "plot {n}: give metric = \"...\" (a metric column, e.g. transport_speed)"
-            ))
-        }
-    };
-    if bifurcation {
-        let names: Vec<&str> = crate::plot::bifurcation::components()
-            .map(|(n, _)| n)
-            .chain([crate::plot::bifurcation::AUTO])
-            .collect();
-        if !names.contains(&metric.as_str()) {
-            return Err(format!(
-                "{} = {metric:?}: a bifurcation diagram draws a Poincare component: {}",
-                at("metric"),
-                names.join(", ")
-            ));
-        }
-    } else if !METRIC_COLUMNS.iter().any(|(m, _, _)| *m == metric) {
-        let names: Vec<&str> = METRIC_COLUMNS.iter().map(|(m, _, _)| *m).collect();
-        let close = closest(&metric, names.iter().copied());
-        let hint = if close.is_empty() {
-            String::new()
-        } else {
-            format!(" (did you mean {}?)", close.join(" or "))
-        };
-        return Err(format!(
-            "{} = {metric:?}: not a metric column{hint}; see `vibrosweep metrics`",
-            at("metric")
-        ));
-    }
+    let metric = metric_of(n, p.metric.clone(), bifurcation)?;
     let given = p.axes.clone().unwrap_or_default();
     let most = if kind == "line" || bifurcation { 1 } else { 2 };
     if given.len() > most || (kind == "heatmap" && given.len() == 1) {
@@ -192,6 +159,47 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
         title: p.title.clone(),
         file,
     })
+}
+
+/// A `[[plot]]`'s metric: a metric column, or for a bifurcation diagram a Poincare component
+/// (default `auto`).
+fn metric_of(n: usize, given: Option<String>, bifurcation: bool) -> Result<String, String> {
+    let at = |key: &str| format!("plot {n}.{key}");
+    let metric = match given {
+        Some(m) => m,
+        None if bifurcation => crate::plot::bifurcation::AUTO.to_string(),
+        None => {
+            return Err(format!(
+                "plot {n}: give metric = \"...\" (a metric column, e.g. transport_speed)"
+            ))
+        }
+    };
+    if bifurcation {
+        let names: Vec<&str> = crate::plot::bifurcation::components()
+            .map(|(n, _)| n)
+            .chain([crate::plot::bifurcation::AUTO])
+            .collect();
+        if !names.contains(&metric.as_str()) {
+            return Err(format!(
+                "{} = {metric:?}: a bifurcation diagram draws a Poincare component: {}",
+                at("metric"),
+                names.join(", ")
+            ));
+        }
+    } else if !METRIC_COLUMNS.iter().any(|(m, _, _)| *m == metric) {
+        let names: Vec<&str> = METRIC_COLUMNS.iter().map(|(m, _, _)| *m).collect();
+        let close = closest(&metric, names.iter().copied());
+        let hint = if close.is_empty() {
+            String::new()
+        } else {
+            format!(" (did you mean {}?)", close.join(" or "))
+        };
+        return Err(format!(
+            "{} = {metric:?}: not a metric column{hint}; see `vibrosweep metrics`",
+            at("metric")
+        ));
+    }
+    Ok(metric)
 }
 
 /// A figure's file: relative, inside the CSV's folder, `.png` or `.svg`.
