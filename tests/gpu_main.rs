@@ -3,8 +3,8 @@
 
 mod common;
 mod gpu;
-mod gpu_faults;
 mod gpu_basins;
+mod gpu_faults;
 
 /// Register each listed function of `gpu` as a trial of the given kind.
 macro_rules! trials {
