@@ -15,8 +15,6 @@
 //! With `[run] ensemble = k` both analyses run side by side: the ensemble perturbs the
 //! instance's own run; the basin members are not perturbed.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use rand::{Rng, SeedableRng};
@@ -24,10 +22,11 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::backend::Precision;
 use crate::cpu::splitmix;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::metrics::{speed_tolerance, Attractor, Metrics, Regime, ATTRACTOR_COLUMNS};
 use crate::model::{Initial, Instance, Machine};
 use crate::output::csv_sink::format_in;
+use crate::output::side::SideTable;
 use crate::sweep::file::BasinsFile;
 use crate::sweep::Timing;
 
@@ -276,37 +275,26 @@ pub fn reduce(own: &mut Metrics, members: &[Metrics]) {
 
 /// The side table's path beside the results CSV.
 pub fn side_path(csv: &Path) -> PathBuf {
-    let mut p = csv.as_os_str().to_owned();
-    p.push(".attractors.csv");
-    PathBuf::from(p)
+    crate::output::side::side_path(csv, ".attractors.csv")
 }
 
 /// Writes the attractor side table.
-pub struct AttractorSink {
-    path: PathBuf,
-    out: BufWriter<File>,
-}
+pub struct AttractorSink(SideTable);
 
 impl AttractorSink {
     /// Create (or overwrite) the side table of the results CSV `csv`, with its header.
     pub fn create(csv: &Path) -> Result<AttractorSink> {
-        let path = side_path(csv);
-        let io = |cause| Error::Io {
-            path: path.clone(),
-            cause,
-        };
-        let mut out = BufWriter::new(File::create(&path).map_err(io)?);
-        let names: Vec<&str> = ATTRACTOR_COLUMNS.iter().map(|(n, _)| *n).collect();
-        writeln!(out, "instance,{}", names.join(",")).map_err(io)?;
-        Ok(AttractorSink { path, out })
+        Ok(AttractorSink(SideTable::create(
+            side_path(csv),
+            ATTRACTOR_COLUMNS,
+        )?))
     }
 
     /// The attractors of instance `i`, numbered from 1.
     pub fn write(&mut self, i: u64, m: &Metrics, precision: Precision) -> Result<()> {
+        let r = |v: f64| format_in(v, precision);
         for (k, a) in m.attractor_list.iter().enumerate() {
-            let r = |v: f64| format_in(v, precision);
-            writeln!(
-                self.out,
+            self.0.line(format_args!(
                 "{i},{},{},{},{},{},{},{},{}",
                 k + 1,
                 a.states,
@@ -316,21 +304,14 @@ impl AttractorSink {
                 a.regime.map_or("NaN", |g| g.as_str()),
                 r(a.amp_x_cycle),
                 r(a.amp_y_cycle)
-            )
-            .map_err(|cause| Error::Io {
-                path: self.path.clone(),
-                cause,
-            })?;
+            ))?;
         }
         Ok(())
     }
 
     /// Flush what was written.
     pub fn flush(&mut self) -> Result<()> {
-        self.out.flush().map_err(|cause| Error::Io {
-            path: self.path.clone(),
-            cause,
-        })
+        self.0.flush()
     }
 }
 

@@ -7,3 +7,4 @@ pub mod trace;
 
 pub use csv_sink::CsvSink;
 pub use meta::RunMeta;
+pub mod side;
