@@ -137,8 +137,10 @@ struct PlotArgs {
     /// machine_velocity; default auto: the one that varies most).
     #[arg(long)]
     metric: Option<String>,
-    /// heatmap (two axes), line (one axis), auto (a heatmap where two axes vary), or
-    /// bifurcation (the Poincare samples of `[run] poincare` against one axis).
+    /// heatmap (two axes), line (one axis), auto (a heatmap where two axes vary; a ramp plot
+    /// of a `[ramp]` run), bifurcation (the Poincare samples of `[run] poincare` against one
+    /// axis), or ramp (a `[ramp]` run's up and down branches against the ramp key, jumps as
+    /// arrows, hysteresis as bands).
     #[arg(long, default_value = "auto")]
     kind: String,
     /// The horizontal axis (a swept key; default: the first that varies).
@@ -147,7 +149,7 @@ struct PlotArgs {
     /// The vertical axis of a heatmap (default: the next that varies).
     #[arg(long)]
     y: Option<String>,
-    /// A third axis: one panel per value (heatmap) or one line per value (line).
+    /// A third axis: one panel per value (heatmap) or one line per value (line, ramp).
     #[arg(long)]
     facet: Option<String>,
     /// Fix an axis at one of its values: KEY=VALUE (repeatable).

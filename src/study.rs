@@ -829,6 +829,9 @@ fn run_ramp(
     for line in &done.findings {
         on_event(StudyEvent::Note(line.clone()));
     }
+    for d in crate::plot::draw_declared(&sw.plots, &out)? {
+        on_event(StudyEvent::Note(format!("figure: {}", d.describe())));
+    }
     Ok(RunOutcome {
         report: RunReport {
             instances: done.rows,

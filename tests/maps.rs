@@ -724,3 +724,125 @@ fn a_bifurcation_diagram_draws_every_poincare_sample_against_its_axis() {
         "{e}"
     );
 }
+
+/// Rows of `<csv>.jumps.csv` of each kind: (jumps, hysteresis intervals).
+fn findings_of(csv: &Path) -> (usize, usize) {
+    let text = std::fs::read_to_string(vibrosweep::analysis::ramp::jumps_path(csv)).unwrap();
+    let count = |k: &str| {
+        text.lines()
+            .filter(|l| l.contains(&format!(",{k},")))
+            .count()
+    };
+    (count("jump"), count("hysteresis"))
+}
+
+#[test]
+fn a_ramp_plot_draws_both_branches_with_every_jump_and_hysteresis_interval() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = crate::common::root().join("sweeps/afr.toml");
+    let o = run_in(
+        dir.path(),
+        &[
+            "run",
+            sweep.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--out",
+            "a.csv",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = dir.path().join("a.csv");
+    let (jumps, bands) = findings_of(&csv);
+    // The bundled walk finds both (the README's and docs/ramps.md's account of afr.toml).
+    assert!(
+        jumps >= 4 && bands >= 1,
+        "jumps {jumps}, hysteresis {bands}"
+    );
+    // The sweep declares the figure: run drew it beside the CSV, every finding on it.
+    let says = format!(
+        "ramp plot of 456 rows in 4 line(s), range 1.085e-5 to 2.754e-4, {jumps} jumps, {bands} hysteresis intervals"
+    );
+    assert!(stderr(&o).contains(&says), "{}", stderr(&o));
+    assert_eq!(png_size(&dir.path().join("a-amp_y.png")), (1000, 700));
+    // The same from the library, as SVG: an arrow head (a polygon) per jump, a band per interval.
+    let table = Table::load(&csv).unwrap();
+    let mut req = PlotRequest::new("amp_y");
+    req.kind = PlotKind::Ramp;
+    let svg = dir.path().join("a.svg");
+    let done = plot(&table, &req, &svg).unwrap();
+    assert_eq!(
+        (done.kind, done.panels, done.points, done.jumps, done.bands),
+        (PlotKind::Ramp, 4, 456, jumps, bands)
+    );
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert_eq!(text.matches("<polygon").count(), jumps, "arrow heads");
+    assert!(text.contains("drive.force = 4 N") && text.contains("drive.frequency (Hz)"));
+    // Auto draws a ramp run as a ramp plot; one force alone is one line.
+    req.kind = PlotKind::Auto;
+    req.conditions = vec!["drive.force=1".into()];
+    let one = plot(&table, &req, &dir.path().join("one.png")).unwrap();
+    assert_eq!((one.kind, one.panels, one.points), (PlotKind::Ramp, 1, 114));
+    // Bad requests: one line each, exit 2.
+    for (args, needle) in [
+        (
+            vec!["--kind", "heatmap", "--metric", "amp_y"],
+            "draw them with --kind ramp",
+        ),
+        (
+            vec!["--metric", "regime"],
+            "a ramp plot draws a numeric metric",
+        ),
+        (vec!["--y", "drive.force"], "a ramp plot has one axis"),
+        (vec!["--where", "drive.force=3"], "drive.force"),
+    ] {
+        let mut a = vec!["plot", "a.csv", "--out", "x.png"];
+        a.extend(args);
+        let o = run_in(dir.path(), &a);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains(needle) && stderr(&o).trim().lines().count() == 1,
+            "{}",
+            stderr(&o)
+        );
+    }
+    // A grid run has no branches to draw.
+    let grid = synthetic(dir.path(), "g.csv", 3, 3, &[], reversing);
+    let mut req = PlotRequest::new("transport_speed");
+    req.kind = PlotKind::Ramp;
+    let e = plot(
+        &Table::load(&grid).unwrap(),
+        &req,
+        &dir.path().join("g.png"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("no `branch` column"), "{e}");
+}
+
+#[test]
+fn ramp_plot_tables_are_checked_against_the_ramp() {
+    let ramp = std::fs::read_to_string(crate::common::root().join("sweeps/afr.toml")).unwrap();
+    let without = ramp.split("[[plot]]").next().unwrap().to_string();
+    for (text, needle) in [
+        (
+            format!("{without}[[plot]]\nkind = \"heatmap\"\nmetric = \"amp_y\"\n"),
+            "plot 1.kind = \"heatmap\": the rows of a sweep with [ramp] are walks",
+        ),
+        (
+            format!("{without}[[plot]]\nkind = \"ramp\"\nmetric = \"amp_y\"\naxes = [\"drive.force\"]\n"),
+            "plot 1.axes = [\"drive.force\"]: a ramp plot's x is the ramp key",
+        ),
+        (
+            format!("{SMALL}\n[[plot]]\nkind = \"ramp\"\nmetric = \"amp_y\"\n"),
+            "plot 1.kind = \"ramp\": it draws the branches of a [ramp]",
+        ),
+    ] {
+        let (dir, sweep) = temp_with("r.toml", &text);
+        let o = run_in(dir.path(), &["validate", sweep.to_str().unwrap()]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+        assert!(e.contains(needle), "{e}");
+    }
+}

@@ -163,8 +163,10 @@ fn kill_9_at_20_moments_then_resume_gives_the_bytes_of_an_uninterrupted_run() {
             dir.path(),
             &a.iter().map(String::as_str).collect::<Vec<_>>(),
         );
-        // Moments spread so that 20 of them span about one uninterrupted run.
-        let delay = rng.gen_range(0.0..2.0 * t_whole / 20.0);
+        // Moments spread so that 20 of them span about half an uninterrupted run: the 20 kills
+        // land mid-run even where the machine runs the killed runs faster than the whole one
+        // (t_whole is one measurement, on cores other jobs may share).
+        let delay = rng.gen_range(0.0..2.0 * t_whole / 40.0);
         std::thread::sleep(Duration::from_secs_f64(delay));
         if child.try_wait().unwrap().is_some() {
             break; // it finished before this moment

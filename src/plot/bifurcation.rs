@@ -77,6 +77,8 @@ pub fn bifurcation(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotO
         contour_segments: 0,
         size,
         points: pts.xy.len(),
+        jumps: 0,
+        bands: 0,
     })
 }
 

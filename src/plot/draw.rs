@@ -337,7 +337,7 @@ fn category_legend<DB: DrawingBackend>(
 }
 
 /// Line colours of a line plot's series.
-const LINE_COLOURS: [RGBColor; 8] = [
+pub(crate) const LINE_COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),

@@ -10,6 +10,7 @@ pub mod colour;
 pub mod contour;
 mod draw;
 pub mod oscillogram;
+pub mod ramp;
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -51,11 +52,13 @@ pub enum PlotKind {
     Line,
     /// Every Poincare sample (`[run] poincare`) against one axis.
     Bifurcation,
+    /// A `[ramp]` run's up and down branches against the ramp key, jumps and hysteresis marked.
+    Ramp,
 }
 
 impl PlotKind {
     /// The spellings, for messages.
-    pub const NAMES: &'static str = "auto, heatmap, line, bifurcation";
+    pub const NAMES: &'static str = "auto, heatmap, line, bifurcation, ramp";
 
     /// Parse a kind; None for another word.
     pub fn parse(s: &str) -> Option<PlotKind> {
@@ -64,6 +67,7 @@ impl PlotKind {
             "heatmap" => Some(PlotKind::Heatmap),
             "line" => Some(PlotKind::Line),
             "bifurcation" => Some(PlotKind::Bifurcation),
+            "ramp" => Some(PlotKind::Ramp),
             _ => None,
         }
     }
@@ -120,8 +124,12 @@ pub struct PlotOutcome {
     pub contour_segments: usize,
     /// Image size in pixels.
     pub size: (u32, u32),
-    /// Points drawn (a bifurcation diagram's samples; 0 for the other kinds).
+    /// Points drawn (a bifurcation diagram's samples, a ramp plot's rows; 0 for the others).
     pub points: usize,
+    /// A ramp plot's jumps drawn (arrows; 0 for the other kinds).
+    pub jumps: usize,
+    /// A ramp plot's hysteresis intervals drawn (bands; 0 for the other kinds).
+    pub bands: usize,
 }
 
 /// One axis as drawn: its label with the unit shown, its positions in plot coordinates
@@ -223,8 +231,19 @@ pub(crate) struct Figure {
 
 /// Plot a metric of a results table to `out` (`.png` or `.svg`).
 pub fn plot(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome> {
-    if req.kind == PlotKind::Bifurcation {
-        return bifurcation::bifurcation(table, req, out);
+    let ramp_rows = table.column("branch").is_some();
+    match req.kind {
+        PlotKind::Bifurcation => return bifurcation::bifurcation(table, req, out),
+        PlotKind::Ramp => return ramp::ramp(table, req, out),
+        PlotKind::Auto if ramp_rows => return ramp::ramp(table, req, out),
+        PlotKind::Heatmap | PlotKind::Line if ramp_rows => {
+            return Err(Error::Usage(format!(
+                "{}: the rows of a [ramp] run hold an up and a down branch per value: draw them \
+                 with --kind ramp",
+                table.path.display()
+            )))
+        }
+        _ => {}
     }
     let format = ImageFormat::of(out)?;
     let fig = select(table, req)?;
@@ -250,6 +269,8 @@ pub fn plot(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome>
         contour_segments: drawn.contour_segments,
         size: drawn.size,
         points: 0,
+        jumps: 0,
+        bands: 0,
     })
 }
 
@@ -325,7 +346,9 @@ fn select(table: &Table, req: &PlotRequest) -> Result<Figure> {
             usage("a heatmap needs a second axis that varies; use --kind line".into())
         })?),
         (PlotKind::Auto, None) => free.next(),
-        (PlotKind::Bifurcation, None) => unreachable!("drawn by plot::bifurcation"),
+        (PlotKind::Bifurcation | PlotKind::Ramp, None) => {
+            unreachable!("drawn by plot::bifurcation and plot::ramp")
+        }
     };
     if let Some(a) = free.next() {
         let axis = &table.axes[a];
@@ -450,6 +473,16 @@ impl PlotOutcome {
             ),
             (None, true) => "no values".into(),
         };
+        if self.kind == PlotKind::Ramp {
+            return format!(
+                "ramp plot of {} rows in {} line(s), {what}, {} jumps, {} hysteresis intervals -> {}",
+                self.points,
+                self.panels,
+                self.jumps,
+                self.bands,
+                self.file.display()
+            );
+        }
         if self.kind == PlotKind::Bifurcation {
             return format!(
                 "bifurcation diagram of {} Poincare samples, {what} -> {}",

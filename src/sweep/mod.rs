@@ -227,12 +227,25 @@ impl Sweep {
             Some(r) => Some(RampSpec::from_file(r, &run, &axis_keys).map_err(fail)?),
             None => None,
         };
-        if ramp.is_some() && !plots.is_empty() {
-            return Err(fail(
-                "plot: a ramp's rows are walks, not a grid: [[plot]] is not drawn for a sweep \
-                 with [ramp] (remove the [[plot]] tables; plot <csv> from pandas or a sheet)"
-                    .to_string(),
-            ));
+        // A ramp's rows are walks (an up and a down branch per value), drawn as ramp plots
+        // only; a ramp plot needs the walks.
+        for (k, p) in plots.iter().enumerate() {
+            let ramp_kind = matches!(p.kind.as_str(), "ramp" | "auto");
+            if ramp.is_some() && !ramp_kind {
+                return Err(fail(format!(
+                    "plot {}.kind = {:?}: the rows of a sweep with [ramp] are walks with an up and \
+                     a down branch: give kind = \"ramp\"",
+                    k + 1,
+                    p.kind
+                )));
+            }
+            if ramp.is_none() && p.kind == "ramp" {
+                return Err(fail(format!(
+                    "plot {}.kind = \"ramp\": it draws the branches of a [ramp]; this sweep has \
+                     none (allowed here: auto, heatmap, line, bifurcation)",
+                    k + 1
+                )));
+            }
         }
         let output = match raw.output {
             Some(o) if o.trim().is_empty() => {

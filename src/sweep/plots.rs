@@ -1,6 +1,6 @@
 //! `[[plot]]` tables: the figures a sweep file declares, drawn by `run` beside its CSV. Each
 //! names a `kind` (auto, heatmap, line, bifurcation: the Poincare samples of `[run] poincare`
-//! against one axis), a `metric` (a bifurcation's: a Poincare component or `auto`), optionally the `axes` (x, then y of a
+//! against one axis; ramp: a `[ramp]` run's branches against its key), a `metric` (a bifurcation's: a Poincare component or `auto`), optionally the `axes` (x, then y of a
 //! heatmap), a `facet` axis, `where = { key = value }` fixing other axes, a `title`, and the
 //! `file` (.png or .svg, relative to the CSV's folder; default `<csv stem>-<metric>.png`).
 
@@ -12,12 +12,12 @@ use super::text::closest;
 use crate::metrics::METRIC_COLUMNS;
 
 /// The figure kinds a `[[plot]]` may name (`crate::plot::PlotKind` draws them).
-pub const PLOT_KINDS: [&str; 4] = ["auto", "heatmap", "line", "bifurcation"];
+pub const PLOT_KINDS: [&str; 5] = ["auto", "heatmap", "line", "bifurcation", "ramp"];
 
 /// One declared figure, checked against the sweep's axes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlotDecl {
-    /// auto, heatmap or line.
+    /// One of [`PLOT_KINDS`].
     pub kind: String,
     /// The metric column.
     pub metric: String,
@@ -75,6 +75,13 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
     let bifurcation = kind == "bifurcation";
     let metric = metric_of(n, p.metric.clone(), bifurcation)?;
     let given = p.axes.clone().unwrap_or_default();
+    if kind == "ramp" && !given.is_empty() {
+        return Err(format!(
+            "{} = {given:?}: a ramp plot's x is the ramp key; draw a grid axis as lines with \
+             facet or fix it with where",
+            at("axes")
+        ));
+    }
     let most = if kind == "line" || bifurcation { 1 } else { 2 };
     if given.len() > most || (kind == "heatmap" && given.len() == 1) {
         return Err(format!(
