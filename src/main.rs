@@ -139,8 +139,9 @@ struct PlotArgs {
     metric: Option<String>,
     /// heatmap (two axes), line (one axis), auto (a heatmap where two axes vary; a ramp plot
     /// of a `[ramp]` run), bifurcation (the Poincare samples of `[run] poincare` against one
-    /// axis), or ramp (a `[ramp]` run's up and down branches against the ramp key, jumps as
-    /// arrows, hysteresis as bands).
+    /// axis), ramp (a `[ramp]` run's up and down branches against the ramp key, jumps as
+    /// arrows, hysteresis as bands), or basins (every attractor of `[basins]`, its speed and
+    /// basin share, against one axis).
     #[arg(long, default_value = "auto")]
     kind: String,
     /// The horizontal axis (a swept key; default: the first that varies).
@@ -301,15 +302,17 @@ fn plot_command(a: PlotArgs) -> anyhow::Result<ExitCode> {
             vibrosweep::plot::PlotKind::NAMES
         ))
     })?;
-    let bifurcation = kind == vibrosweep::plot::PlotKind::Bifurcation;
-    let metric = a.metric.clone().unwrap_or_else(|| {
-        if bifurcation {
-            vibrosweep::plot::bifurcation::AUTO.into()
-        } else {
-            "transport_speed".into()
-        }
+    use vibrosweep::plot::PlotKind;
+    let metric = a.metric.clone().unwrap_or_else(|| match kind {
+        PlotKind::Bifurcation => vibrosweep::plot::bifurcation::AUTO.into(),
+        PlotKind::Basins => "basin_share".into(),
+        _ => "transport_speed".into(),
     });
-    let stem = if bifurcation { "bifurcation" } else { &metric };
+    let stem = match kind {
+        PlotKind::Bifurcation => "bifurcation",
+        PlotKind::Basins => "basins",
+        _ => &metric,
+    };
     let out = a
         .out
         .clone()

@@ -846,3 +846,78 @@ fn ramp_plot_tables_are_checked_against_the_ramp() {
         assert!(e.contains(needle), "{e}");
     }
 }
+
+#[test]
+fn a_basin_diagram_draws_every_attractor_of_every_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = crate::common::root().join("sweeps/basins.toml");
+    let o = run_in(
+        dir.path(),
+        &["run", sweep.to_str().unwrap(), "--backend", "cpu", "--out", "b.csv"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("figure: basin diagram of"), "{}", stderr(&o));
+    assert_eq!(png_size(&dir.path().join("b-basins.png")), (1000, 860));
+    // The kinds the side table holds, counted here from its columns.
+    let side = std::fs::read_to_string(dir.path().join("b.csv.attractors.csv")).unwrap();
+    let mut kinds: HashMap<String, usize> = HashMap::new();
+    let mut share: HashMap<String, f64> = HashMap::new();
+    for line in side.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        // instance, attractor, states, share, transport_speed, period, regime, ...
+        let kind = match f[6] {
+            "aperiodic" | "unsettled" | "stopped" => f[6].to_string(),
+            r => format!("{r} p{}", f[5]),
+        };
+        *kinds.entry(kind).or_default() += 1;
+        *share.entry(f[0].to_string()).or_default() += f[3].parse::<f64>().unwrap();
+    }
+    // 13 throw numbers; the shares of each point sum to 1; chatter beside the one-flight orbit.
+    assert_eq!(share.len(), 13);
+    assert!(share.values().all(|s| (s - 1.0).abs() < 1e-12), "{share:?}");
+    assert!(kinds["hop p1"] > 13, "{kinds:?}");
+    let table = Table::load(&dir.path().join("b.csv")).unwrap();
+    let mut req = PlotRequest::new("basin_share");
+    req.kind = PlotKind::Basins;
+    let svg = dir.path().join("b.svg");
+    let done = plot(&table, &req, &svg).unwrap();
+    assert_eq!(done.points, side.lines().count() - 1);
+    let drawn: HashMap<String, usize> = done.categories.iter().cloned().collect();
+    assert_eq!(drawn, kinds);
+    // Periodic kinds lead the legend, by period.
+    assert_eq!(done.categories[0].0, "hop p1");
+    // The speed axis spans the attractors' speeds (the one-flight orbit: 0.0566 m/s).
+    let s = done.scale.unwrap();
+    assert!(s.min.abs() < 1e-3 && s.max > 0.0566, "{s:?}");
+    // One axis only; without the side table, a one-line hint.
+    for (args, needle) in [
+        (vec!["--facet", "machine.throw_number"], "a basin diagram has one axis"),
+        (vec!["--where", "machine.throw_number=1.3"], "no axis left that varies"),
+    ] {
+        let mut a = vec!["plot", "b.csv", "--kind", "basins", "--out", "x.png"];
+        a.extend(args);
+        let o = run_in(dir.path(), &a);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains(needle) && stderr(&o).trim().lines().count() == 1,
+            "{}",
+            stderr(&o)
+        );
+    }
+    std::fs::remove_file(dir.path().join("b.csv.attractors.csv")).unwrap();
+    let o = run_in(dir.path(), &["plot", "b.csv", "--kind", "basins", "--out", "y.png"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("[basins] states = N"), "{}", stderr(&o));
+    // A declared diagram needs the basins, and draws no other metric.
+    for (table, needle) in [
+        ("kind = \"basins\"", "plot 1.kind = \"basins\": it draws the attractors"),
+        (
+            "kind = \"basins\"\nmetric = \"transport_speed\"",
+            "plot 1.metric = \"transport_speed\": a basin diagram draws the attractors",
+        ),
+    ] {
+        let (_d, path) = temp_with("p.toml", &format!("{SMALL}\n[[plot]]\n{table}\n"));
+        let e = vibrosweep::sweep::Sweep::load(&path).unwrap_err().to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+}

@@ -9,7 +9,7 @@ use plotters::prelude::*;
 
 use super::draw::{err, DrawResult};
 use super::{display_unit, snap, with_unit, AxisView, ImageFormat, PlotKind, PlotOutcome};
-use super::{PlotRequest, Scale, FONT};
+use super::{one_axis, stem_of, OneAxis, PlotRequest, Scale, FONT};
 use crate::error::{Error, Result};
 use crate::metrics::POINCARE_COLUMNS;
 use crate::results::{short_number, Table};
@@ -46,11 +46,7 @@ pub fn bifurcation(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotO
         })?;
     }
     super::register_font();
-    let stem = table
-        .path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let stem = stem_of(table);
     let title = req
         .title
         .clone()
@@ -85,46 +81,13 @@ pub fn bifurcation(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotO
 /// The side table's samples of the rows the request selects, against its x axis.
 fn gather(table: &Table, req: &PlotRequest) -> Result<Points> {
     let usage = |m: String| Error::Usage(format!("{}: {m}", table.path.display()));
-    if req.y.is_some() || req.facet.is_some() {
-        return Err(usage(
-            "a bifurcation diagram has one axis (--x); fix the others with --where".into(),
-        ));
-    }
-    let fixed = table.conditions(&req.conditions)?;
-    let is_fixed = |a: usize| fixed.iter().any(|(b, _)| *b == a);
-    let varying: Vec<usize> = (0..table.axes.len())
-        .filter(|&a| !is_fixed(a) && table.axes[a].len() > 1)
-        .collect();
-    let x = match &req.x {
-        Some(key) => table.axis(key)?,
-        None => *varying.first().ok_or_else(|| {
-            usage(format!(
-                "nothing to plot against: no axis left that varies (axes: {})",
-                table.axis_names()
-            ))
-        })?,
-    };
-    if let Some(&a) = varying.iter().find(|&&a| a != x) {
-        let axis = &table.axes[a];
-        return Err(usage(format!(
-            "axis {} has {} values: fix it with --where {}=VALUE (one of {})",
-            axis.key,
-            axis.len(),
-            axis.key,
-            crate::results::value_list(&axis.values)
-        )));
-    }
+    let OneAxis {
+        x,
+        position: per_instance,
+        subtitle,
+    } = one_axis(table, req, "bifurcation diagram")?;
     let side = crate::analysis::poincare::side_path(&table.path);
     let samples = read_samples(&side)?;
-    let inst_col = 0; // `instance` (Table::load checks it is the first column)
-    let mut per_instance: std::collections::HashMap<u64, usize> = Default::default();
-    for (r, row) in table.rows.iter().enumerate() {
-        if fixed.iter().all(|&(a, p)| table.positions[r][a] == p) {
-            if let Ok(i) = row[inst_col].parse::<u64>() {
-                per_instance.insert(i, table.positions[r][x]);
-            }
-        }
-    }
     let component = match req.metric.as_str() {
         AUTO => most_varied(&samples),
         m => components().position(|(n, _)| n == m).ok_or_else(|| {
@@ -148,17 +111,6 @@ fn gather(table: &Table, req: &PlotRequest) -> Result<Points> {
             side.display()
         )));
     }
-    let subtitle = fixed
-        .iter()
-        .map(|&(a, p)| {
-            format!(
-                "{} = {}",
-                table.axes[a].key,
-                short_number(table.axes[a].values[p])
-            )
-        })
-        .collect::<Vec<_>>()
-        .join(", ");
     Ok(Points {
         x: view,
         component: name.to_string(),

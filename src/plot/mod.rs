@@ -5,6 +5,7 @@
 //! ([`oscillogram`]). PNG or SVG (by the file's extension) through `plotters`; text in the
 //! embedded DejaVu Sans (assets/fonts), so a PNG reads the same without system fonts.
 
+pub mod basins;
 pub mod bifurcation;
 pub mod colour;
 pub mod contour;
@@ -54,11 +55,13 @@ pub enum PlotKind {
     Bifurcation,
     /// A `[ramp]` run's up and down branches against the ramp key, jumps and hysteresis marked.
     Ramp,
+    /// Every attractor of `[basins]` (speed and basin share) against one axis.
+    Basins,
 }
 
 impl PlotKind {
     /// The spellings, for messages.
-    pub const NAMES: &'static str = "auto, heatmap, line, bifurcation, ramp";
+    pub const NAMES: &'static str = "auto, heatmap, line, bifurcation, ramp, basins";
 
     /// Parse a kind; None for another word.
     pub fn parse(s: &str) -> Option<PlotKind> {
@@ -68,6 +71,7 @@ impl PlotKind {
             "line" => Some(PlotKind::Line),
             "bifurcation" => Some(PlotKind::Bifurcation),
             "ramp" => Some(PlotKind::Ramp),
+            "basins" => Some(PlotKind::Basins),
             _ => None,
         }
     }
@@ -235,8 +239,9 @@ pub fn plot(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome>
     match req.kind {
         PlotKind::Bifurcation => return bifurcation::bifurcation(table, req, out),
         PlotKind::Ramp => return ramp::ramp(table, req, out),
+        PlotKind::Basins if !ramp_rows => return basins::basins(table, req, out),
         PlotKind::Auto if ramp_rows => return ramp::ramp(table, req, out),
-        PlotKind::Heatmap | PlotKind::Line if ramp_rows => {
+        PlotKind::Heatmap | PlotKind::Line | PlotKind::Basins if ramp_rows => {
             return Err(Error::Usage(format!(
                 "{}: the rows of a [ramp] run hold an up and a down branch per value: draw them \
                  with --kind ramp",
@@ -271,6 +276,87 @@ pub fn plot(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome>
         points: 0,
         jumps: 0,
         bands: 0,
+    })
+}
+
+/// The file stem of a results table (for default titles).
+pub(crate) fn stem_of(table: &Table) -> String {
+    table
+        .path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// `key = value, ...` of the axes a request fixes (a figure's subtitle).
+pub(crate) fn fixed_text(table: &Table, fixed: &[(usize, usize)]) -> String {
+    fixed
+        .iter()
+        .map(|&(a, p)| {
+            format!(
+                "{} = {}",
+                table.axes[a].key,
+                short_number(table.axes[a].values[p])
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The rows a one-axis diagram of a side table draws (bifurcation, basins): its x axis
+/// (`req.x`, default the axis that varies), every other axis that varies fixed by `--where`,
+/// and each selected instance's position on x.
+pub(crate) struct OneAxis {
+    pub x: usize,
+    pub position: std::collections::HashMap<u64, usize>,
+    pub subtitle: String,
+}
+
+/// [`OneAxis`] of a request for a `what` ("bifurcation diagram", ...).
+pub(crate) fn one_axis(table: &Table, req: &PlotRequest, what: &str) -> Result<OneAxis> {
+    let usage = |m: String| Error::Usage(format!("{}: {m}", table.path.display()));
+    if req.y.is_some() || req.facet.is_some() {
+        return Err(usage(format!(
+            "a {what} has one axis (--x); fix the others with --where"
+        )));
+    }
+    let fixed = table.conditions(&req.conditions)?;
+    let is_fixed = |a: usize| fixed.iter().any(|(b, _)| *b == a);
+    let varying: Vec<usize> = (0..table.axes.len())
+        .filter(|&a| !is_fixed(a) && table.axes[a].len() > 1)
+        .collect();
+    let x = match &req.x {
+        Some(key) => table.axis(key)?,
+        None => *varying.first().ok_or_else(|| {
+            usage(format!(
+                "nothing to plot against: no axis left that varies (axes: {})",
+                table.axis_names()
+            ))
+        })?,
+    };
+    if let Some(&a) = varying.iter().find(|&&a| a != x) {
+        let axis = &table.axes[a];
+        return Err(usage(format!(
+            "axis {} has {} values: fix it with --where {}=VALUE (one of {})",
+            axis.key,
+            axis.len(),
+            axis.key,
+            crate::results::value_list(&axis.values)
+        )));
+    }
+    let mut position = std::collections::HashMap::new();
+    for (r, row) in table.rows.iter().enumerate() {
+        if fixed.iter().all(|&(a, p)| table.positions[r][a] == p) {
+            // `instance` is the first column (Table::load checks it).
+            if let Ok(i) = row[0].parse::<u64>() {
+                position.insert(i, table.positions[r][x]);
+            }
+        }
+    }
+    Ok(OneAxis {
+        x,
+        position,
+        subtitle: fixed_text(table, &fixed),
     })
 }
 
@@ -346,8 +432,8 @@ fn select(table: &Table, req: &PlotRequest) -> Result<Figure> {
             usage("a heatmap needs a second axis that varies; use --kind line".into())
         })?),
         (PlotKind::Auto, None) => free.next(),
-        (PlotKind::Bifurcation | PlotKind::Ramp, None) => {
-            unreachable!("drawn by plot::bifurcation and plot::ramp")
+        (PlotKind::Bifurcation | PlotKind::Ramp | PlotKind::Basins, None) => {
+            unreachable!("drawn by plot::bifurcation, plot::ramp and plot::basins")
         }
     };
     if let Some(a) = free.next() {
@@ -374,22 +460,8 @@ fn select(table: &Table, req: &PlotRequest) -> Result<Figure> {
     } else {
         display_unit(unit, max)
     };
-    let stem = table
-        .path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let subtitle = fixed
-        .iter()
-        .map(|&(a, p)| {
-            format!(
-                "{} = {}",
-                table.axes[a].key,
-                short_number(table.axes[a].values[p])
-            )
-        })
-        .collect::<Vec<_>>()
-        .join(", ");
+    let stem = stem_of(table);
+    let subtitle = fixed_text(table, &fixed);
     Ok(Figure {
         title: req
             .title
@@ -483,6 +555,18 @@ impl PlotOutcome {
                 self.file.display()
             );
         }
+        if self.kind == PlotKind::Basins {
+            return format!(
+                "basin diagram of {} attractors (kinds {}) -> {}",
+                self.points,
+                self.categories
+                    .iter()
+                    .map(|(n, k)| format!("{n} {k}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                self.file.display()
+            );
+        }
         if self.kind == PlotKind::Bifurcation {
             return format!(
                 "bifurcation diagram of {} Poincare samples, {what} -> {}",
@@ -539,10 +623,9 @@ pub fn figure_path(d: &crate::sweep::PlotDecl, csv: &Path) -> PathBuf {
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "results".into());
-            let what = if d.kind == "bifurcation" {
-                "bifurcation"
-            } else {
-                &d.metric
+            let what = match d.kind.as_str() {
+                "bifurcation" | "basins" => &d.kind,
+                _ => &d.metric,
             };
             dir.join(format!("{stem}-{what}.png"))
         }

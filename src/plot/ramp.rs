@@ -12,7 +12,7 @@ use plotters::prelude::*;
 
 use super::draw::{err, DrawResult, LINE_COLOURS};
 use super::{display_unit, snap, with_unit, AxisView, ImageFormat, PlotKind, PlotOutcome};
-use super::{PlotRequest, Scale, FONT};
+use super::{fixed_text, stem_of, PlotRequest, Scale, FONT};
 use crate::error::{Error, Result};
 use crate::results::{number, short_number, unit_of, Table};
 
@@ -198,22 +198,8 @@ fn gather(table: &Table, req: &PlotRequest) -> Result<RampFigure> {
             None => String::new(),
         })
         .collect();
-    let stem = table
-        .path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let subtitle = fixed
-        .iter()
-        .map(|&(a, p)| {
-            format!(
-                "{} = {}",
-                table.axes[a].key,
-                short_number(table.axes[a].values[p])
-            )
-        })
-        .collect::<Vec<_>>()
-        .join(", ");
+    let stem = stem_of(table);
+    let subtitle = fixed_text(table, &fixed);
     Ok(RampFigure {
         title: req
             .title

@@ -222,6 +222,15 @@ impl Sweep {
                 )));
             }
         }
+        if let Some(k) = plots.iter().position(|p| p.kind == "basins") {
+            if run.basins.states == 0 {
+                return Err(fail(format!(
+                    "plot {}.kind = \"basins\": it draws the attractors of random initial \
+                     states; give [basins] states = N (N > 0, e.g. 32)",
+                    k + 1
+                )));
+            }
+        }
         let axis_keys: Vec<&str> = axes.iter().flat_map(|a| a.keys()).collect();
         let ramp = match &raw.ramp {
             Some(r) => Some(RampSpec::from_file(r, &run, &axis_keys).map_err(fail)?),

@@ -1,6 +1,7 @@
 //! `[[plot]]` tables: the figures a sweep file declares, drawn by `run` beside its CSV. Each
 //! names a `kind` (auto, heatmap, line, bifurcation: the Poincare samples of `[run] poincare`
-//! against one axis; ramp: a `[ramp]` run's branches against its key), a `metric` (a bifurcation's: a Poincare component or `auto`), optionally the `axes` (x, then y of a
+//! against one axis; ramp: a `[ramp]` run's branches against its key; basins: the attractors
+//! of `[basins]` against one axis), a `metric` (a bifurcation's: a Poincare component or `auto`), optionally the `axes` (x, then y of a
 //! heatmap), a `facet` axis, `where = { key = value }` fixing other axes, a `title`, and the
 //! `file` (.png or .svg, relative to the CSV's folder; default `<csv stem>-<metric>.png`).
 
@@ -12,7 +13,7 @@ use super::text::closest;
 use crate::metrics::METRIC_COLUMNS;
 
 /// The figure kinds a `[[plot]]` may name (`crate::plot::PlotKind` draws them).
-pub const PLOT_KINDS: [&str; 5] = ["auto", "heatmap", "line", "bifurcation", "ramp"];
+pub const PLOT_KINDS: [&str; 6] = ["auto", "heatmap", "line", "bifurcation", "ramp", "basins"];
 
 /// One declared figure, checked against the sweep's axes.
 #[derive(Clone, Debug, PartialEq)]
@@ -72,8 +73,22 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
             PLOT_KINDS.join(", ")
         ));
     }
-    let bifurcation = kind == "bifurcation";
-    let metric = metric_of(n, p.metric.clone(), bifurcation)?;
+    // Both draw a side table against one axis.
+    let side_diagram = kind == "bifurcation" || kind == "basins";
+    let metric = if kind == "basins" {
+        match &p.metric {
+            None => "basin_share".to_string(),
+            Some(m) => {
+                return Err(format!(
+                    "{} = {m:?}: a basin diagram draws the attractors of [basins] (speed and \
+                     share); leave metric out",
+                    at("metric")
+                ))
+            }
+        }
+    } else {
+        metric_of(n, p.metric.clone(), kind == "bifurcation")?
+    };
     let given = p.axes.clone().unwrap_or_default();
     if kind == "ramp" && !given.is_empty() {
         return Err(format!(
@@ -82,19 +97,19 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
             at("axes")
         ));
     }
-    let most = if kind == "line" || bifurcation { 1 } else { 2 };
+    let most = if kind == "line" || side_diagram { 1 } else { 2 };
     if given.len() > most || (kind == "heatmap" && given.len() == 1) {
         return Err(format!(
             "{} = {given:?}: a {kind} plot takes {} (x{})",
             at("axes"),
-            if kind == "line" || bifurcation {
+            if kind == "line" || side_diagram {
                 "one axis"
             } else if kind == "heatmap" {
                 "two axes"
             } else {
                 "one or two axes"
             },
-            if kind == "line" || bifurcation {
+            if kind == "line" || side_diagram {
                 ""
             } else {
                 ", y"
@@ -106,9 +121,9 @@ fn one(n: usize, p: &PlotFile, axes: &[Axis]) -> Result<PlotDecl, String> {
         used.push(check_key("axes", k)?);
     }
     if let Some(f) = &p.facet {
-        if bifurcation {
+        if side_diagram {
             return Err(format!(
-                "{} = {f:?}: a bifurcation diagram has one axis; fix the others with where",
+                "{} = {f:?}: a {kind} diagram has one axis; fix the others with where",
                 at("facet")
             ));
         }
