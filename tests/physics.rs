@@ -9,23 +9,23 @@ use vibrosweep::sweep::Sweep;
 
 use crate::common::sweep;
 
-fn metrics(s: &Sweep, i: u64) -> Metrics {
+pub(crate) fn metrics(s: &Sweep, i: u64) -> Metrics {
     let (inst, timing) = s.instance(i).unwrap_or_else(|e| panic!("{e}"));
     simulate(&inst, &timing)
 }
 
 /// One recorded sample of a trace.
 #[derive(Clone, Copy, Debug)]
-struct Row {
-    t: f64,
-    y: f64,
-    vy: f64,
-    ay: f64,
-    u: f64,
-    vu: f64,
-    w0: f64,
-    vw0: f64,
-    phi: f64,
+pub(crate) struct Row {
+    pub t: f64,
+    pub y: f64,
+    pub vy: f64,
+    pub ay: f64,
+    pub u: f64,
+    pub vu: f64,
+    pub w0: f64,
+    pub vw0: f64,
+    pub phi: f64,
 }
 
 #[derive(Default)]
@@ -47,7 +47,7 @@ impl Observer for Recorder {
     }
 }
 
-fn trace(s: &Sweep, i: u64) -> (Metrics, Vec<Row>) {
+pub(crate) fn trace(s: &Sweep, i: u64) -> (Metrics, Vec<Row>) {
     let (inst, timing) = s.instance(i).unwrap();
     let mut rec = Recorder::default();
     let m = simulate_observed(&inst, &timing, &mut rec);

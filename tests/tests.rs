@@ -10,6 +10,7 @@ mod faults;
 mod fuzz_sweep;
 mod lyapunov;
 mod maps;
+mod paper;
 mod physics;
 mod ramp;
 mod studies;
