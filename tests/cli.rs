@@ -167,11 +167,10 @@ fn bad_input_is_refused_with_one_line_and_exit_code_2() {
     assert!(err.contains("--step-noise 1e-7 needs --calibrate"), "{err}");
 }
 
-#[test]
-fn every_bundled_sweep_validates() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps");
+/// Every sweep file in `dir` (`.toml`) loads and validates; returns how many.
+fn validate_every_sweep_in(dir: &Path) -> usize {
     let mut n = 0;
-    for entry in std::fs::read_dir(&dir).unwrap() {
+    for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
             let sweep = vibrosweep::sweep::Sweep::load(&path).unwrap_or_else(|e| panic!("{e}"));
@@ -179,7 +178,36 @@ fn every_bundled_sweep_validates() {
             n += 1;
         }
     }
+    n
+}
+
+#[test]
+fn every_bundled_sweep_validates() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps");
+    let n = validate_every_sweep_in(&dir);
     assert!(n >= 5, "bundled sweeps: {n}");
+}
+
+/// sweeps/paper/: one sweep per figure of the paper (docs/paper-figures.md), each naming its
+/// figure in its first line; validated only (running them all takes a minute).
+#[test]
+fn every_paper_figure_sweep_validates_and_names_its_figure() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/paper");
+    let n = validate_every_sweep_in(&dir);
+    assert!(n >= 12, "paper sweeps: {n}");
+    let doc = std::fs::read_to_string(dir.join("../../docs/paper-figures.md")).unwrap();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        let text = std::fs::read_to_string(dir.join(&name)).unwrap();
+        assert!(
+            text.starts_with("# Fig"),
+            "{name} does not declare its figure"
+        );
+        assert!(
+            doc.contains(&format!("sweeps/paper/{name}")),
+            "docs/paper-figures.md lacks {name}"
+        );
+    }
 }
 
 #[test]
