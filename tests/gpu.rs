@@ -14,7 +14,7 @@ use vibrosweep::backend::Backend;
 use vibrosweep::gpu::layout::{field_offsets, SKIP_FLIGHT, SKIP_PRESSED, SKIP_STAGES};
 use vibrosweep::gpu::shaders::{Variant, SHADERS, WORKGROUP_SIZE};
 use vibrosweep::gpu::GpuBackend;
-use vibrosweep::metrics::{Metrics, Regime};
+use vibrosweep::metrics::{Direction, Metrics, Regime};
 use vibrosweep::model::Instance;
 use vibrosweep::sweep::{Sweep, Timing};
 
@@ -1633,6 +1633,34 @@ pub fn gpu_loaded_resonance_is_50_over_sqrt_1_25() {
             (peak - expect).abs() < 0.3,
             "resonance at {peak} Hz, expected {expect}"
         );
+    });
+}
+
+/// Fig. 19 (tests/paper.rs on the reference): a lump on a soft contact resonant near the drive
+/// moves backwards at 0.1-0.3 mm where the same lump on a stiff contact moves forwards, on the
+/// GPU as on the reference (rows compared where they are not chaotic).
+pub fn gpu_soft_contact_reverses_the_transport_like_the_reference() {
+    let name = "gpu_soft_contact_reverses_the_transport_like_the_reference";
+    with_gpu(name, |gpu| {
+        let s = sweep(&crate::common::soft_contact_reversal(0));
+        let b = batch(&s);
+        let (g, c) = (gpu.run_batch(&b).unwrap(), cpu(&b));
+        show(&s, &g, &c);
+        compare(&s, &g, &c, true);
+        for i in 0..3 {
+            assert_eq!(
+                g[i].direction,
+                Some(Direction::Reverse),
+                "soft #{i}: {:?}",
+                g[i]
+            );
+            let stiff = &g[4 + i];
+            assert_eq!(
+                stiff.direction,
+                Some(Direction::Forward),
+                "stiff: {stiff:?}"
+            );
+        }
     });
 }
 

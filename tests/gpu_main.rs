@@ -50,6 +50,7 @@ fn main() {
         gpu_energy_residual_is_below_its_floor_on_every_bundled_sweep,
         gpu_rebounds_to_e_squared_the_drop_height,
         gpu_loaded_resonance_is_50_over_sqrt_1_25,
+        gpu_soft_contact_reverses_the_transport_like_the_reference,
         gpu_frictionless_incline_accelerates_at_g_sin_theta,
         gpu_landing_transient_is_unsettled_until_it_dies,
         gpu_ensemble_flags_chaotic_hopping_and_not_a_period_1_hop,

@@ -331,36 +331,10 @@ fn fig7_an_impulse_at_peak_velocity_raises_the_amplitude_and_the_opposite_one_lo
 /// 20 deg, horizontal), restitution 0.9. On a soft contact resonant near the drive
 /// (1e5 N/m: sqrt(c/m)/(2 pi) = 50.3 Hz) it moves backwards at 0.1-0.3 mm, where the same lump
 /// on a stiff contact (1e7 N/m, 503 Hz) moves forwards; at 0.65 mm it moves forwards again
-/// (chaotically: every ensemble member forward).
+/// (chaotically: every ensemble member forward). On the GPU: tests/gpu.rs.
 #[test]
 fn fig19_a_soft_material_reverses_the_transport_in_a_resonant_amplitude_range() {
-    let s = sweep(
-        r#"
-[run]
-settle_cycles = 100
-measure_cycles = 40
-steps_per_cycle = 400
-ensemble = 4
-[machine]
-kind = "kinematic"
-vibration_angle = 20.0
-[drive]
-frequency = 50.0
-[material]
-mass = 1.0
-contact = "compliant"
-restitution = 0.9
-[material.friction]
-static = 0.4
-sliding = 0.3
-[[axis]]
-key = "material.stiffness"
-values = [1.0e5, 1.0e7]
-[[axis]]
-key = "machine.amplitude"
-values = [0.1e-3, 0.2e-3, 0.3e-3, 0.65e-3]
-"#,
-    );
+    let s = sweep(&crate::common::soft_contact_reversal(4));
     let mut be = vibrosweep::CpuBackend::new(Some(2)).unwrap();
     let rows = vibrosweep::analysis::run_batch(&mut be, &batch(&s), 0, &s.run).unwrap();
     for (i, a) in [0.1e-3, 0.2e-3, 0.3e-3].iter().enumerate() {

@@ -262,6 +262,39 @@ key = "drive.frequency"
 linspace = [43.5, 46.0, 51]
 "#;
 
+/// Fig. 19: a 1 kg lump (restitution 0.9) on a horizontal kinematic tray at 50 Hz, 20 deg, on a
+/// soft contact resonant near the drive (1e5 N/m: 50.3 Hz) and a stiff one (1e7 N/m), at
+/// 0.1, 0.2, 0.3 and 0.65 mm (instances 0-3 soft, 4-7 stiff), with `ensemble` reruns.
+pub fn soft_contact_reversal(ensemble: u32) -> String {
+    format!(
+        r#"
+[run]
+settle_cycles = 100
+measure_cycles = 40
+steps_per_cycle = 400
+ensemble = {ensemble}
+[machine]
+kind = "kinematic"
+vibration_angle = 20.0
+[drive]
+frequency = 50.0
+[material]
+mass = 1.0
+contact = "compliant"
+restitution = 0.9
+[material.friction]
+static = 0.4
+sliding = 0.3
+[[axis]]
+key = "material.stiffness"
+values = [1.0e5, 1.0e7]
+[[axis]]
+key = "machine.amplitude"
+values = [0.1e-3, 0.2e-3, 0.3e-3, 0.65e-3]
+"#
+    )
+}
+
 /// A rigid lump dropped from `h` onto a still tray (vibration angle 90 deg, amplitude 0) with
 /// restitution `e`, measured from `settle` for `measure` seconds at a step of 1e-5 s.
 pub fn drop_on_still_tray(settle: f64, measure: f64, e: f64, h: f64) -> String {
