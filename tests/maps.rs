@@ -853,10 +853,21 @@ fn a_basin_diagram_draws_every_attractor_of_every_point() {
     let sweep = crate::common::root().join("sweeps/basins.toml");
     let o = run_in(
         dir.path(),
-        &["run", sweep.to_str().unwrap(), "--backend", "cpu", "--out", "b.csv"],
+        &[
+            "run",
+            sweep.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--out",
+            "b.csv",
+        ],
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("figure: basin diagram of"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("figure: basin diagram of"),
+        "{}",
+        stderr(&o)
+    );
     assert_eq!(png_size(&dir.path().join("b-basins.png")), (1000, 860));
     // The kinds the side table holds, counted here from its columns.
     let side = std::fs::read_to_string(dir.path().join("b.csv.attractors.csv")).unwrap();
@@ -891,8 +902,14 @@ fn a_basin_diagram_draws_every_attractor_of_every_point() {
     assert!(s.min.abs() < 1e-3 && s.max > 0.0566, "{s:?}");
     // One axis only; without the side table, a one-line hint.
     for (args, needle) in [
-        (vec!["--facet", "machine.throw_number"], "a basin diagram has one axis"),
-        (vec!["--where", "machine.throw_number=1.3"], "no axis left that varies"),
+        (
+            vec!["--facet", "machine.throw_number"],
+            "a basin diagram has one axis",
+        ),
+        (
+            vec!["--where", "machine.throw_number=1.3"],
+            "no axis left that varies",
+        ),
     ] {
         let mut a = vec!["plot", "b.csv", "--kind", "basins", "--out", "x.png"];
         a.extend(args);
@@ -905,19 +922,27 @@ fn a_basin_diagram_draws_every_attractor_of_every_point() {
         );
     }
     std::fs::remove_file(dir.path().join("b.csv.attractors.csv")).unwrap();
-    let o = run_in(dir.path(), &["plot", "b.csv", "--kind", "basins", "--out", "y.png"]);
+    let o = run_in(
+        dir.path(),
+        &["plot", "b.csv", "--kind", "basins", "--out", "y.png"],
+    );
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("[basins] states = N"), "{}", stderr(&o));
     // A declared diagram needs the basins, and draws no other metric.
     for (table, needle) in [
-        ("kind = \"basins\"", "plot 1.kind = \"basins\": it draws the attractors"),
+        (
+            "kind = \"basins\"",
+            "plot 1.kind = \"basins\": it draws the attractors",
+        ),
         (
             "kind = \"basins\"\nmetric = \"transport_speed\"",
             "plot 1.metric = \"transport_speed\": a basin diagram draws the attractors",
         ),
     ] {
         let (_d, path) = temp_with("p.toml", &format!("{SMALL}\n[[plot]]\n{table}\n"));
-        let e = vibrosweep::sweep::Sweep::load(&path).unwrap_err().to_string();
+        let e = vibrosweep::sweep::Sweep::load(&path)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(needle), "{e}");
     }
 }
