@@ -336,6 +336,36 @@ fn category_legend<DB: DrawingBackend>(
     Ok(())
 }
 
+/// The corner a legend of `entries` lines covers least of `points` (in the chart's x range `x`
+/// and value range `y`): its box taken as 35 % of the width and 7 % of the height a line (at
+/// least 15 %); ties go to the upper left, then upper right.
+pub(crate) fn free_corner(
+    points: impl Iterator<Item = (f64, f64)>,
+    x: (f64, f64),
+    y: (f64, f64),
+    entries: usize,
+) -> SeriesLabelPosition {
+    let (w, h) = (0.35, (0.07 * entries as f64).max(0.15));
+    let corners = [
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0 - h),
+        (SeriesLabelPosition::UpperRight, 1.0 - w, 1.0 - h),
+        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
+        (SeriesLabelPosition::LowerRight, 1.0 - w, 0.0),
+    ];
+    let mut count = [0usize; 4];
+    for (px, py) in points.filter(|p| p.1.is_finite()) {
+        let fx = (px - x.0) / (x.1 - x.0);
+        let fy = (py - y.0) / (y.1 - y.0);
+        for (k, (_, cx, cy)) in corners.iter().enumerate() {
+            if (*cx..=cx + w).contains(&fx) && (*cy..=cy + h).contains(&fy) {
+                count[k] += 1;
+            }
+        }
+    }
+    let best = (0..4).min_by_key(|&k| (count[k], k)).unwrap_or(0);
+    corners[best].0.clone()
+}
+
 /// Line colours of a line plot's series.
 pub(crate) const LINE_COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
@@ -454,9 +484,21 @@ fn line_plot<DB: DrawingBackend>(
         }
     }
     if fig.panels.len() > 1 {
+        let all = fig.panels.iter().flat_map(|p| {
+            fig.x
+                .coords
+                .iter()
+                .zip(&p.cells)
+                .map(|(&x, c)| (x, value(c)))
+        });
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
+            .position(free_corner(
+                all,
+                (x0.min(x1), x0.max(x1)),
+                (lo, hi),
+                fig.panels.len(),
+            ))
             .label_font((FONT, 14))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)

@@ -279,6 +279,17 @@ pub fn plot(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome>
     })
 }
 
+/// `key = value unit` of position `k` of an axis (a facet's caption; no unit when
+/// dimensionless).
+pub(crate) fn axis_value_text(axis: &GridAxis, k: usize) -> String {
+    let v = axis.values[k];
+    let (f, u) = display_unit(unit_of(&axis.key).unwrap_or("?"), v.abs());
+    match u.as_str() {
+        "1" | "-" | "" => format!("{} = {}", axis.key, short_number(v * f)),
+        u => format!("{} = {} {u}", axis.key, short_number(v * f)),
+    }
+}
+
 /// The file stem of a results table (for default titles).
 pub(crate) fn stem_of(table: &Table) -> String {
     table
@@ -491,12 +502,7 @@ fn gather(
     let n_panels = facet.map_or(1, |a| table.axes[a].len());
     let mut panels: Vec<Panel> = (0..n_panels)
         .map(|k| Panel {
-            caption: facet.map_or(String::new(), |a| {
-                let axis = &table.axes[a];
-                let v = axis.values[k];
-                let (f, u) = display_unit(unit_of(&axis.key).unwrap_or("?"), v.abs());
-                format!("{} = {} {u}", axis.key, short_number(v * f))
-            }),
+            caption: facet.map_or(String::new(), |a| axis_value_text(&table.axes[a], k)),
             cells: vec![None; nx * ny],
             speed: vec![f64::NAN; nx * ny],
         })

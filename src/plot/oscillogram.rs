@@ -233,16 +233,26 @@ fn draw_on<DB: DrawingBackend>(
     .map_err(err)?;
     let swatch = if portrait { path_colour } else { state_colour };
     let mut x = 16;
+    // Without material there is no contact state to show.
+    let material = rec.shape.is_some_and(|s| s.layers > 0);
     for (name, c) in [
         ("stick", ContactState::Stick),
         ("slide", ContactState::Slide),
         ("flight", ContactState::Flight),
     ] {
+        if !material {
+            break;
+        }
         head.draw(&Rectangle::new([(x, 38), (x + 18, 54)], swatch(c).filled()))
             .map_err(err)?;
         head.draw(&Text::new(name, (x + 24, 38), (FONT, 15).into_font()))
             .map_err(err)?;
         x += 100;
+    }
+    if !material {
+        head.draw(&Text::new("no material", (x, 38), (FONT, 15).into_font()))
+            .map_err(err)?;
+        x += 110;
     }
     let measured = match rec.window_start {
         Some(t) if t <= rec.span.0 => "all in the measured window".to_string(),
@@ -321,15 +331,18 @@ fn oscillogram_panels<DB: DrawingBackend>(
             .light_line_style(RGBColor(240, 240, 240))
             .draw()
             .map_err(err)?;
-        // Shade each interval by the contact state at its start; settling hatched in grey.
-        chart
-            .draw_series(pts.windows(2).map(|w| {
-                Rectangle::new(
-                    [(w[0].t.max(t0), lo - pad), (w[1].t, hi + pad)],
-                    state_colour(w[1].contact).filled(),
-                )
-            }))
-            .map_err(err)?;
+        // Shade each interval by the contact state at its start (with material); settling
+        // hatched in grey.
+        if shape.layers > 0 {
+            chart
+                .draw_series(pts.windows(2).map(|w| {
+                    Rectangle::new(
+                        [(w[0].t.max(t0), lo - pad), (w[1].t, hi + pad)],
+                        state_colour(w[1].contact).filled(),
+                    )
+                }))
+                .map_err(err)?;
+        }
         if let Some(ws) = rec.window_start.filter(|&t| t > t0 && t <= t1) {
             chart
                 .draw_series((0..40).map(|k| {
@@ -351,11 +364,26 @@ fn oscillogram_panels<DB: DrawingBackend>(
         }
         for c in curves {
             let colour = c.1;
+            let values: Vec<(f64, f64)> = pts.iter().map(|p| (p.t, (c.2)(p))).collect();
+            // Runs between events, each event's step a segment of its own: the joins of a
+            // wide polyline at a jump (a velocity reversed by an impact) draw spikes.
+            let mut runs: Vec<&[(f64, f64)]> = Vec::new();
+            let mut start = 0;
+            for i in 1..pts.len() {
+                if !pts[i].events.is_empty() {
+                    runs.push(&values[start..i]);
+                    runs.push(&values[i - 1..=i]);
+                    start = i;
+                }
+            }
+            runs.push(&values[start..]);
+            for run in runs.into_iter().filter(|r| r.len() > 1) {
+                chart
+                    .draw_series(LineSeries::new(run.iter().copied(), colour.stroke_width(2)))
+                    .map_err(err)?;
+            }
             chart
-                .draw_series(LineSeries::new(
-                    pts.iter().map(|p| (p.t, (c.2)(p))),
-                    colour.stroke_width(2),
-                ))
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
                 .map_err(err)?
                 .label(c.0)
                 .legend(move |(x, y)| {

@@ -10,7 +10,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::draw::{err, DrawResult, LINE_COLOURS};
+use super::draw::{err, free_corner, DrawResult, LINE_COLOURS};
 use super::{display_unit, snap, with_unit, AxisView, ImageFormat, PlotKind, PlotOutcome};
 use super::{fixed_text, stem_of, PlotRequest, Scale, FONT};
 use crate::error::{Error, Result};
@@ -189,12 +189,7 @@ fn gather(table: &Table, req: &PlotRequest) -> Result<RampFigure> {
     let (arrows, bands) = findings(table, &view, x, &values, &line_of)?;
     let captions = (0..n_lines)
         .map(|k| match facet {
-            Some(a) => {
-                let axis = &table.axes[a];
-                let v = axis.values[k];
-                let (f, u) = display_unit(unit_of(&axis.key).unwrap_or("?"), v.abs());
-                format!("{} = {} {u}", axis.key, short_number(v * f))
-            }
+            Some(a) => super::axis_value_text(&table.axes[a], k),
             None => String::new(),
         })
         .collect();
@@ -429,38 +424,16 @@ fn draw<DB: DrawingBackend>(
         });
     chart
         .configure_series_labels()
-        .position(legend_corner(fig, lo, hi))
+        .position(free_corner(
+            fig.curves.iter().flat_map(|c| c.points.iter().copied()),
+            (x0 - pad, x1 + pad),
+            (lo, hi),
+            fig.captions.iter().filter(|c| !c.is_empty()).count() + 2,
+        ))
         .label_font((FONT, 14))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
         .map_err(err)?;
     Ok(())
-}
-
-/// The upper corner the curves leave free: the one with fewer points in the top third of the
-/// value range over the outer quarter of x.
-fn legend_corner(fig: &RampFigure, lo: f64, hi: f64) -> SeriesLabelPosition {
-    let c = &fig.x.coords;
-    let (x0, x1) = (c[0].min(c[c.len() - 1]), c[0].max(c[c.len() - 1]));
-    let top = hi - (hi - lo) / 3.0;
-    let crowd = |left: bool| {
-        fig.curves
-            .iter()
-            .flat_map(|c| c.points.iter())
-            .filter(|p| p.1 >= top)
-            .filter(|p| {
-                if left {
-                    p.0 <= x0 + 0.25 * (x1 - x0)
-                } else {
-                    p.0 >= x1 - 0.25 * (x1 - x0)
-                }
-            })
-            .count()
-    };
-    if crowd(true) <= crowd(false) {
-        SeriesLabelPosition::UpperLeft
-    } else {
-        SeriesLabelPosition::UpperRight
-    }
 }
