@@ -131,7 +131,13 @@ pub fn write(csv: &Path, out: &Path) -> Result<ReportOutcome> {
     }
     let mut maps = Vec::new();
     let mut k = 0;
-    for metric in ["transport_speed", "regime", "direction"] {
+    // A ramp run's rows are walks: their overview is the ramp plot of its numeric metrics.
+    let overview: &[&str] = if table.column("branch").is_some() {
+        &["transport_speed", "amp_x", "amp_y"]
+    } else {
+        &["transport_speed", "regime", "direction"]
+    };
+    for &metric in overview {
         if table.column(metric).is_none() {
             continue;
         }

@@ -389,31 +389,7 @@ pub fn run(
             error: None,
             ..m
         },
-        None => RunMeta {
-            tool: "vibrosweep".into(),
-            version: env!("CARGO_PKG_VERSION").into(),
-            sweep: opts.sweep.display().to_string(),
-            sweep_sha256: sw.source_hash.clone(),
-            backend: be.name().into(),
-            device: be.device(),
-            command_line: opts.command_line.clone(),
-            started_unix: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or(0),
-            instances: n,
-            first_instance: range.start,
-            end_instance: range.end,
-            shard: opts.shard.map(|s| s.to_string()),
-            completed: 0,
-            committed_bytes: 0,
-            status: meta::RUNNING.into(),
-            error: None,
-            wall_s: 0.0,
-            instance_steps_per_s: 0.0,
-            setup_s: 0.0,
-            warnings: Vec::new(),
-        },
+        None => new_record(opts, &sw, be.as_ref(), n, &range),
     };
     let resumed = meta.completed;
     if previous
@@ -765,6 +741,41 @@ mod tests {
     }
 }
 
+/// The run record of a new run of `range` (of `n` instances) on `be`.
+fn new_record(
+    opts: &RunOptions,
+    sw: &Sweep,
+    be: &dyn Backend,
+    n: u64,
+    range: &std::ops::Range<u64>,
+) -> RunMeta {
+    RunMeta {
+        tool: "vibrosweep".into(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        sweep: opts.sweep.display().to_string(),
+        sweep_sha256: sw.source_hash.clone(),
+        backend: be.name().into(),
+        device: be.device(),
+        command_line: opts.command_line.clone(),
+        started_unix: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0),
+        instances: n,
+        first_instance: range.start,
+        end_instance: range.end,
+        shard: opts.shard.map(|s| s.to_string()),
+        completed: 0,
+        committed_bytes: 0,
+        status: meta::RUNNING.into(),
+        error: None,
+        wall_s: 0.0,
+        instance_steps_per_s: 0.0,
+        setup_s: 0.0,
+        warnings: Vec::new(),
+    }
+}
+
 /// `run` of a sweep with `[ramp]` (MODEL.md section 8): every grid point walks the ramp's
 /// values with its state carried; rows and findings go to the CSV and its `.jumps.csv`, and
 /// each finding is a note at the end. Neither sharded nor resumable: a walk is one sequence.
@@ -811,12 +822,34 @@ fn run_ramp(
         out: out.clone(),
     });
     let batch = opts.batch.unwrap_or(be.preferred_batch() as u64).max(1);
+    // The run record: rows are the (walk, value, branch) triples; written whole at the end
+    // (a walk is one sequence: a ramp run is not resumed).
+    let mut record = new_record(opts, sw, be.as_ref(), rows, &(0..rows));
+    record.write(&out)?;
+    let started = std::time::Instant::now();
     // The one-off setup (a shader variant's compile) timed apart, on each walk's first value.
     let firsts: Vec<(crate::model::Instance, crate::sweep::Timing)> = (0..n.min(batch))
         .map(|i| sw.ramp_walk(i).map(|w| (w[0].1, w[0].2)))
         .collect::<Result<_>>()?;
-    be.prepare(&firsts, &mut |e| on_event(StudyEvent::Setup(e)))?;
-    let done = ramp::run_all(sw, be.as_mut(), &out, batch)?;
+    let done = be
+        .prepare(&firsts, &mut |e| on_event(StudyEvent::Setup(e)))
+        .and_then(|_| ramp::run_all(sw, be.as_mut(), &out, batch));
+    record.wall_s = started.elapsed().as_secs_f64();
+    let done = match done {
+        Ok(d) => d,
+        Err(e) => {
+            record.status = meta::FAILED.into();
+            record.error = Some(e.to_string());
+            let _ = record.write(&out);
+            return Err(e);
+        }
+    };
+    record.completed = done.rows;
+    record.committed_bytes = std::fs::metadata(&out).map_or(0, |m| m.len());
+    record.setup_s = (done.tally.setup).as_secs_f64();
+    record.instance_steps_per_s = done.steps as f64 / done.wall_s.max(1e-9);
+    record.status = meta::COMPLETE.into();
+    record.write(&out)?;
     on_event(StudyEvent::Progress(done.rows, rows));
     on_event(StudyEvent::Note(format!(
         "ramp: {} walks, {} rows in {:.2} s; {} jumps and hysteresis intervals (in {})",

@@ -753,6 +753,20 @@ fn a_ramp_plot_draws_both_branches_with_every_jump_and_hysteresis_interval() {
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = dir.path().join("a.csv");
+    // The run's record, as an ordinary run's.
+    let m = vibrosweep::output::RunMeta::read(&csv).unwrap().unwrap();
+    assert_eq!(
+        (m.status.as_str(), m.completed, m.instances),
+        ("complete", 456, 456)
+    );
+    assert_eq!(m.committed_bytes, std::fs::metadata(&csv).unwrap().len());
+    // Its report: the overview ramp plots (speed, amp_x, amp_y) and the declared figure.
+    let report = run_in(dir.path(), &["report", "a.csv"]);
+    assert!(
+        stderr(&report).contains("report with 4 images"),
+        "{}",
+        stderr(&report)
+    );
     let (jumps, bands) = findings_of(&csv);
     // The bundled walk finds both (the README's and docs/ramps.md's account of afr.toml).
     assert!(

@@ -652,9 +652,31 @@ pub fn draw_declared(decls: &[crate::sweep::PlotDecl], csv: &Path) -> Result<Vec
 }
 
 /// A request that draws `metric` over a whole table: the first two axes that vary as x and
-/// y, a third as panels (up to 16 values), every further one fixed at its first value.
+/// y, a third as panels (up to 16 values), every further one fixed at its first value. For
+/// the rows of a `[ramp]` run: the ramp plot of the metric, one line per value of the first
+/// other axis that varies (up to 8), every further one fixed.
 pub fn overview_request(table: &Table, metric: &str) -> PlotRequest {
     let mut req = PlotRequest::new(metric);
+    if let Some(b) = table.column("branch") {
+        req.kind = PlotKind::Ramp;
+        let key = b.checked_sub(1).map(|k| table.columns[k].as_str());
+        let others = table
+            .axes
+            .iter()
+            .filter(|a| a.len() > 1 && Some(a.key.as_str()) != key);
+        for (k, a) in others.enumerate() {
+            if k == 0 && a.len() <= 8 {
+                req.facet = Some(a.key.clone());
+            } else {
+                req.conditions.push(format!(
+                    "{}={}",
+                    a.key,
+                    crate::output::csv_sink::format_real(a.values[0])
+                ));
+            }
+        }
+        return req;
+    }
     let free: Vec<&GridAxis> = table.axes.iter().filter(|a| a.len() > 1).collect();
     for (k, a) in free.iter().enumerate() {
         match k {
