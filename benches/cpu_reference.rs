@@ -39,20 +39,6 @@ fn bench_sweep(c: &mut Criterion) {
         ),
         |b| b.iter(|| backend.run_batch(&batch).unwrap()),
     );
-    // run.lyapunov: each instance with its twin in lockstep (the throughput counts the
-    // instance's steps only: about half the plain one is the target).
-    let twinned: Vec<_> = batch
-        .iter()
-        .map(|(i, t)| {
-            let mut t = *t;
-            t.lyapunov = true;
-            (*i, t)
-        })
-        .collect();
-    group.bench_function(
-        format!("bench.toml with lyapunov, {} instances", batch.len()),
-        |b| b.iter(|| backend.run_batch(&twinned).unwrap()),
-    );
     group.finish();
 }
 
