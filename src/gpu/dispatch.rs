@@ -265,6 +265,7 @@ pub(crate) fn run_chunk(
     }
     queue.submit([enc.finish()]);
     let groups = (n as u32).div_ceil(WORKGROUP_SIZE);
+    let state_bytes = STATE_BYTES * n as u64;
     let mut passes = 0u64;
     // With a pause hook every lane stops at each cycle start in turn (pause_cycle 1, 2, ...);
     // the hook sees and changes the states there and names the next pause (0: none).
@@ -300,6 +301,11 @@ pub(crate) fn run_chunk(
         // Between submissions only the progress counters come back (16 bytes, not every
         // state: that readback took a fifth of a bench.toml run on lavapipe).
         enc.copy_buffer_to_buffer(&b.progress, 0, &b.read_progress, 0, PROGRESS_BYTES);
+        if pause_cycle != 0 {
+            // A pause is the end of nearly every submission: its states come back with the
+            // counters, in the same submission and wait.
+            enc.copy_buffer_to_buffer(&b.states, 0, &b.read_states, 0, state_bytes);
+        }
         let t0 = Instant::now();
         queue.submit([enc.finish()]);
         let words: Vec<u32> =
@@ -322,7 +328,7 @@ pub(crate) fn run_chunk(
             });
         }
         if left == 0 && pause_cycle != 0 && passes <= max_passes {
-            let bytes = map_read_states(device, queue, b, n)?;
+            let bytes = map_read(device, &b.read_states, state_bytes)?;
             let mut st: Vec<GpuState> = bytemuck::pod_collect_to_vec(&bytes);
             let hook = pause.as_mut().expect("a pause hook");
             pause_cycle = hook(&mut st);

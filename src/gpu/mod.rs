@@ -457,6 +457,20 @@ impl GpuBackend {
     }
 }
 
+/// An instance's place in the lane order ([`order::lanes`]): its work estimate, and under
+/// run.lyapunov first its grid steps per cycle. Every lane then stops at each cycle start
+/// (src/gpu/lyapunov.rs), so that each submission integrates one cycle of every lane and a
+/// SIMD group costs as much as its longest cycle: lanes of one cycle length go together.
+fn lane_key((inst, timing): &(Instance, Timing)) -> f64 {
+    let work = prepare::work_key(inst);
+    if !timing.lyapunov {
+        return work;
+    }
+    // work_key is below 4: the cycle length orders first.
+    let steps_per_cycle = (1.0 / (inst.frequency * timing.dt)).round();
+    4.0 * steps_per_cycle.min(1e12) + work
+}
+
 /// The pipeline variant a group of instances of one option key runs on (`cut_hook`: the
 /// test-only stand-in for a loop limiter, while cut_after is set).
 fn variant_of(items: &[&(Instance, Timing)], cut_hook: bool) -> Variant {
@@ -590,10 +604,7 @@ impl Backend for GpuBackend {
         let mut rows: Vec<Option<Metrics>> = vec![None; batch.len()];
         for idx in groups.values_mut() {
             // Lanes in load-balanced order (rows go back in instance order).
-            let keys: Vec<f64> = idx
-                .iter()
-                .map(|&i| prepare::work_key(&batch[i].0))
-                .collect();
+            let keys: Vec<f64> = idx.iter().map(|&i| lane_key(&batch[i])).collect();
             *idx = order::lanes(&keys, shaders::WORKGROUP_SIZE as usize)
                 .into_iter()
                 .map(|k| idx[k])
