@@ -12,6 +12,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use vibrosweep::backend::Backend;
 use vibrosweep::output::csv_sink;
 use vibrosweep::output::human;
+use vibrosweep::output::Format;
 use vibrosweep::study::{self, StudyEvent};
 use vibrosweep::sweep::{Summary, Sweep};
 use vibrosweep::CpuBackend;
@@ -48,7 +49,7 @@ impl From<BackendChoice> for study::BackendChoice {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a sweep and write one CSV row per instance.
+    /// Run a sweep and write one row per instance (CSV, or Parquet with --format parquet).
     Run {
         /// The sweep file (TOML).
         sweep: PathBuf,
@@ -58,9 +59,17 @@ enum Command {
         /// GPU adapter: a case-insensitive part of its name (see `vibrosweep adapters`).
         #[arg(long)]
         adapter: Option<String>,
-        /// Output CSV (default: the sweep's `output`, else results/<sweep name>.csv).
+        /// Output file (default: the sweep's `output`, else results/<sweep name>.csv; with
+        /// --format parquet, its extension .parquet).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// The results file's format: csv, or parquet (typed columns in row groups; the side
+        /// tables stay CSV).
+        #[arg(long, value_name = "csv|parquet", default_value = "csv")]
+        format: String,
+        /// Parquet: rows per row group (default 65536).
+        #[arg(long, value_name = "ROWS")]
+        row_group: Option<u64>,
         /// Worker threads for the CPU backend (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
@@ -83,11 +92,12 @@ enum Command {
         #[arg(long, value_name = "N", default_value_t = study::DEFAULT_MAX_INSTANCES)]
         max_instances: u64,
     },
-    /// Join the complete shards of one sweep (`run --shard`) into the CSV one whole run writes.
+    /// Join the complete shards of one sweep (`run --shard`) into the file one whole run
+    /// writes (CSV or Parquet, as the shards are).
     Merge {
-        /// The merged CSV.
+        /// The merged file.
         out: PathBuf,
-        /// The shards' CSVs (each with its .meta.toml), in any order.
+        /// The shards' files (each with its .meta.toml), in any order.
         #[arg(required = true)]
         shards: Vec<PathBuf>,
         /// Overwrite an existing output file.
@@ -462,6 +472,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             backend,
             adapter,
             out,
+            format,
+            row_group,
             threads,
             force,
             resume,
@@ -470,6 +482,28 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             max_instances,
         } => {
             check_threads("run", threads)?;
+            let format = Format::parse(&format).ok_or_else(|| {
+                Error::Usage(format!(
+                    "run: --format {format}: must be one of {}",
+                    Format::ALL.map(Format::as_str).join(", ")
+                ))
+            })?;
+            match row_group {
+                Some(0) => {
+                    return Err(Error::Usage(
+                        "run: --row-group 0: must be a whole number >= 1 (rows per row group)"
+                            .into(),
+                    )
+                    .into())
+                }
+                Some(r) if format != Format::Parquet => {
+                    return Err(Error::Usage(format!(
+                        "run: --row-group {r}: only for --format parquet"
+                    ))
+                    .into())
+                }
+                _ => {}
+            }
             if batch == Some(0) {
                 return Err(Error::Usage(
                     "run: --batch 0: must be a whole number >= 1 (instances per committed batch)"
@@ -483,6 +517,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let opts = study::RunOptions {
                 adapter,
                 out,
+                format,
+                row_group,
                 threads,
                 force,
                 resume,

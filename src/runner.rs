@@ -1,4 +1,4 @@
-//! Streams a sweep through a backend into a sink: grid -> backend -> metrics -> CSV, in
+//! Streams a sweep through a backend into a sink: grid -> backend -> metrics -> file, in
 //! instance order, batch by batch, so memory stays bounded whatever the sweep's size.
 
 use std::time::{Duration, Instant};
@@ -7,7 +7,7 @@ use crate::backend::{Backend, Precision, SetupEvent};
 use crate::error::Result;
 use crate::metrics::{Cell, Metrics, METRIC_COLUMNS};
 use crate::output::csv_sink::{cell_text_in, format_real};
-use crate::output::CsvSink;
+use crate::output::RowSink;
 use crate::sweep::Sweep;
 
 /// How a run went.
@@ -106,7 +106,7 @@ pub struct Plan {
 pub fn run_sweep(
     sweep: &Sweep,
     backend: &mut dyn Backend,
-    sink: &mut CsvSink,
+    sink: &mut dyn RowSink,
     on_event: impl FnMut(Event),
 ) -> Result<RunReport> {
     let plan = Plan {
@@ -118,7 +118,7 @@ pub fn run_sweep(
         backend,
         sink,
         &plan,
-        |s, _| s.flush().map(|_| Flow::Continue),
+        |s, _| s.commit().map(|_| Flow::Continue),
         on_event,
     )
 }
@@ -130,9 +130,9 @@ pub fn run_sweep(
 pub fn run_plan(
     sweep: &Sweep,
     backend: &mut dyn Backend,
-    sink: &mut CsvSink,
+    sink: &mut dyn RowSink,
     plan: &Plan,
-    mut after_batch: impl FnMut(&mut CsvSink, u64) -> Result<Flow>,
+    mut after_batch: impl FnMut(&mut dyn RowSink, u64) -> Result<Flow>,
     mut on_event: impl FnMut(Event),
 ) -> Result<RunReport> {
     let total = plan.range.end;

@@ -1,6 +1,6 @@
 //! Shards: a deterministic part of a sweep's grid for one task of many (`run --shard K/N`,
 //! or K and N from a Slurm array job or a Kubernetes indexed job), and `merge`, which joins
-//! the shards' CSVs into exactly the file one run of the whole grid writes.
+//! the shards' CSV or Parquet files into exactly the file one run of the whole grid writes.
 //!
 //! Shard K of N holds the instances `K n / N .. (K + 1) n / N` of a grid of n: contiguous, in
 //! instance order, every instance in exactly one shard, sizes within one of each other.
@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::output::meta::{self, RunMeta};
+use crate::output::parquet_sink::read_groups;
+use crate::output::{Format, ParquetSink};
 
 /// Shard `index` (from 0) of `count`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -216,6 +218,12 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<Merged> {
         )?;
         same("version", &first.meta.version, &p.meta.version)?;
         same("backend", &first.meta.backend, &p.meta.backend)?;
+        same("format", &first.meta.format, &p.meta.format)?;
+        same(
+            "row-group size",
+            &first.meta.row_group_rows.to_string(),
+            &p.meta.row_group_rows.to_string(),
+        )?;
         same(
             "shard count",
             &first.shard.count.to_string(),
@@ -246,7 +254,22 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<Merged> {
         )));
     }
     crate::output::csv_sink::prepare_output(out, force)?;
-    let (rows, bytes) = write_joined(out, &parts)?;
+    let mut parquet = None;
+    let (rows, bytes) = match Format::parse(&parts[0].meta.format) {
+        Some(Format::Csv) => write_joined(out, &parts)?,
+        Some(Format::Parquet) => {
+            let (rows, bytes, sink) = write_joined_parquet(out, &parts)?;
+            parquet = Some(sink);
+            (rows, bytes)
+        }
+        None => {
+            return Err(Error::Usage(format!(
+                "merge: {}: format = {:?} in its record: not one of csv, parquet",
+                parts[0].csv.display(),
+                parts[0].meta.format
+            )))
+        }
+    };
     let m = &parts[0].meta;
     let busy: f64 = parts.iter().map(|p| p.meta.wall_s - p.meta.setup_s).sum();
     let steps: f64 = parts
@@ -272,11 +295,47 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<Merged> {
         ..m.clone()
     };
     meta.write(out)?;
+    if let Some(mut sink) = parquet {
+        sink.clean_up()?;
+    }
     Ok(Merged {
         shards: count,
         rows,
         meta,
     })
+}
+
+/// Feed every shard's rows, in order, through one [`ParquetSink`] at `out`: the row groups
+/// of one run of the whole grid, and so its bytes. Returns (rows, bytes, the sink, whose
+/// parts go once the record is written).
+fn write_joined_parquet(out: &Path, parts: &[Part]) -> Result<(u64, u64, ParquetSink)> {
+    let swept = ParquetSink::swept_of(&parts[0].csv)?;
+    let mut sink = ParquetSink::create(out, &swept, parts[0].meta.row_group_rows)?;
+    let result = (|| -> Result<u64> {
+        let schema = sink.schema().clone();
+        for p in parts {
+            let n = read_groups(&p.csv, &schema, |cols, n| sink.append(cols, n))
+                .map_err(|e| Error::Usage(format!("merge: {e}")))?;
+            let want = p.meta.end_instance - p.meta.first_instance;
+            if n != want || p.meta.completed != want {
+                return Err(Error::Usage(format!(
+                    "merge: {}: {n} rows, but shard {} holds instances {}..{} ({want})",
+                    p.csv.display(),
+                    p.shard,
+                    p.meta.first_instance,
+                    p.meta.end_instance
+                )));
+            }
+        }
+        sink.finish()
+    })();
+    match result {
+        Ok(bytes) => Ok((sink.rows(), bytes, sink)),
+        Err(e) => {
+            let _ = sink.clean_up();
+            Err(e)
+        }
+    }
 }
 
 /// Write the header of the first shard and the rows of every shard to a file beside `out`,

@@ -12,7 +12,7 @@ use crate::backend::{Backend, SetupEvent};
 use crate::cpu::CpuBackend;
 use crate::error::{Error, Result};
 use crate::gpu::GpuBackend;
-use crate::output::{csv_sink, human, meta, CsvSink, RunMeta};
+use crate::output::{csv_sink, human, meta, CsvSink, Format, ParquetSink, RowSink, RunMeta};
 use crate::runner::{run_plan, Event, Flow, Plan, RunReport};
 use crate::shard::Shard;
 use crate::sweep::{Summary, Sweep};
@@ -61,6 +61,16 @@ pub fn default_output(sweep: &Sweep) -> PathBuf {
         });
         PathBuf::from("results").join(format!("{stem}.csv"))
     })
+}
+
+/// [`default_output`] for a results file in `format`: its extension that format's
+/// (`results/x.parquet`).
+pub fn default_output_in(sweep: &Sweep, format: Format) -> PathBuf {
+    let csv = default_output(sweep);
+    match format {
+        Format::Csv => csv,
+        Format::Parquet => csv.with_extension(format.as_str()),
+    }
 }
 
 /// The backend `choice` names (threads for the CPU, the adapter for the GPU); `note` hears
@@ -122,8 +132,12 @@ pub struct RunOptions {
     pub backend: BackendChoice,
     /// A GPU adapter by name.
     pub adapter: Option<String>,
-    /// The output CSV (None: [`default_output`], for a shard [`Shard::output_for`] of it).
+    /// The output file (None: [`default_output_in`], for a shard [`Shard::output_for`] of it).
     pub out: Option<PathBuf>,
+    /// The results file's format.
+    pub format: Format,
+    /// Parquet: rows per row group (None: [`crate::output::parquet_sink::ROW_GROUP_ROWS`]).
+    pub row_group: Option<u64>,
     /// Worker threads of the CPU reference (None: one per core).
     pub threads: Option<usize>,
     /// Replace an existing output (written aside, renamed over it when the run succeeds).
@@ -150,6 +164,8 @@ impl RunOptions {
             backend,
             adapter: None,
             out: None,
+            format: Format::Csv,
+            row_group: None,
             threads: None,
             force: false,
             resume: false,
@@ -281,6 +297,37 @@ fn choose_target(opts: &RunOptions, out: &Path) -> Result<(PathBuf, Option<RunMe
     Ok((out.to_path_buf(), None))
 }
 
+/// Rows per Parquet row group of a new run.
+fn row_group_rows(opts: &RunOptions) -> u64 {
+    opts.row_group
+        .unwrap_or(crate::output::parquet_sink::ROW_GROUP_ROWS)
+}
+
+/// Refuse to continue a run recorded in another format or row-group size.
+fn check_format(m: &RunMeta, opts: &RunOptions, target: &Path) -> Result<()> {
+    let refuse = |what: String| {
+        Err(Error::Usage(format!(
+            "{}: --resume: {what}; start afresh with --force",
+            RunMeta::path_for(target).display()
+        )))
+    };
+    if m.format != opts.format.as_str() {
+        return refuse(format!(
+            "the run writes {}, not {} (give --format {})",
+            m.format,
+            opts.format.as_str(),
+            m.format
+        ));
+    }
+    match opts.row_group {
+        Some(r) if opts.format == Format::Parquet && r != m.row_group_rows => refuse(format!(
+            "the run writes row groups of {} rows, not {r} (leave --row-group out)",
+            m.row_group_rows
+        )),
+        _ => Ok(()),
+    }
+}
+
 /// Refuse to continue a run recorded by another sweep, version, backend or shard.
 fn check_resumable(
     m: &RunMeta,
@@ -358,7 +405,7 @@ pub fn run(
     let out = match &opts.out {
         Some(p) => p.clone(),
         None => {
-            let whole = default_output(&sw);
+            let whole = default_output_in(&sw, opts.format);
             opts.shard.map(|s| s.output_for(&whole)).unwrap_or(whole)
         }
     };
@@ -381,6 +428,7 @@ pub fn run(
     }
     if let Some(m) = &previous {
         check_resumable(m, &sw, be.name(), &range, &target)?;
+        check_format(m, opts, &target)?;
     }
     let mut meta = match previous.clone() {
         Some(m) => RunMeta {
@@ -405,6 +453,11 @@ pub fn run(
             first_instance: range.start,
             end_instance: range.end,
             shard: opts.shard.map(|s| s.to_string()),
+            format: opts.format.as_str().into(),
+            row_group_rows: match opts.format {
+                Format::Csv => 0,
+                Format::Parquet => row_group_rows(opts),
+            },
             completed: 0,
             committed_bytes: 0,
             status: meta::RUNNING.into(),
@@ -434,10 +487,21 @@ pub fn run(
         });
     }
     meta.write(&target)?;
-    let mut sink = if resumed > 0 {
-        CsvSink::reopen(&target, meta.committed_bytes, resumed)?
-    } else {
-        CsvSink::create(&target, &sw.columns())?
+    let mut sink: Box<dyn RowSink> = match (opts.format, resumed > 0) {
+        (Format::Csv, true) => Box::new(CsvSink::reopen(&target, meta.committed_bytes, resumed)?),
+        (Format::Csv, false) => Box::new(CsvSink::create(&target, &sw.columns())?),
+        (Format::Parquet, true) => Box::new(ParquetSink::reopen(
+            &target,
+            &sw.columns(),
+            meta.row_group_rows,
+            meta.committed_bytes,
+            resumed,
+        )?),
+        (Format::Parquet, false) => Box::new(ParquetSink::create(
+            &target,
+            &sw.columns(),
+            meta.row_group_rows,
+        )?),
     };
     on_event(StudyEvent::Started {
         instances: len,
@@ -458,7 +522,7 @@ pub fn run(
     let result = stream(
         &sw,
         be.as_mut(),
-        &mut sink,
+        sink.as_mut(),
         &plan,
         &mut meta,
         opts,
@@ -477,7 +541,7 @@ pub fn run(
 fn stream(
     sw: &Sweep,
     be: &mut dyn Backend,
-    sink: &mut CsvSink,
+    sink: &mut dyn RowSink,
     plan: &Plan,
     meta: &mut RunMeta,
     opts: &RunOptions,
@@ -505,7 +569,12 @@ fn stream(
             meta.committed_bytes = bytes;
             meta.wall_s = wall_before + started.elapsed().as_secs_f64();
             meta.write(target)?;
-            if next == plan.range.start + plan.batch.min(len) && next < meta.end_instance {
+            // The size on the disk as the first batch measures it (a CSV's: Parquet's rows
+            // are in their final form only when a row group is full).
+            if next == plan.range.start + plan.batch.min(len)
+                && next < meta.end_instance
+                && meta.format == Format::Csv.as_str()
+            {
                 let done = next - plan.range.start;
                 let per_row = (bytes - header_bytes) as f64 / done.max(1) as f64;
                 size_note.set(Some(format!(
@@ -542,8 +611,13 @@ fn stream(
                 meta::COMPLETE
             }
             .into();
+            if !report.interrupted {
+                // The finished file (Parquet: its groups joined) before the record says so.
+                meta.committed_bytes = sink.finish()?;
+            }
             meta.write(target)?;
             if !report.interrupted {
+                sink.clean_up()?;
                 finish_aside(target, out)?;
                 // The figures the sweep file declares ([[plot]]), beside the CSV.
                 for d in crate::plot::draw_declared(&sw.plots, out)? {
@@ -574,10 +648,13 @@ fn stream(
 
 /// A failed run's file cut back to its last commit (nothing half-written stays; the sink is
 /// dropped first, so that nothing it still buffers lands after the cut), and its record.
-fn record_failure(sink: CsvSink, meta: &RunMeta, target: &Path) {
+fn record_failure(sink: Box<dyn RowSink>, meta: &RunMeta, target: &Path) {
     drop(sink);
-    if let Ok(f) = std::fs::OpenOptions::new().write(true).open(target) {
-        let _ = f.set_len(meta.committed_bytes).and_then(|_| f.sync_data());
+    // A Parquet run's row log is cut on `--resume` (its file is made only at the end).
+    if meta.format == Format::Csv.as_str() {
+        if let Ok(f) = std::fs::OpenOptions::new().write(true).open(target) {
+            let _ = f.set_len(meta.committed_bytes).and_then(|_| f.sync_data());
+        }
     }
     let _ = meta.write(target);
 }
@@ -774,6 +851,14 @@ fn run_ramp(
     on_event: &mut dyn FnMut(StudyEvent),
 ) -> Result<RunOutcome> {
     use crate::analysis::ramp;
+    if opts.format != Format::Csv {
+        return Err(Error::Usage(format!(
+            "{}: a sweep with [ramp] writes CSV (its rows and .jumps.csv): --format {} is not \
+             supported for it",
+            sw.path.display(),
+            opts.format.as_str()
+        )));
+    }
     if opts.shard.is_some() || opts.resume {
         return Err(Error::Usage(format!(
             "{}: a sweep with [ramp] runs whole (each grid point's walk carries its state from \

@@ -468,3 +468,288 @@ fn a_sweep_of_1e15_instances_is_refused_in_one_line_and_validate_samples_it() {
     );
     assert!(text.contains("output:"), "{text}");
 }
+
+/// Parquet runs below: row groups of 64 rows, so that 1,200 rows make 19 of them and
+/// batches of 16 and shards of 400 straddle their ends.
+const GROUP: &str = "64";
+
+/// `run SWEEP --format parquet --row-group 64 --out OUT ARGS`.
+fn parquet_args<'a>(sweep: &'a str, out: &'a str, more: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec![
+        "run",
+        sweep,
+        "--out",
+        out,
+        "--format",
+        "parquet",
+        "--row-group",
+        GROUP,
+    ];
+    a.extend_from_slice(more);
+    a
+}
+
+/// Every row of a Parquet file as (column name, value).
+fn parquet_rows(path: &Path) -> Vec<Vec<(String, parquet::record::Field)>> {
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    let reader = SerializedFileReader::new(std::fs::File::open(path).unwrap()).unwrap();
+    reader
+        .get_row_iter(None)
+        .unwrap()
+        .map(|row| {
+            row.unwrap()
+                .get_column_iter()
+                .map(|(n, f)| (n.clone(), f.clone()))
+                .collect()
+        })
+        .collect()
+}
+
+/// A CSV cell and the Parquet value of the same row and column: the same number (bit for
+/// bit, NaN for NaN), count, flag or word, null where the CSV writes NaN for a category.
+fn same_cell(csv: &str, pq: &parquet::record::Field) -> bool {
+    use parquet::record::Field;
+    match pq {
+        Field::Long(v) => csv.parse::<i64>() == Ok(*v),
+        Field::Double(v) => {
+            let c: f64 = csv.parse().unwrap_or_else(|_| panic!("{csv} is no number"));
+            c.to_bits() == v.to_bits() || (c.is_nan() && v.is_nan())
+        }
+        Field::Bool(b) => csv == if *b { "1" } else { "0" },
+        Field::Str(s) => csv == s && s != "NaN",
+        Field::Null => csv == "NaN",
+        _ => false,
+    }
+}
+
+#[test]
+fn a_parquet_run_holds_the_csv_runs_values_in_typed_columns() {
+    use parquet::basic::{Encoding, LogicalType, Repetition, Type as Physical};
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    // With material (every regime a word) and without (every regime null).
+    let bare: String = MANY
+        .lines()
+        .filter(|l| {
+            ![
+                "[material",
+                "mass",
+                "contact",
+                "restitution",
+                "static",
+                "sliding",
+            ]
+            .iter()
+            .any(|k| l.starts_with(k))
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let (dir, _) = temp_with("many.toml", MANY);
+    let d = dir.path();
+    std::fs::write(d.join("bare.toml"), bare).unwrap();
+    let mut nulls = 0;
+    for sweep in ["many.toml", "bare.toml"] {
+        let o = run_in(d, &["run", sweep, "--out", "r.csv", "--force"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = run_in(d, &parquet_args(sweep, "r.parquet", &["--force"]));
+        assert!(o.status.success(), "{}", stderr(&o));
+        let mut csv = csv::Reader::from_path(d.join("r.csv")).unwrap();
+        let header: Vec<String> = csv.headers().unwrap().iter().map(String::from).collect();
+        let rows = parquet_rows(&d.join("r.parquet"));
+        let mut n = 0;
+        for (record, row) in csv.records().zip(&rows) {
+            let record = record.unwrap();
+            let names: Vec<&String> = row.iter().map(|(name, _)| name).collect();
+            assert_eq!(
+                names,
+                header.iter().collect::<Vec<_>>(),
+                "the CSV's columns"
+            );
+            for ((name, value), text) in row.iter().zip(record.iter()) {
+                assert!(
+                    same_cell(text, value),
+                    "{sweep} row {n} {name}: CSV {text}, Parquet {value:?}"
+                );
+                nulls += usize::from(matches!(value, parquet::record::Field::Null));
+            }
+            n += 1;
+        }
+        assert_eq!((n, rows.len()), (1200, 1200), "{sweep}");
+        // The types, the row groups, and the categories dictionary-encoded.
+        let reader =
+            SerializedFileReader::new(std::fs::File::open(d.join("r.parquet")).unwrap()).unwrap();
+        let meta = reader.metadata();
+        assert_eq!(meta.num_row_groups(), 19);
+        assert!((0..18).all(|g| meta.row_group(g).num_rows() == 64));
+        let schema = meta.file_metadata().schema_descr();
+        let kind = |name: &str| {
+            let k = (0..schema.num_columns())
+                .find(|&k| schema.column(k).name() == name)
+                .unwrap_or_else(|| panic!("no column {name}"));
+            let c = schema.column(k);
+            let encodings: Vec<Encoding> = meta.row_group(0).column(k).encodings().collect();
+            let nullable = c.self_type().get_basic_info().repetition() == Repetition::OPTIONAL;
+            (
+                c.physical_type(),
+                c.logical_type_ref().cloned(),
+                nullable,
+                encodings,
+            )
+        };
+        for (name, physical) in [
+            ("instance", Physical::INT64),
+            ("machine.amplitude", Physical::DOUBLE),
+            ("transport_speed", Physical::DOUBLE),
+            ("period", Physical::INT64),
+            ("nonfinite", Physical::BOOLEAN),
+        ] {
+            let (p, logical, nullable, _) = kind(name);
+            assert_eq!((p, logical, nullable), (physical, None, false), "{name}");
+        }
+        for name in ["regime", "direction"] {
+            let (p, logical, nullable, encodings) = kind(name);
+            assert_eq!(
+                (p, logical, nullable),
+                (Physical::BYTE_ARRAY, Some(LogicalType::String), true),
+                "{name}"
+            );
+            assert!(
+                encodings.contains(&Encoding::RLE_DICTIONARY),
+                "{name}: {encodings:?}"
+            );
+        }
+    }
+    assert!(
+        nulls >= 2400,
+        "the bare sweep's regime and direction are null: {nulls}"
+    );
+    assert!(
+        !d.join("r.parquet.parts").exists(),
+        "the parts go at the end"
+    );
+}
+
+#[test]
+fn parquet_kill_9_then_resume_gives_the_bytes_of_an_uninterrupted_run() {
+    let (dir, _) = temp_with("many.toml", MANY);
+    let d = dir.path();
+    let t0 = Instant::now();
+    let whole = run_in(
+        d,
+        &parquet_args("many.toml", "whole.parquet", &["--batch", "16"]),
+    );
+    assert!(whole.status.success(), "{}", stderr(&whole));
+    let t_whole = t0.elapsed().as_secs_f64();
+    let reference = std::fs::read(d.join("whole.parquet")).unwrap();
+    // Another batch size makes the same bytes: the row groups are fixed.
+    let other = run_in(
+        d,
+        &parquet_args("many.toml", "other.parquet", &["--batch", "50"]),
+    );
+    assert!(other.status.success(), "{}", stderr(&other));
+    assert!(std::fs::read(d.join("other.parquet")).unwrap() == reference);
+    let out = d.join("killed.parquet");
+    let args = parquet_args(
+        "many.toml",
+        "killed.parquet",
+        &["--batch", "16", "--resume"],
+    );
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    let (mut kills, mut partial) = (0, 0);
+    for _ in 0..8 {
+        let mut child = spawn(d, &args);
+        let delay = rng.gen_range(0.0..2.0 * t_whole / 8.0);
+        std::thread::sleep(Duration::from_secs_f64(delay));
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        signal(&child, "-KILL");
+        child.wait().unwrap();
+        kills += 1;
+        if let Some(m) = RunMeta::read(&out).unwrap() {
+            if m.completed > 0 && m.completed < 1200 {
+                partial += 1;
+                // The committed row groups are in their parts, each a readable file.
+                for g in 0..m.completed / 64 {
+                    let part = d.join(format!("killed.parquet.parts/group-{g:06}.parquet"));
+                    assert_eq!(parquet_rows(&part).len(), 64, "{}", part.display());
+                }
+            }
+        }
+    }
+    let last = run_in(d, &args);
+    assert!(last.status.success(), "{}", stderr(&last));
+    assert!(
+        std::fs::read(&out).unwrap() == reference,
+        "resumed Parquet differs from the whole run"
+    );
+    let m = record(&out);
+    assert_eq!((m.status.as_str(), m.completed), ("complete", 1200));
+    assert_eq!((m.format.as_str(), m.row_group_rows), ("parquet", 64));
+    assert_eq!(m.committed_bytes, reference.len() as u64);
+    assert!(!d.join("killed.parquet.parts").exists());
+    assert!(
+        kills >= 4 && partial >= 2,
+        "kills {kills}, mid-run {partial}"
+    );
+    // The format is the record's: resuming it as CSV is refused in one line.
+    let o = run_in(
+        d,
+        &["run", "many.toml", "--out", "killed.parquet", "--resume"],
+    );
+    refused(
+        &o,
+        "the run writes parquet, not csv (give --format parquet)",
+    );
+}
+
+#[test]
+fn parquet_shards_merge_into_the_bytes_of_one_run_and_foreign_formats_are_refused() {
+    let (dir, _) = temp_with("many.toml", MANY);
+    let d = dir.path();
+    let o = run_in(d, &parquet_args("many.toml", "whole.parquet", &[]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let whole = std::fs::read(d.join("whole.parquet")).unwrap();
+    let shard = |k: u64| -> String {
+        let out = format!("s{k}.parquet");
+        let spec = format!("{k}/3");
+        let o = run_in(
+            d,
+            &parquet_args("many.toml", &out, &["--shard", &spec, "--batch", "48"]),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        out
+    };
+    let (s0, s1, s2) = (shard(0), shard(1), shard(2));
+    let merge = |out: &str, parts: &[&str]| {
+        let mut a = vec!["merge", out];
+        a.extend_from_slice(parts);
+        run_in(d, &a)
+    };
+    let o = merge("merged.parquet", &[&s2, &s0, &s1]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read(d.join("merged.parquet")).unwrap() == whole,
+        "merged != whole run"
+    );
+    let m = record(&d.join("merged.parquet"));
+    assert_eq!(
+        (m.status.as_str(), m.completed, m.format.as_str()),
+        ("complete", 1200, "parquet")
+    );
+    assert!(!d.join("merged.parquet.parts").exists());
+    refused(&merge("m2.parquet", &[&s0, &s2]), "shards missing of 3: 1");
+    let csv1 = shard_run(d, "many.toml", 1, 3);
+    refused(
+        &merge("m2.parquet", &[&s0, csv1.to_str().unwrap(), &s2]),
+        "a foreign shard: format csv",
+    );
+    assert!(
+        !d.join("m2.parquet").exists(),
+        "a refused merge writes nothing"
+    );
+    // A format that is not one: one line naming those there are.
+    refused(
+        &run_in(d, &["run", "many.toml", "--format", "xml"]),
+        "--format xml: must be one of csv, parquet",
+    );
+}

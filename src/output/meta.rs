@@ -50,10 +50,18 @@ pub struct RunMeta {
     /// `K/N` for shard K (from 0) of N, absent for a whole run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shard: Option<String>,
-    /// Rows committed to the CSV (flushed and synced), from `first_instance` on.
+    /// `csv` or `parquet` ([`crate::output::Format`]); records without it are CSV.
+    #[serde(default = "csv")]
+    pub format: String,
+    /// Parquet: rows per row group (the file's bytes depend on it).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub row_group_rows: u64,
+    /// Rows committed to the results file (flushed and synced), from `first_instance` on.
     pub completed: u64,
     /// Length of the CSV in bytes up to the last committed row (header included); anything
-    /// after it is a batch that was being written and is cut off on `--resume`.
+    /// after it is a batch that was being written and is cut off on `--resume`. Parquet: the
+    /// committed length of the row log in `<file>.parts/` while running, the file's length
+    /// once complete.
     #[serde(default)]
     pub committed_bytes: u64,
     /// `running`, `complete`, `interrupted` or `failed`.
@@ -71,6 +79,14 @@ pub struct RunMeta {
     /// over from a batch on), one line each.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+}
+
+fn csv() -> String {
+    "csv".into()
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 impl RunMeta {
