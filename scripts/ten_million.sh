@@ -1,13 +1,18 @@
 #!/usr/bin/env bash
 # A 10-million-instance sweep of short runs, to show that memory stays bounded whatever the
 # sweep's size: the grid is never materialised, instances go through the backend in chunks and
-# the rows stream to the CSV. Prints the peak resident memory from /usr/bin/time -v.
-# Not run by CI (it writes about 3 GB of CSV); CI runs the same path at a small size.
+# the rows stream to the results file. Prints the peak resident memory from /usr/bin/time -v.
+# Not run by CI (it writes about 3 GB of CSV, 1 GB of Parquet); CI runs the same path at a
+# small size.
 #
-#   scripts/ten_million.sh [BACKEND] [OUT_DIR]      BACKEND: gpu (default), auto or cpu
+#   scripts/ten_million.sh [BACKEND] [OUT_DIR] [FORMAT] [ANGLES]
+#   BACKEND: gpu (default), auto or cpu; FORMAT: csv (default) or parquet;
+#   ANGLES: vibration angles in the grid, 100 (default: 10^7 instances) or 10 (10^6)
 set -euo pipefail
 backend=${1:-gpu}
 out=${2:-/tmp/vibrosweep-10m}
+format=${3:-csv}
+angles=${4:-100}
 mkdir -p "$out"
 cat > "$out/ten_million.toml" <<'TOML'
 # 10,000,000 instances: 100 frequencies x 100 amplitudes x 100 angles x 10 frictions,
@@ -38,16 +43,18 @@ key = "machine.amplitude"
 linspace = [0.1e-3, 3.0e-3, 100]
 [[axis]]
 key = "machine.vibration_angle"
-linspace = [5.0, 85.0, 100]
+linspace = [5.0, 85.0, ANGLES]
 [[axis]]
 zip = [
   { key = "material.friction.sliding", linspace = [0.1, 0.55, 10] },
   { key = "material.friction.static", linspace = [0.12, 0.66, 10] },
 ]
 TOML
+sed -i "s/ANGLES/$angles/" "$out/ten_million.toml"
 cargo build --release --quiet
 /usr/bin/time -v ./target/release/vibrosweep run "$out/ten_million.toml" --backend "$backend" \
-    --out "$out/ten_million.csv" --force 2> "$out/time.txt" || { cat "$out/time.txt"; exit 1; }
+    --format "$format" --out "$out/ten_million.$format" --force 2> "$out/time.txt" ||
+    { cat "$out/time.txt"; exit 1; }
 grep -E "vibrosweep:|Maximum resident set size|Elapsed" "$out/time.txt"
-rows=$(($(wc -l < "$out/ten_million.csv") - 1))
-echo "rows written: $rows"
+echo "rows written: $(sed -n 's/^completed = //p' "$out/ten_million.$format.meta.toml")," \
+    "$(stat -c %s "$out/ten_million.$format") bytes"

@@ -600,6 +600,14 @@ fn stream(
             }
         },
     );
+    // The finished file (Parquet: its row groups joined) before the record says complete;
+    // where that fails, the run failed and its committed rows stay for --resume.
+    let result = result.and_then(|report| {
+        if !report.interrupted {
+            meta.committed_bytes = sink.finish()?;
+        }
+        Ok(report)
+    });
     meta.wall_s = wall_before + started.elapsed().as_secs_f64();
     match result {
         Ok(report) => {
@@ -611,10 +619,6 @@ fn stream(
                 meta::COMPLETE
             }
             .into();
-            if !report.interrupted {
-                // The finished file (Parquet: its groups joined) before the record says so.
-                meta.committed_bytes = sink.finish()?;
-            }
             meta.write(target)?;
             if !report.interrupted {
                 sink.clean_up()?;
@@ -640,7 +644,15 @@ fn stream(
             meta.error = Some(error.to_string());
             Err(RunFailure {
                 error,
-                written: Some((meta.completed, target.to_path_buf())),
+                // A Parquet run's committed rows are in its parts until it completes.
+                written: Some((
+                    meta.completed,
+                    if meta.format == Format::Parquet.as_str() {
+                        crate::output::parquet_sink::parts_dir(target)
+                    } else {
+                        target.to_path_buf()
+                    },
+                )),
             })
         }
     }

@@ -753,3 +753,41 @@ fn parquet_shards_merge_into_the_bytes_of_one_run_and_foreign_formats_are_refuse
         "--format xml: must be one of csv, parquet",
     );
 }
+
+#[test]
+fn a_forced_parquet_run_failing_at_its_join_keeps_the_old_file_and_resumes_to_its_bytes() {
+    let (dir, _) = temp_with("many.toml", MANY);
+    let d = dir.path();
+    let o = run_in(d, &parquet_args("many.toml", "r.parquet", &[]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let old = std::fs::read(d.join("r.parquet")).unwrap();
+    assert!(old.len() > 150 << 10, "{} bytes", old.len());
+    // 150 KiB of file: every row group's part fits, the joined file does not.
+    let o = run_limited(
+        d,
+        150,
+        &parquet_args("many.toml", "r.parquet", &["--force", "--batch", "16"]),
+    );
+    failed_with(&o, "r.parquet.new.joining: cannot write");
+    assert!(
+        std::fs::read(d.join("r.parquet")).unwrap() == old,
+        "old file kept"
+    );
+    let m = record(&d.join("r.parquet.new"));
+    assert_eq!((m.status.as_str(), m.completed), ("failed", 1200));
+    // --resume takes the run aside up, joins it and puts it in place.
+    let o = run_in(
+        d,
+        &parquet_args("many.toml", "r.parquet", &["--resume", "--batch", "16"]),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::read(d.join("r.parquet")).unwrap() == old);
+    assert_eq!(record(&d.join("r.parquet")).status, "complete");
+    for gone in [
+        "r.parquet.new",
+        "r.parquet.new.parts",
+        "r.parquet.new.meta.toml",
+    ] {
+        assert!(!d.join(gone).exists(), "{gone}");
+    }
+}
