@@ -242,7 +242,7 @@ fn schema_and_properties(
             env!("CARGO_PKG_VERSION")
         ));
     for (k, (name, kind)) in cols.iter().enumerate() {
-        let metric = k > cols.len() - METRIC_COLUMNS.len() - 1;
+        let metric = k >= cols.len() - METRIC_COLUMNS.len();
         let (physical, logical, repetition) = match kind {
             Kind::Int => (PhysicalType::INT64, None, Repetition::REQUIRED),
             Kind::Real => (PhysicalType::DOUBLE, None, Repetition::REQUIRED),
