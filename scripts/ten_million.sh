@@ -8,6 +8,7 @@
 #   scripts/ten_million.sh [BACKEND] [OUT_DIR] [FORMAT] [ANGLES]
 #   BACKEND: gpu (default), auto or cpu; FORMAT: csv (default) or parquet;
 #   ANGLES: vibration angles in the grid, 100 (default: 10^7 instances) or 10 (10^6)
+#   VIBROSWEEP_BIN=path: run that binary instead of building the release one
 set -euo pipefail
 backend=${1:-gpu}
 out=${2:-/tmp/vibrosweep-10m}
@@ -51,8 +52,13 @@ zip = [
 ]
 TOML
 sed -i "s/ANGLES/$angles/" "$out/ten_million.toml"
-cargo build --release --quiet
-/usr/bin/time -v ./target/release/vibrosweep run "$out/ten_million.toml" --backend "$backend" \
+# VIBROSWEEP_BIN: a vibrosweep binary already built (default: this checkout's release build).
+bin=${VIBROSWEEP_BIN:-}
+if [ -z "$bin" ]; then
+    cargo build --release --quiet
+    bin=./target/release/vibrosweep
+fi
+/usr/bin/time -v "$bin" run "$out/ten_million.toml" --backend "$backend" \
     --format "$format" --out "$out/ten_million.$format" --force 2> "$out/time.txt" ||
     { cat "$out/time.txt"; exit 1; }
 grep -E "vibrosweep:|Maximum resident set size|Elapsed" "$out/time.txt"

@@ -7,6 +7,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -393,7 +394,22 @@ fn draw<DB: DrawingBackend>(
             ))
             .map_err(err)?;
     }
-    // Legend: one entry per line colour (when several), then the branch styles.
+    let corner = free_corner(
+        fig.curves.iter().flat_map(|c| c.points.iter().copied()),
+        (x0 - pad, x1 + pad),
+        (lo, hi),
+        fig.captions.iter().filter(|c| !c.is_empty()).count() + 2,
+    );
+    legend(&mut chart, fig, corner)
+}
+
+/// The legend: one entry per line colour (when several), then the branch styles.
+fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    fig: &RampFigure,
+    corner: SeriesLabelPosition,
+) -> DrawResult<()> {
+    let colour = |line: usize| LINE_COLOURS[line % LINE_COLOURS.len()];
     for (k, caption) in fig
         .captions
         .iter()
@@ -424,12 +440,7 @@ fn draw<DB: DrawingBackend>(
         });
     chart
         .configure_series_labels()
-        .position(free_corner(
-            fig.curves.iter().flat_map(|c| c.points.iter().copied()),
-            (x0 - pad, x1 + pad),
-            (lo, hi),
-            fig.captions.iter().filter(|c| !c.is_empty()).count() + 2,
-        ))
+        .position(corner)
         .label_font((FONT, 14))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
