@@ -779,52 +779,6 @@ pub fn auto_choice(
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::gpu::AdapterSummary;
-    use crate::sweep::Summary;
-
-    fn adapter(name: &str, software: bool) -> AdapterSummary {
-        AdapterSummary {
-            name: name.into(),
-            backend: "Vulkan".into(),
-            device_type: if software { "Cpu" } else { "DiscreteGpu" }.into(),
-            driver: String::new(),
-            is_software: software,
-            limits: String::new(),
-        }
-    }
-
-    #[test]
-    fn auto_takes_software_only_for_kinematic_lumps() {
-        let lumps = Summary {
-            instances: 10,
-            kinematic_lump: 10,
-            ..Default::default()
-        };
-        let mixed = Summary {
-            instances: 10,
-            kinematic_lump: 9,
-            ..Default::default()
-        };
-        let soft = [adapter("llvmpipe", true)];
-        let both = [adapter("RTX", false), adapter("llvmpipe", true)];
-        let gpu = |c: AutoChoice| match c {
-            AutoChoice::Gpu { adapter, .. } => Some(adapter),
-            AutoChoice::Cpu { .. } => None,
-        };
-        assert_eq!(gpu(auto_choice(&soft, &lumps)).as_deref(), Some("llvmpipe"));
-        assert_eq!(gpu(auto_choice(&soft, &mixed)), None);
-        assert_eq!(gpu(auto_choice(&both, &mixed)).as_deref(), Some("RTX"));
-        assert_eq!(gpu(auto_choice(&[], &lumps)), None);
-        match auto_choice(&soft, &mixed) {
-            AutoChoice::Cpu { why } => assert!(why.contains("1 of 10"), "{why}"),
-            other => panic!("{other:?}"),
-        }
-    }
-}
-
 /// The run record of a new run of `range` (of `n` instances) on `be`.
 fn new_record(
     opts: &RunOptions,
@@ -974,4 +928,50 @@ fn run_ramp(
         rows: done.rows,
         of: rows,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::AdapterSummary;
+    use crate::sweep::Summary;
+
+    fn adapter(name: &str, software: bool) -> AdapterSummary {
+        AdapterSummary {
+            name: name.into(),
+            backend: "Vulkan".into(),
+            device_type: if software { "Cpu" } else { "DiscreteGpu" }.into(),
+            driver: String::new(),
+            is_software: software,
+            limits: String::new(),
+        }
+    }
+
+    #[test]
+    fn auto_takes_software_only_for_kinematic_lumps() {
+        let lumps = Summary {
+            instances: 10,
+            kinematic_lump: 10,
+            ..Default::default()
+        };
+        let mixed = Summary {
+            instances: 10,
+            kinematic_lump: 9,
+            ..Default::default()
+        };
+        let soft = [adapter("llvmpipe", true)];
+        let both = [adapter("RTX", false), adapter("llvmpipe", true)];
+        let gpu = |c: AutoChoice| match c {
+            AutoChoice::Gpu { adapter, .. } => Some(adapter),
+            AutoChoice::Cpu { .. } => None,
+        };
+        assert_eq!(gpu(auto_choice(&soft, &lumps)).as_deref(), Some("llvmpipe"));
+        assert_eq!(gpu(auto_choice(&soft, &mixed)), None);
+        assert_eq!(gpu(auto_choice(&both, &mixed)).as_deref(), Some("RTX"));
+        assert_eq!(gpu(auto_choice(&[], &lumps)), None);
+        match auto_choice(&soft, &mixed) {
+            AutoChoice::Cpu { why } => assert!(why.contains("1 of 10"), "{why}"),
+            other => panic!("{other:?}"),
+        }
+    }
 }
