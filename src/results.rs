@@ -93,34 +93,99 @@ pub fn is_swept(column: &str) -> bool {
     scalar_key(column).is_some() || column == "initial"
 }
 
+/// The header and rows of a results CSV, as text.
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
+    let bad = |reason: String| Error::Usage(format!("{}: {reason}", path.display()));
+    let mut reader = csv::Reader::from_path(path).map_err(|e| match e.kind() {
+        csv::ErrorKind::Io(_) => bad("cannot read the results file".into()),
+        _ => bad(format!("not a results CSV: {e}")),
+    })?;
+    let columns: Vec<String> = reader
+        .headers()
+        .map_err(|e| bad(format!("not a results CSV: {e}")))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let mut rows = Vec::new();
+    for (i, rec) in reader.records().enumerate() {
+        let rec = rec.map_err(|e| bad(format!("row {}: {e}", i + 1)))?;
+        rows.push(rec.iter().map(str::to_string).collect::<Vec<_>>());
+    }
+    Ok((columns, rows))
+}
+
+/// True for a file that starts with Parquet's magic bytes.
+fn is_parquet(path: &Path) -> bool {
+    use std::io::Read;
+    let mut magic = [0u8; 4];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .is_ok()
+        && &magic == b"PAR1"
+}
+
+/// The header and rows of a Parquet results file (`run --format parquet`), each cell as the
+/// CSV writes it: counts as integers, flags 0/1, a null category `NaN`, reals as the shortest
+/// text of the stored double.
+fn read_parquet(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::Field;
+    let bad = |reason: String| Error::Usage(format!("{}: {reason}", path.display()));
+    let file = std::fs::File::open(path).map_err(|_| bad("cannot read the results file".into()))?;
+    let reader =
+        SerializedFileReader::new(file).map_err(|e| bad(format!("not a Parquet file: {e}")))?;
+    let columns: Vec<String> = reader
+        .metadata()
+        .file_metadata()
+        .schema_descr()
+        .columns()
+        .iter()
+        .map(|c| c.name().to_string())
+        .collect();
+    let mut rows = Vec::new();
+    let iter = reader
+        .get_row_iter(None)
+        .map_err(|e| bad(format!("not a results file: {e}")))?;
+    for (i, row) in iter.enumerate() {
+        let row = row.map_err(|e| bad(format!("row {}: {e}", i + 1)))?;
+        rows.push(
+            row.get_column_iter()
+                .map(|(_, f)| match f {
+                    Field::Null => "NaN".to_string(),
+                    Field::Bool(b) => if *b { "1" } else { "0" }.to_string(),
+                    Field::Long(v) => v.to_string(),
+                    Field::Int(v) => v.to_string(),
+                    Field::Double(v) => crate::output::csv_sink::format_real(*v),
+                    Field::Float(v) => crate::output::csv_sink::format_real(*v as f64),
+                    Field::Str(s) => s.clone(),
+                    other => other.to_string(),
+                })
+                .collect(),
+        );
+    }
+    Ok((columns, rows))
+}
+
 /// A cell as a number: NaN for `NaN`, an empty cell or a word.
 pub fn number(cell: &str) -> f64 {
     cell.trim().parse().unwrap_or(f64::NAN)
 }
 
 impl Table {
-    /// Read a results CSV: every row, the axes and each row's grid position.
+    /// Read a results file (CSV, or Parquet by its magic bytes): every row, the axes and each
+    /// row's grid position.
     pub fn load(path: &Path) -> Result<Table> {
         let bad = |reason: String| Error::Usage(format!("{}: {reason}", path.display()));
-        let mut reader = csv::Reader::from_path(path).map_err(|e| match e.kind() {
-            csv::ErrorKind::Io(_) => bad("cannot read the results file".into()),
-            _ => bad(format!("not a results CSV: {e}")),
-        })?;
-        let columns: Vec<String> = reader
-            .headers()
-            .map_err(|e| bad(format!("not a results CSV: {e}")))?
-            .iter()
-            .map(str::to_string)
-            .collect();
+        let (columns, rows) = if is_parquet(path) {
+            read_parquet(path)?
+        } else {
+            read_csv(path)?
+        };
         if columns.first().map(String::as_str) != Some("instance") {
             return Err(bad(
-                "not a results CSV of `vibrosweep run` (its first column is not `instance`)".into(),
+                "not a results file of `vibrosweep run` (its first column is not `instance`)"
+                    .into(),
             ));
-        }
-        let mut rows = Vec::new();
-        for (i, rec) in reader.records().enumerate() {
-            let rec = rec.map_err(|e| bad(format!("row {}: {e}", i + 1)))?;
-            rows.push(rec.iter().map(str::to_string).collect::<Vec<_>>());
         }
         if rows.is_empty() {
             return Err(bad("the results file has no rows".into()));

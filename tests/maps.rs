@@ -960,3 +960,28 @@ fn a_basin_diagram_draws_every_attractor_of_every_point() {
         assert!(e.contains(needle), "{e}");
     }
 }
+
+#[test]
+fn parquet_results_draw_the_figures_and_regions_of_the_csv() {
+    let text = format!("{SMALL}\n[[plot]]\nmetric = \"transport_speed\"\nfile = \"speed.png\"\n");
+    let (dir, sweep) = temp_with("pq.toml", &text);
+    let s = sweep.to_str().unwrap();
+    let mut figures = Vec::new();
+    for (out, format) in [("r.csv", "csv"), ("r.parquet", "parquet")] {
+        let o = run_in(dir.path(), &["run", s, "--out", out, "--format", format]);
+        assert!(o.status.success(), "{format}: {}", stderr(&o));
+        figures.push(std::fs::read(dir.path().join("speed.png")).unwrap());
+        let o = run_in(
+            dir.path(),
+            &["regions", out, "--out", &format!("{format}.regions.csv")],
+        );
+        assert!(o.status.success(), "{format}: {}", stderr(&o));
+    }
+    // The same rows read back from either file: the same picture and the same regions.
+    assert!(figures[0] == figures[1], "the declared figure differs");
+    let regions = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap();
+    assert_eq!(regions("csv.regions.csv"), regions("parquet.regions.csv"));
+    let csv = Table::load(&dir.path().join("r.csv")).unwrap();
+    let pq = Table::load(&dir.path().join("r.parquet")).unwrap();
+    assert_eq!((csv.columns, csv.axes), (pq.columns, pq.axes));
+}
