@@ -10,7 +10,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::colour::category_colour;
-use super::draw::{err, DrawResult};
+use super::draw::{err, head, padded, DrawResult};
 use super::{display_unit, snap, with_unit, AxisView, ImageFormat, PlotKind, PlotOutcome};
 use super::{one_axis, stem_of, OneAxis, PlotRequest, Scale, FONT};
 use crate::error::{Error, Result};
@@ -231,21 +231,12 @@ fn draw<DB: DrawingBackend>(
     fig: &BasinFigure,
     scale: Option<&Scale>,
 ) -> DrawResult<()> {
-    root.fill(&WHITE).map_err(err)?;
-    let (head, body) = root.split_vertically(70);
-    head.draw(&Text::new(
-        fig.title.clone(),
-        (16, 10),
-        (FONT, 24).into_font(),
-    ))
-    .map_err(err)?;
-    let mut sub =
-        String::from("above: each attractor's speed, dot area = basin share; below: the shares");
-    if !fig.subtitle.is_empty() {
-        sub = format!("where {}; {sub}", fig.subtitle);
-    }
-    head.draw(&Text::new(sub, (16, 42), (FONT, 16).into_font()))
-        .map_err(err)?;
+    let body = head(
+        root,
+        &fig.title,
+        &fig.subtitle,
+        "above: each attractor's speed, dot area = basin share; below: the shares",
+    )?;
     let (plots, legend) = body.split_horizontally(body.dim_in_pixel().0 - 190);
     let (upper, lower) = plots.split_vertically(plots.dim_in_pixel().1 * 3 / 5);
     let c = &fig.x.coords;
@@ -258,17 +249,7 @@ fn draw<DB: DrawingBackend>(
     let pad = 0.6 * step;
     let fx = |v: &f64| fig.x.tick(*v);
     // Speeds.
-    let (lo, hi) = match scale {
-        Some(s) if s.max > s.min => {
-            let p = 0.08 * (s.max - s.min);
-            (s.min - p, s.max + p)
-        }
-        Some(s) => (
-            s.min - 0.5 * s.min.abs().max(1e-30),
-            s.max + 0.5 * s.max.abs().max(1e-30),
-        ),
-        None => (0.0, 1.0),
-    };
+    let (lo, hi) = padded(scale, 0.08);
     let (factor, shown) = display_unit("m/s", lo.abs().max(hi.abs()));
     let fy = |v: &f64| short_number(snap(*v, lo.abs().max(hi.abs())) * factor);
     let mut chart = ChartBuilder::on(&upper)

@@ -7,7 +7,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::draw::{err, DrawResult};
+use super::draw::{err, head, padded, DrawResult};
 use super::{display_unit, snap, with_unit, AxisView, ImageFormat, PlotKind, PlotOutcome};
 use super::{one_axis, stem_of, OneAxis, PlotRequest, Scale, FONT};
 use crate::error::{Error, Result};
@@ -187,33 +187,8 @@ fn draw<DB: DrawingBackend>(
     title: &str,
     scale: Option<&Scale>,
 ) -> DrawResult<()> {
-    root.fill(&WHITE).map_err(err)?;
-    let (head, body) = root.split_vertically(70);
-    head.draw(&Text::new(
-        title.to_string(),
-        (16, 10),
-        (FONT, 24).into_font(),
-    ))
-    .map_err(err)?;
-    if !pts.subtitle.is_empty() {
-        head.draw(&Text::new(
-            format!("where {}", pts.subtitle),
-            (16, 42),
-            (FONT, 16).into_font(),
-        ))
-        .map_err(err)?;
-    }
-    let (lo, hi) = match scale {
-        Some(s) if s.max > s.min => {
-            let pad = 0.05 * (s.max - s.min);
-            (s.min - pad, s.max + pad)
-        }
-        Some(s) => (
-            s.min - 0.5 * s.min.abs().max(1e-30),
-            s.max + 0.5 * s.max.abs().max(1e-30),
-        ),
-        None => (0.0, 1.0),
-    };
+    let body = head(root, title, &pts.subtitle, "")?;
+    let (lo, hi) = padded(scale, 0.05);
     let (factor, shown) = display_unit(&pts.unit, lo.abs().max(hi.abs()));
     let c = &pts.x.coords;
     let (x0, x1) = (c[0].min(c[c.len() - 1]), c[0].max(c[c.len() - 1]));

@@ -68,22 +68,7 @@ fn draw_on<DB: DrawingBackend>(
     side: u32,
     size: (u32, u32),
 ) -> DrawResult<Drawn> {
-    root.fill(&WHITE).map_err(err)?;
-    let (head, body) = root.split_vertically(70);
-    head.draw(&Text::new(
-        fig.title.clone(),
-        (16, 10),
-        (FONT, 24).into_font(),
-    ))
-    .map_err(err)?;
-    if !fig.subtitle.is_empty() {
-        head.draw(&Text::new(
-            format!("where {}", fig.subtitle),
-            (16, 42),
-            (FONT, 16).into_font(),
-        ))
-        .map_err(err)?;
-    }
+    let body = head(root, &fig.title, &fig.subtitle, "")?;
     let mut drawn = Drawn {
         scale: None,
         categories: Vec::new(),
@@ -336,6 +321,50 @@ fn category_legend<DB: DrawingBackend>(
     Ok(())
 }
 
+/// A figure's white page and header: the title, and below it `where <fixed axes>` and a
+/// `note` on how to read the figure, as far as each is given. Returns the area under it.
+pub(crate) fn head<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    fixed: &str,
+    note: &str,
+) -> DrawResult<DrawingArea<DB, Shift>> {
+    root.fill(&WHITE).map_err(err)?;
+    let (head, body) = root.split_vertically(70);
+    head.draw(&Text::new(
+        title.to_string(),
+        (16, 10),
+        (FONT, 24).into_font(),
+    ))
+    .map_err(err)?;
+    let line = match (fixed.is_empty(), note.is_empty()) {
+        (true, _) => note.to_string(),
+        (false, true) => format!("where {fixed}"),
+        (false, false) => format!("where {fixed}; {note}"),
+    };
+    if !line.is_empty() {
+        head.draw(&Text::new(line, (16, 42), (FONT, 16).into_font()))
+            .map_err(err)?;
+    }
+    Ok(body)
+}
+
+/// The value axis of a scale's data padded by `pad` of its span either side (a constant: half
+/// its magnitude; no data: 0 to 1).
+pub(crate) fn padded(scale: Option<&Scale>, pad: f64) -> (f64, f64) {
+    match scale {
+        Some(s) if s.max > s.min => {
+            let p = pad * (s.max - s.min);
+            (s.min - p, s.max + p)
+        }
+        Some(s) => (
+            s.min - 0.5 * s.min.abs().max(1e-30),
+            s.max + 0.5 * s.max.abs().max(1e-30),
+        ),
+        None => (0.0, 1.0),
+    }
+}
+
 /// The corner a legend of `entries` lines covers least of `points` (in the chart's x range `x`
 /// and value range `y`): its box taken as 35 % of the width and 7 % of the height a line (at
 /// least 15 %); ties go to the upper left, then upper right.
@@ -396,17 +425,10 @@ fn line_plot<DB: DrawingBackend>(
         }
     };
     let scale = Scale::of(fig.panels.iter().flat_map(|p| p.cells.iter().map(value)));
-    let (lo, hi) = match (&scale, fig.categorical) {
-        (_, true) => (-0.5, cats.len().max(1) as f64 - 0.5),
-        (Some(s), false) if s.max > s.min => {
-            let pad = 0.05 * (s.max - s.min);
-            (s.min - pad, s.max + pad)
-        }
-        (Some(s), false) => (
-            s.min - 0.5 * s.min.abs().max(1e-30),
-            s.max + 0.5 * s.max.abs().max(1e-30),
-        ),
-        (None, false) => (0.0, 1.0),
+    let (lo, hi) = if fig.categorical {
+        (-0.5, cats.len().max(1) as f64 - 0.5)
+    } else {
+        padded(scale.as_ref(), 0.05)
     };
     let xe = edges(&fig.x.coords);
     let (x0, x1) = if fig.x.coords.len() > 1 {

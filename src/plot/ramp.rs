@@ -11,7 +11,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::draw::{err, free_corner, DrawResult, LINE_COLOURS};
+use super::draw::{err, free_corner, head, padded, DrawResult, LINE_COLOURS};
 use super::{display_unit, snap, with_unit, AxisView, ImageFormat, PlotKind, PlotOutcome};
 use super::{fixed_text, stem_of, PlotRequest, Scale, FONT};
 use crate::error::{Error, Result};
@@ -284,32 +284,13 @@ fn draw<DB: DrawingBackend>(
     fig: &RampFigure,
     scale: Option<&Scale>,
 ) -> DrawResult<()> {
-    root.fill(&WHITE).map_err(err)?;
-    let (head, body) = root.split_vertically(70);
-    head.draw(&Text::new(
-        fig.title.clone(),
-        (16, 10),
-        (FONT, 24).into_font(),
-    ))
-    .map_err(err)?;
-    let mut sub =
-        String::from("up branch solid, down branch dashed; arrows: jumps; bands: hysteresis");
-    if !fig.subtitle.is_empty() {
-        sub = format!("where {}; {sub}", fig.subtitle);
-    }
-    head.draw(&Text::new(sub, (16, 42), (FONT, 16).into_font()))
-        .map_err(err)?;
-    let (lo, hi) = match scale {
-        Some(s) if s.max > s.min => {
-            let pad = 0.05 * (s.max - s.min);
-            (s.min - pad, s.max + pad)
-        }
-        Some(s) => (
-            s.min - 0.5 * s.min.abs().max(1e-30),
-            s.max + 0.5 * s.max.abs().max(1e-30),
-        ),
-        None => (0.0, 1.0),
-    };
+    let body = head(
+        root,
+        &fig.title,
+        &fig.subtitle,
+        "up branch solid, down branch dashed; arrows: jumps; bands: hysteresis",
+    )?;
+    let (lo, hi) = padded(scale, 0.05);
     let (factor, shown) = display_unit(&fig.metric_unit, lo.abs().max(hi.abs()));
     let c = &fig.x.coords;
     let (x0, x1) = (c[0].min(c[c.len() - 1]), c[0].max(c[c.len() - 1]));
