@@ -187,43 +187,23 @@ fn gather(table: &Table, req: &PlotRequest) -> Result<BasinFigure> {
 
 /// `(instance, share, transport_speed, kind)` per row of an attractor side table.
 fn read_attractors(path: &Path) -> Result<Vec<(u64, f64, f64, String)>> {
-    let bad = |m: String| Error::Usage(format!("{}: {m}", path.display()));
-    let mut reader = csv::Reader::from_path(path).map_err(|_| {
-        bad("no attractors to draw: run the sweep with [basins] states = N (N > 0)".into())
-    })?;
-    let header: Vec<String> = reader
-        .headers()
-        .map_err(|e| bad(format!("not an attractor side table: {e}")))?
-        .iter()
-        .map(str::to_string)
-        .collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| bad(format!("not an attractor side table: no `{name}` column")))
-    };
-    let (inst, share, speed, period, regime) = (
-        col("instance")?,
-        col("share")?,
-        col("transport_speed")?,
-        col("period")?,
-        col("regime")?,
-    );
-    let mut out = Vec::new();
-    for (k, rec) in reader.records().enumerate() {
-        let rec = rec.map_err(|e| bad(format!("row {}: {e}", k + 1)))?;
-        let i = rec[inst]
-            .parse::<u64>()
-            .map_err(|_| bad(format!("row {}: instance {:?}", k + 1, &rec[inst])))?;
-        out.push((
-            i,
-            number(&rec[share]),
-            number(&rec[speed]),
-            kind_name(&rec[regime], number(&rec[period])),
-        ));
-    }
-    Ok(out)
+    let (rows, c) = super::read_side(
+        path,
+        "no attractors to draw: run the sweep with [basins] states = N (N > 0)",
+        "an attractor side table",
+        &["share", "transport_speed", "period", "regime"],
+    )?;
+    Ok(rows
+        .into_iter()
+        .map(|(i, rec)| {
+            (
+                i,
+                number(&rec[c[0]]),
+                number(&rec[c[1]]),
+                kind_name(&rec[c[3]], number(&rec[c[2]])),
+            )
+        })
+        .collect())
 }
 
 fn draw<DB: DrawingBackend>(

@@ -122,37 +122,23 @@ fn gather(table: &Table, req: &PlotRequest) -> Result<Points> {
 
 /// `(instance, [w1_minus_y, vu_minus_vx, machine, machine_velocity])` per row of a side table.
 fn read_samples(path: &Path) -> Result<Vec<(u64, [f64; 4])>> {
-    let bad = |m: String| Error::Usage(format!("{}: {m}", path.display()));
-    let mut reader = csv::Reader::from_path(path).map_err(|_| {
-        bad("no Poincare samples to draw: run the sweep with [run] poincare = K (K > 0)".into())
-    })?;
-    let header: Vec<String> = reader
-        .headers()
-        .map_err(|e| bad(format!("not a Poincare side table: {e}")))?
-        .iter()
-        .map(str::to_string)
-        .collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| bad(format!("not a Poincare side table: no `{name}` column")))
-    };
-    let inst = col("instance")?;
-    let comps: Vec<usize> = components().map(|(n, _)| col(n)).collect::<Result<_>>()?;
-    let mut out = Vec::new();
-    for (k, rec) in reader.records().enumerate() {
-        let rec = rec.map_err(|e| bad(format!("row {}: {e}", k + 1)))?;
-        let i = rec[inst]
-            .parse::<u64>()
-            .map_err(|_| bad(format!("row {}: instance {:?}", k + 1, &rec[inst])))?;
-        let mut v = [f64::NAN; 4];
-        for (j, &c) in comps.iter().enumerate() {
-            v[j] = crate::results::number(&rec[c]);
-        }
-        out.push((i, v));
-    }
-    Ok(out)
+    let names: Vec<&str> = components().map(|(n, _)| n).collect();
+    let (rows, cols) = super::read_side(
+        path,
+        "no Poincare samples to draw: run the sweep with [run] poincare = K (K > 0)",
+        "a Poincare side table",
+        &names,
+    )?;
+    Ok(rows
+        .into_iter()
+        .map(|(i, rec)| {
+            let mut v = [f64::NAN; 4];
+            for (j, &c) in cols.iter().enumerate() {
+                v[j] = crate::results::number(&rec[c]);
+            }
+            (i, v)
+        })
+        .collect())
 }
 
 /// The component with the most distinct values, to a millionth of its largest magnitude: the

@@ -290,6 +290,46 @@ pub(crate) fn axis_value_text(axis: &GridAxis, k: usize) -> String {
     }
 }
 
+/// The rows of a side table, each with its instance.
+pub(crate) type SideRows = Vec<(u64, csv::StringRecord)>;
+
+/// A side table read back for a figure (`<csv>.poincare.csv`, `.attractors.csv`,
+/// `.jumps.csv`): its rows, each with its `instance` parsed, and the position of each of
+/// `names` in its header. A missing file is `missing` (how to make one); a table without one of
+/// the columns, or a bad row, is named as not `what`.
+pub(crate) fn read_side(
+    path: &Path,
+    missing: &str,
+    what: &str,
+    names: &[&str],
+) -> Result<(SideRows, Vec<usize>)> {
+    let bad = |m: String| Error::Usage(format!("{}: {m}", path.display()));
+    let mut reader = csv::Reader::from_path(path).map_err(|_| bad(missing.to_string()))?;
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(|e| bad(format!("not {what}: {e}")))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| bad(format!("not {what}: no `{name}` column")))
+    };
+    let inst = col("instance")?;
+    let cols = names.iter().map(|n| col(n)).collect::<Result<Vec<_>>>()?;
+    let mut rows = Vec::new();
+    for (k, rec) in reader.records().enumerate() {
+        let rec = rec.map_err(|e| bad(format!("row {}: {e}", k + 1)))?;
+        let i = rec[inst]
+            .parse::<u64>()
+            .map_err(|_| bad(format!("row {}: instance {:?}", k + 1, &rec[inst])))?;
+        rows.push((i, rec));
+    }
+    Ok((rows, cols))
+}
+
 /// The file stem of a results table (for default titles).
 pub(crate) fn stem_of(table: &Table) -> String {
     table

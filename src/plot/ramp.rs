@@ -222,34 +222,21 @@ fn findings(
     line_of: &HashMap<u64, usize>,
 ) -> Result<(Vec<Arrow>, Vec<Band>)> {
     let path = crate::analysis::ramp::jumps_path(&table.path);
-    let bad = |m: String| Error::Usage(format!("{}: {m}", path.display()));
-    let Ok(mut reader) = csv::Reader::from_path(&path) else {
+    // A run's findings are drawn where its side table is; without it, none.
+    if !path.is_file() {
         return Ok((Vec::new(), Vec::new()));
-    };
-    let header: Vec<String> = reader
-        .headers()
-        .map_err(|e| bad(format!("not a ramp findings table: {e}")))?
-        .iter()
-        .map(str::to_string)
-        .collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| bad(format!("not a ramp findings table: no `{name}` column")))
-    };
-    let (inst, kind, branch, from, to) = (
-        col("instance")?,
-        col("kind")?,
-        col("branch")?,
-        col("from")?,
-        col("to")?,
-    );
+    }
+    let (rows, c) = super::read_side(
+        &path,
+        "no ramp findings table",
+        "a ramp findings table",
+        &["kind", "branch", "from", "to"],
+    )?;
+    let (kind, branch, from, to) = (c[0], c[1], c[2], c[3]);
     let axis = &table.axes[x];
     let (mut arrows, mut bands) = (Vec::new(), Vec::new());
-    for (k, rec) in reader.records().enumerate() {
-        let rec = rec.map_err(|e| bad(format!("row {}: {e}", k + 1)))?;
-        let Some(&line) = rec[inst].parse::<u64>().ok().and_then(|i| line_of.get(&i)) else {
+    for (i, rec) in rows {
+        let Some(&line) = line_of.get(&i) else {
             continue;
         };
         let (Some(pf), Some(pt)) = (
