@@ -41,13 +41,7 @@ struct BasinFigure {
 pub fn basins(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome> {
     let format = ImageFormat::of(out)?;
     let fig = gather(table, req)?;
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
-            path: dir.to_path_buf(),
-            cause,
-        })?;
-    }
-    super::register_font();
+    super::open_image(out)?;
     let size = (1000u32, 860u32);
     let scale = Scale::of(fig.points.iter().flatten().map(|d| d.speed));
     let drawn = match format {

@@ -39,13 +39,7 @@ struct Points {
 pub fn bifurcation(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome> {
     let format = ImageFormat::of(out)?;
     let pts = gather(table, req)?;
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
-            path: dir.to_path_buf(),
-            cause,
-        })?;
-    }
-    super::register_font();
+    super::open_image(out)?;
     let stem = stem_of(table);
     let title = req
         .title

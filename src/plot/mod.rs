@@ -252,13 +252,7 @@ pub fn plot(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome>
     }
     let format = ImageFormat::of(out)?;
     let fig = select(table, req)?;
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
-            path: dir.to_path_buf(),
-            cause,
-        })?;
-    }
-    register_font();
+    open_image(out)?;
     let drawn = draw::figure(&fig, out, format)
         .map_err(|e| Error::Run(format!("{}: drawing the plot: {e}", out.display())))?;
     Ok(PlotOutcome {
@@ -328,6 +322,18 @@ pub(crate) fn read_side(
         rows.push((i, rec));
     }
     Ok((rows, cols))
+}
+
+/// Ready an image's place: its folder created, the embedded font registered.
+pub(crate) fn open_image(out: &Path) -> Result<()> {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
+            path: dir.to_path_buf(),
+            cause,
+        })?;
+    }
+    register_font();
+    Ok(())
 }
 
 /// The file stem of a results table (for default titles).

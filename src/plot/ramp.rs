@@ -57,13 +57,7 @@ struct RampFigure {
 pub fn ramp(table: &Table, req: &PlotRequest, out: &Path) -> Result<PlotOutcome> {
     let format = ImageFormat::of(out)?;
     let fig = gather(table, req)?;
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|cause| Error::Io {
-            path: dir.to_path_buf(),
-            cause,
-        })?;
-    }
-    super::register_font();
+    super::open_image(out)?;
     let size = (1000u32, 700u32);
     let scale = Scale::of(fig.curves.iter().flat_map(|c| c.points.iter().map(|p| p.1)));
     let drawn = match format {
