@@ -121,6 +121,15 @@ fn bench(c: &mut Criterion) {
             sink.flush().expect("flush");
         })
     });
+    group.bench_function("CSV rows (f32, a batch on every core)", |b| {
+        b.iter(|| {
+            let mut sink =
+                CsvSink::create(&dir.path().join("rows.csv"), &sweep.columns()).expect("sink");
+            sink.write_rows(0, &rows, &|i| sweep.column_values(i), Precision::F32)
+                .expect("rows");
+            sink.flush().expect("flush");
+        })
+    });
     group.finish();
 }
 

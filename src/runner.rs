@@ -195,9 +195,9 @@ pub fn run_plan(
         for note in backend.take_notes() {
             on_event(Event::Note(note));
         }
+        sink.write_rows(first, &rows, &|i| sweep.column_values(i), precision)?;
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
-            sink.write(i, &sweep.column_values(i), m, precision)?;
             if let Some(p) = poincare.as_mut() {
                 p.write(i, m, precision)?;
             }

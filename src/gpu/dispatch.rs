@@ -207,7 +207,12 @@ pub(crate) fn scope_fault(e: wgpu::Error, what: &str) -> Error {
     }
 }
 
-fn map_read(device: &wgpu::Device, buf: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
+/// A readback buffer's first `bytes` as values, copied once out of the mapping.
+fn map_read<T: bytemuck::Pod>(
+    device: &wgpu::Device,
+    buf: &wgpu::Buffer,
+    bytes: u64,
+) -> Result<Vec<T>> {
     let slice = buf.slice(..bytes);
     let (tx, rx) = std::sync::mpsc::channel();
     slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -221,10 +226,11 @@ fn map_read(device: &wgpu::Device, buf: &wgpu::Buffer, bytes: u64) -> Result<Vec
     rx.recv()
         .map_err(|e| lost(format!("readback: {e}")))?
         .map_err(|e| lost(format!("readback map: {e}")))?;
-    let out = slice
-        .get_mapped_range()
-        .map_err(|e| Error::Run(format!("GPU readback range: {e}")))?
-        .to_vec();
+    let out = bytemuck::pod_collect_to_vec(
+        &slice
+            .get_mapped_range()
+            .map_err(|e| Error::Run(format!("GPU readback range: {e}")))?,
+    );
     buf.unmap();
     Ok(out)
 }
@@ -308,8 +314,7 @@ pub(crate) fn run_chunk(
         }
         let t0 = Instant::now();
         queue.submit([enc.finish()]);
-        let words: Vec<u32> =
-            bytemuck::pod_collect_to_vec(&map_read(device, &b.read_progress, PROGRESS_BYTES)?);
+        let words: Vec<u32> = map_read(device, &b.read_progress, PROGRESS_BYTES)?;
         let secs = t0.elapsed().as_secs_f64();
         passes += 1;
         let (left, cut) = (words[0], words[3]);
@@ -328,23 +333,21 @@ pub(crate) fn run_chunk(
             });
         }
         if left == 0 && pause_cycle != 0 && passes <= max_passes {
-            let bytes = map_read(device, &b.read_states, state_bytes)?;
-            let mut st: Vec<GpuState> = bytemuck::pod_collect_to_vec(&bytes);
+            let mut st: Vec<GpuState> = map_read(device, &b.read_states, state_bytes)?;
             let hook = pause.as_mut().expect("a pause hook");
             pause_cycle = hook(&mut st);
             queue.write_buffer(&b.states, 0, bytemuck::cast_slice(&st));
             continue;
         }
         if left == 0 || passes > max_passes {
-            let bytes = map_read_states(device, queue, b, n)?;
-            let st: Vec<GpuState> = bytemuck::pod_collect_to_vec(&bytes);
+            let st = map_read_states(device, queue, b, n)?;
             let ring = if ring_bytes > 0 {
                 let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("sweep.integrate.readback"),
                 });
                 enc.copy_buffer_to_buffer(&b.ring, 0, &b.read_ring, 0, ring_bytes);
                 queue.submit([enc.finish()]);
-                bytemuck::pod_collect_to_vec(&map_read(device, &b.read_ring, ring_bytes)?)
+                map_read(device, &b.read_ring, ring_bytes)?
             } else {
                 Vec::new()
             };
@@ -364,7 +367,7 @@ fn map_read_states(
     queue: &wgpu::Queue,
     b: &Buffers,
     n: usize,
-) -> Result<Vec<u8>> {
+) -> Result<Vec<GpuState>> {
     let bytes = STATE_BYTES * n as u64;
     let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
         label: Some("sweep.integrate.readback"),

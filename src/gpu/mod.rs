@@ -438,21 +438,23 @@ impl GpuBackend {
         if let Some(r) = self.raw.as_mut() {
             r.extend_from_slice(&st);
         }
-        for (k, (inst, timing)) in part.iter().enumerate() {
-            if lyap && k % 2 == 1 {
-                continue;
-            }
+        // The rows from the lanes on the host's threads too (a short run's host time).
+        let pairs = pairs.as_ref();
+        let stride = if lyap { 2 } else { 1 };
+        out.par_extend((0..part.len().div_ceil(stride)).into_par_iter().map(|j| {
+            let k = j * stride;
+            let (inst, timing) = part[k];
             let lane = &ring[k * ring_stride..(k + 1) * ring_stride];
             let (md, marks) = (&lane[..3 * lags], &lane[marks_at..samples_at]);
             let mut m = finish::metrics(inst, timing, &st[k], md, marks);
             m.poincare = finish::poincare_samples(inst, timing, &st[k], &m, &lane[samples_at..]);
-            if let Some(p) = pairs.as_ref() {
+            if let Some(p) = pairs {
                 if !m.stopped() {
                     m.lyapunov = p.value(k / 2);
                 }
             }
-            out.push(m);
-        }
+            m
+        }));
         Ok(out)
     }
 }

@@ -4,7 +4,7 @@
 //! the run's record; [`CsvSink::reopen`] cuts a file back to such a length and appends.
 
 use std::fs::File;
-use std::io::{BufWriter, Seek, SeekFrom};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use crate::backend::Precision;
@@ -14,9 +14,10 @@ use crate::metrics::{Cell, Metrics, METRIC_COLUMNS};
 /// Writes `instance`, the swept columns, then every metric.
 pub struct CsvSink {
     path: PathBuf,
-    writer: csv::Writer<BufWriter<File>>,
-    line: String,
-    ends: Vec<usize>,
+    writer: BufWriter<File>,
+    line: Vec<u8>,
+    /// Per task of [`Self::write_rows`]: the text of its rows.
+    texts: Vec<Vec<u8>>,
     rows: u64,
     committed: u64,
 }
@@ -67,31 +68,36 @@ pub fn cell_text_in(c: &Cell, precision: Precision) -> String {
     out
 }
 
-/// [`cell_text_in`], appended to `out` (the sink's hot path: no allocation per cell).
+/// [`cell_text_in`], appended to `out`.
 pub fn push_cell(out: &mut String, c: &Cell, precision: Precision) {
-    use std::fmt::Write;
+    let mut bytes = Vec::with_capacity(32);
+    put_cell(&mut bytes, c, precision);
+    out.push_str(&text(bytes));
+}
+
+/// The text of bytes this module wrote (ASCII, or a category's own word).
+fn text(bytes: Vec<u8>) -> String {
+    String::from_utf8(bytes).expect("the sink writes UTF-8")
+}
+
+/// [`push_cell`] on the bytes of a line (the sink's hot path: no allocation, no UTF-8 check).
+fn put_cell(out: &mut Vec<u8>, c: &Cell, precision: Precision) {
     match c {
-        Cell::Real(v) => push_in(out, *v, precision),
-        Cell::Int(v) => write!(out, "{v}").expect("writing to a String"),
-        Cell::Flag(b) => out.push_str(if *b { "1" } else { "0" }),
-        Cell::Text(Some(s)) => out.push_str(s),
-        Cell::Text(None) => out.push_str("NaN"),
+        Cell::Real(v) => match precision {
+            Precision::F64 => put_real(out, *v),
+            Precision::F32 => put_f32(out, *v as f32),
+        },
+        Cell::Int(v) => out.extend_from_slice(itoa::Buffer::new().format(*v).as_bytes()),
+        Cell::Flag(b) => out.push(if *b { b'1' } else { b'0' }),
+        Cell::Text(Some(s)) => out.extend_from_slice(s.as_bytes()),
+        Cell::Text(None) => out.extend_from_slice(b"NaN"),
     }
 }
 
 /// A real number to the precision of its row: [`format_real`] for f64, [`format_f32`] of the
 /// value rounded to f32 for f32.
 pub fn format_in(v: f64, precision: Precision) -> String {
-    let mut out = String::new();
-    push_in(&mut out, v, precision);
-    out
-}
-
-fn push_in(out: &mut String, v: f64, precision: Precision) {
-    match precision {
-        Precision::F64 => push_real(out, v),
-        Precision::F32 => push_f32(out, v as f32),
-    }
+    cell_text_in(&Cell::Real(v), precision)
 }
 
 /// The shortest text that reads back to the same f64: the shortest round-trip digits, as a
@@ -99,45 +105,107 @@ fn push_in(out: &mut String, v: f64, precision: Precision) {
 /// (plain on a tie); NaN and infinities spelled `NaN`, `inf`, `-inf`. Both forms parse in
 /// Rust, Python/pandas, R and spreadsheets.
 pub fn format_real(v: f64) -> String {
-    let mut out = String::new();
-    push_real(&mut out, v);
-    out
+    let mut out = Vec::with_capacity(24);
+    put_real(&mut out, v);
+    text(out)
 }
 
 /// [`format_real`] for an f32: the shortest text that reads back, as an f32, to `v`.
 pub fn format_f32(v: f32) -> String {
-    let mut out = String::new();
-    push_f32(&mut out, v);
-    out
+    let mut out = Vec::with_capacity(16);
+    put_f32(&mut out, v);
+    text(out)
 }
 
 /// [`format_real`], appended to `out`.
 pub fn push_real(out: &mut String, v: f64) {
+    out.push_str(&format_real(v));
+}
+
+/// [`format_real`], appended to the bytes of a line.
+fn put_real(out: &mut Vec<u8>, v: f64) {
     if v.is_nan() {
-        out.push_str("NaN");
+        out.extend_from_slice(b"NaN");
     } else if v.is_infinite() {
-        out.push_str(if v > 0.0 { "inf" } else { "-inf" });
+        out.extend_from_slice(if v > 0.0 { b"inf" } else { b"-inf" });
     } else {
-        push_shortest(out, Scratch::exp_form(format_args!("{v:e}")));
+        let (m, e) = (
+            v.to_bits() & ((1 << 52) - 1),
+            ((v.to_bits() >> 52) & 0x7ff) as i32,
+        );
+        let (m, e) = if e == 0 {
+            (m, -1074)
+        } else {
+            (m | 1 << 52, e - 1075)
+        };
+        if exact_digits_at_most(m, e, 18) {
+            put_shortest(out, Scratch::exp_form(format_args!("{v:e}")).as_bytes());
+        } else {
+            put_shortest(out, ryu::Buffer::new().format_finite(v).as_bytes());
+        }
     }
 }
 
 /// [`format_f32`], appended to `out`.
-pub fn push_f32(out: &mut String, v: f32) {
+fn put_f32(out: &mut Vec<u8>, v: f32) {
     if v.is_nan() {
-        out.push_str("NaN");
+        out.extend_from_slice(b"NaN");
     } else if v.is_infinite() {
-        out.push_str(if v > 0.0 { "inf" } else { "-inf" });
+        out.extend_from_slice(if v > 0.0 { b"inf" } else { b"-inf" });
     } else {
-        push_shortest(out, Scratch::exp_form(format_args!("{v:e}")));
+        let bits = u64::from(v.to_bits());
+        let (m, e) = (bits & ((1 << 23) - 1), ((bits >> 23) & 0xff) as i32);
+        let (m, e) = if e == 0 {
+            (m, -149)
+        } else {
+            (m | 1 << 23, e - 150)
+        };
+        if exact_digits_at_most(m, e, 10) {
+            put_shortest(out, Scratch::exp_form(format_args!("{v:e}")).as_bytes());
+        } else {
+            put_shortest(out, ryu::Buffer::new().format_finite(v).as_bytes());
+        }
     }
 }
 
-use std::fmt::Write as _;
+/// Whether the float `m` x 2^`e` is exactly a decimal of at most `digits` significant digits.
+/// Only such a value can lie halfway between two shortest candidates (one digit more than
+/// the shortest, the last a 5): there ryu rounds to even and std up, so those go to std
+/// (`{:e}`, slower) and every other to ryu, whose digits are then std's. `digits` is one
+/// more than the type's longest shortest form (f64 17, f32 9).
+fn exact_digits_at_most(m: u64, e: i32, digits: u32) -> bool {
+    if m == 0 {
+        return true;
+    }
+    let limit = 10u128.pow(digits);
+    let (mut m, mut e) = (m, e);
+    let tz = m.trailing_zeros();
+    m >>= tz;
+    e += tz as i32;
+    if e < 0 {
+        // m / 2^k = m 5^k / 10^k: m 5^k (odd, so without trailing zeros) holds the digits.
+        let mut x = u128::from(m);
+        for _ in 0..-e {
+            x *= 5;
+            if x >= limit {
+                return false;
+            }
+        }
+        true
+    } else {
+        // m 2^e: its trailing decimal zeros pair the 5s of m with the 2s of the power.
+        let mut z = 0;
+        while z < e && m % 5 == 0 {
+            m /= 5;
+            z += 1;
+        }
+        let shift = (e - z) as u32;
+        shift < 64 && (u128::from(m) << shift) < limit
+    }
+}
 
-/// A float's exponent form on the stack: the sink formats each float once (std's `{:e}`,
-/// whose shortest digits are those of `{}`) and lays the digits out itself, where writing
-/// both forms to compare them took a third of a GPU run's host time.
+/// A float's exponent form on the stack, std's `{:e}` (whose shortest digits are those of
+/// `{}`), for the few values ryu would write otherwise ([`exact_digits_at_most`]).
 struct Scratch {
     bytes: [u8; 64],
     len: usize,
@@ -157,6 +225,7 @@ impl std::fmt::Write for Scratch {
 
 impl Scratch {
     fn exp_form(args: std::fmt::Arguments) -> Scratch {
+        use std::fmt::Write as _;
         let mut s = Scratch {
             bytes: [0; 64],
             len: 0,
@@ -166,48 +235,57 @@ impl Scratch {
         s
     }
 
-    fn as_str(&self) -> &str {
-        std::str::from_utf8(&self.bytes[..self.len]).expect("std writes UTF-8")
+    fn as_bytes(&self) -> &[u8] {
+        &self.bytes[..self.len]
     }
 }
 
-/// Lays out the shortest round-trip digits of a float's exponent form (`exp`, std's
-/// `{:e}`) as std's plain decimal `{}`, or keeps the exponent form where it is strictly
-/// shorter.
-fn push_shortest(out: &mut String, exp: Scratch) {
-    let text = exp.as_str();
-    let (negative, body) = match text.strip_prefix('-') {
-        Some(b) => (true, b),
-        None => (false, text),
+/// Lays out the shortest round-trip digits of a float (`text`: ryu's or std's, plain or in
+/// exponent form) as std's plain decimal `{}`, or in exponent form where that is strictly
+/// shorter. ryu and this layout on bytes: std's formatting machinery took a third of a
+/// short GPU run's host time.
+fn put_shortest(out: &mut Vec<u8>, text: &[u8]) {
+    let (negative, body) = match text.split_first() {
+        Some((b'-', b)) => (true, b),
+        _ => (false, text),
     };
-    let (mantissa, exp10) = match body.split_once(['e', 'E']) {
-        Some((m, e)) => (m, e.parse::<i32>().expect("std writes an integer exponent")),
-        None => (body, 0),
-    };
-    let (int_part, frac_part) = mantissa.split_once('.').unwrap_or((mantissa, ""));
-    // The value is 0.DIGITS x 10^point.
-    let mut point = int_part.len() as i32 + exp10;
+    // The value is 0.DIGITS x 10^point: leading zeros move the point, trailing ones go.
     let mut digits = [0u8; 48];
-    let mut n = 0;
-    for &d in int_part.as_bytes().iter().chain(frac_part.as_bytes()) {
-        if n == 0 && d == b'0' {
-            point -= 1;
-        } else {
-            digits[n] = d;
-            n += 1;
+    let (mut n, mut point, mut seen_point) = (0usize, 0i32, false);
+    let mut rest = body.iter();
+    for &c in rest.by_ref() {
+        match c {
+            b'.' => seen_point = true,
+            b'e' | b'E' => break,
+            b'0' if n == 0 => point -= i32::from(seen_point),
+            _ => {
+                digits[n] = c;
+                n += 1;
+                point += i32::from(!seen_point);
+            }
         }
     }
+    let mut exp10 = 0i32;
+    let mut exp_negative = false;
+    for &c in rest {
+        match c {
+            b'-' => exp_negative = true,
+            b'+' => {}
+            d => exp10 = 10 * exp10 + i32::from(d - b'0'),
+        }
+    }
+    point += if exp_negative { -exp10 } else { exp10 };
     while n > 0 && digits[n - 1] == b'0' {
         n -= 1;
     }
     if negative {
-        out.push('-');
+        out.push(b'-');
     }
     if n == 0 {
-        out.push('0');
+        out.push(b'0');
         return;
     }
-    let digits = std::str::from_utf8(&digits[..n]).expect("ASCII digits");
+    let digits = &digits[..n];
     let plain_len = if point <= 0 {
         2 + (-point) as usize + n
     } else if point as usize >= n {
@@ -216,31 +294,57 @@ fn push_shortest(out: &mut String, exp: Scratch) {
         n + 1
     };
     let exponent = point - 1;
-    let exp_digits = if exponent < 0 { 1 } else { 0 } + exponent.unsigned_abs().to_string().len();
-    let exp_len = n + usize::from(n > 1) + 1 + exp_digits;
+    let mut exp_text = itoa::Buffer::new();
+    let exp_text = exp_text.format(exponent).as_bytes();
+    let exp_len = n + usize::from(n > 1) + 1 + exp_text.len();
     if exp_len < plain_len {
-        out.push_str(&digits[..1]);
+        out.push(digits[0]);
         if n > 1 {
-            out.push('.');
-            out.push_str(&digits[1..]);
+            out.push(b'.');
+            out.extend_from_slice(&digits[1..]);
         }
-        write!(out, "e{exponent}").expect("writing to a String");
+        out.push(b'e');
+        out.extend_from_slice(exp_text);
     } else if point <= 0 {
-        out.push_str("0.");
-        out.extend(std::iter::repeat_n('0', (-point) as usize));
-        out.push_str(digits);
+        out.extend_from_slice(b"0.");
+        out.extend(std::iter::repeat_n(b'0', (-point) as usize));
+        out.extend_from_slice(digits);
     } else if point as usize >= n {
-        out.push_str(digits);
-        out.extend(std::iter::repeat_n('0', point as usize - n));
+        out.extend_from_slice(digits);
+        out.extend(std::iter::repeat_n(b'0', point as usize - n));
     } else {
-        out.push_str(&digits[..point as usize]);
-        out.push('.');
-        out.push_str(&digits[point as usize..]);
+        out.extend_from_slice(&digits[..point as usize]);
+        out.push(b'.');
+        out.extend_from_slice(&digits[point as usize..]);
     }
 }
 
+/// One row's line: `instance`, the swept values, the metric cells, comma-separated and ended
+/// by a newline. No field needs quoting: numbers, and categories of the model's own words
+/// (checked in debug builds), so the line is what the `csv` crate would write.
+fn put_row(line: &mut Vec<u8>, instance: u64, swept: &[f64], m: &Metrics, precision: Precision) {
+    line.extend_from_slice(itoa::Buffer::new().format(instance).as_bytes());
+    for v in swept {
+        line.push(b',');
+        put_real(line, *v);
+    }
+    for c in m.cells() {
+        line.push(b',');
+        debug_assert!(
+            !matches!(c, Cell::Text(Some(s)) if s.contains([',', '"', '\r', '\n'])),
+            "a category that needs quoting"
+        );
+        put_cell(line, &c, precision);
+    }
+    line.push(b'\n');
+}
+
+/// Rows formatted per task of a batch: large enough that a task outweighs its scheduling.
+const ROWS_PER_TASK: usize = 2048;
+
 impl CsvSink {
-    /// Create the file and write the header: `instance`, the swept columns, the metrics.
+    /// Create the file and write the header: `instance`, the swept columns, the metrics
+    /// (through the `csv` crate, which quotes a name where it must).
     pub fn create(path: &Path, swept: &[String]) -> Result<CsvSink> {
         let file = File::create(path).map_err(|cause| Error::Output {
             path: path.to_path_buf(),
@@ -250,9 +354,13 @@ impl CsvSink {
         let mut header = vec!["instance".to_string()];
         header.extend(swept.iter().cloned());
         header.extend(METRIC_COLUMNS.iter().map(|c| c.0.to_string()));
-        sink.writer
-            .write_record(&header)
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.write_record(&header)
             .map_err(|cause| csv_error(path, cause))?;
+        let bytes = w
+            .into_inner()
+            .map_err(|e| csv_error(path, e.into_error().into()))?;
+        sink.put(&bytes)?;
         Ok(sink)
     }
 
@@ -286,12 +394,19 @@ impl CsvSink {
     fn over(path: &Path, file: File, rows: u64) -> CsvSink {
         CsvSink {
             path: path.to_path_buf(),
-            writer: csv::Writer::from_writer(BufWriter::with_capacity(1 << 16, file)),
-            line: String::with_capacity(1024),
-            ends: Vec::with_capacity(64),
+            writer: BufWriter::with_capacity(1 << 16, file),
+            line: Vec::with_capacity(1024),
+            texts: Vec::new(),
             rows,
             committed: 0,
         }
+    }
+
+    fn put(&mut self, bytes: &[u8]) -> Result<()> {
+        self.writer.write_all(bytes).map_err(|cause| Error::Output {
+            path: self.path.clone(),
+            cause,
+        })
     }
 
     /// Append one instance's row. `precision` is what the row's metrics carry (the backend's
@@ -303,29 +418,47 @@ impl CsvSink {
         m: &Metrics,
         precision: Precision,
     ) -> Result<()> {
-        // One line buffer and the end of each field in it: no allocation per cell.
-        self.line.clear();
-        self.ends.clear();
-        write!(self.line, "{instance}").expect("writing to a String");
-        self.ends.push(self.line.len());
-        for v in swept {
-            push_real(&mut self.line, *v);
-            self.ends.push(self.line.len());
-        }
-        for c in m.cells() {
-            push_cell(&mut self.line, &c, precision);
-            self.ends.push(self.line.len());
-        }
-        let line = self.line.as_bytes();
-        let fields = self.ends.iter().scan(0, |from, &end| {
-            let field = &line[*from..end];
-            *from = end;
-            Some(field)
-        });
-        self.writer
-            .write_record(fields)
-            .map_err(|cause| csv_error(&self.path, cause))?;
+        let mut line = std::mem::take(&mut self.line);
+        line.clear();
+        put_row(&mut line, instance, swept, m, precision);
+        let written = self.put(&line);
+        self.line = line;
+        written?;
         self.rows += 1;
+        Ok(())
+    }
+
+    /// Append the rows of instances `first`, `first + 1`, ...: the same bytes as
+    /// [`Self::write`] row by row, formatted on every core (a short run's rows cost the host
+    /// more than its kernel); `swept` gives an instance's swept values.
+    pub fn write_rows(
+        &mut self,
+        first: u64,
+        rows: &[Metrics],
+        swept: &(dyn Fn(u64) -> Vec<f64> + Sync),
+        precision: Precision,
+    ) -> Result<()> {
+        use rayon::prelude::*;
+        // The texts of one batch are kept for the next (fresh pages cost more than the
+        // formatting).
+        let tasks = rows.len().div_ceil(ROWS_PER_TASK);
+        let mut texts = std::mem::take(&mut self.texts);
+        texts.resize_with(texts.len().max(tasks), Vec::new);
+        texts[..tasks]
+            .par_iter_mut()
+            .zip(rows.par_chunks(ROWS_PER_TASK))
+            .enumerate()
+            .for_each(|(t, (text, chunk))| {
+                text.clear();
+                for (k, m) in chunk.iter().enumerate() {
+                    let i = first + (t * ROWS_PER_TASK + k) as u64;
+                    put_row(text, i, &swept(i), m, precision);
+                }
+            });
+        let written = texts[..tasks].iter().try_for_each(|t| self.put(t));
+        self.texts = texts;
+        written?;
+        self.rows += rows.len() as u64;
         Ok(())
     }
 
@@ -345,7 +478,7 @@ impl CsvSink {
             path: self.path.clone(),
             cause,
         };
-        let mut file: &File = self.writer.get_ref().get_ref();
+        let mut file: &File = self.writer.get_ref();
         file.sync_data().map_err(io)?;
         let len = file.stream_position().map_err(io)?;
         self.committed = len;
@@ -467,6 +600,42 @@ mod tests {
         assert_eq!(format_in(0.0015, Precision::F32), "0.0015");
         assert_eq!(format_in(f64::NAN, Precision::F32), "NaN");
         assert_eq!(format_in(1e300, Precision::F32), "inf");
+    }
+
+    /// Values halfway between two shortest candidates (exact decimals one digit longer than
+    /// their shortest form, the last a 5), where ryu rounds to even and std up, and their
+    /// neighbours: every one written as std writes it (byte-identical rows across the
+    /// change to ryu).
+    #[test]
+    fn ties_are_written_as_std_writes_them() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        // The tie that showed it: 1.64453125 as an f32 is 1.6445313 in std, 1.6445312 in ryu.
+        assert_eq!(format_f32(1.644_531_25), "1.6445313");
+        for _ in 0..200_000 {
+            // m / 2^k and m 2^k with m of every size: exact decimals of few digits and
+            // of just too many, on both sides of exact_digits_at_most's limit.
+            let k = rng.gen_range(0..60);
+            let m32 = rng.gen_range(1u32..1 << 24) >> rng.gen_range(0..24);
+            let m64 = rng.gen_range(1u64..1 << 53) >> rng.gen_range(0..53);
+            for v in [
+                m32 as f32 / 2f32.powi(k),
+                m32 as f32 * 2f32.powi(k.min(100)),
+                (m32 as f32 * 5f32.powi(k % 8)) / 2f32.powi(k),
+            ] {
+                if v.is_finite() {
+                    let t = format_f32(v);
+                    check_shortest(&t, format!("{v}"), format!("{v:e}"));
+                }
+            }
+            for v in [
+                m64 as f64 / 2f64.powi(k),
+                m64 as f64 * 2f64.powi(k),
+                (m64 as f64 * 5f64.powi(k % 20)) / 2f64.powi(k),
+            ] {
+                let t = format_real(v);
+                check_shortest(&t, format!("{v}"), format!("{v:e}"));
+            }
+        }
     }
 
     #[test]

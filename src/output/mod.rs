@@ -56,6 +56,21 @@ pub trait RowSink {
         m: &Metrics,
         precision: Precision,
     ) -> Result<()>;
+    /// Append the rows of instances `first`, `first + 1`, ... as [`Self::write`] would, one
+    /// by one; `swept` gives an instance's swept values.
+    fn write_rows(
+        &mut self,
+        first: u64,
+        rows: &[Metrics],
+        swept: &(dyn Fn(u64) -> Vec<f64> + Sync),
+        precision: Precision,
+    ) -> Result<()> {
+        for (k, m) in rows.iter().enumerate() {
+            let i = first + k as u64;
+            self.write(i, &swept(i), m, precision)?;
+        }
+        Ok(())
+    }
     /// Make every row written so far durable; returns the length the run record keeps.
     fn commit(&mut self) -> Result<u64>;
     /// After the last row: the finished file; returns its length.
@@ -73,6 +88,15 @@ pub trait RowSink {
 impl RowSink for CsvSink {
     fn write(&mut self, i: u64, swept: &[f64], m: &Metrics, p: Precision) -> Result<()> {
         CsvSink::write(self, i, swept, m, p)
+    }
+    fn write_rows(
+        &mut self,
+        first: u64,
+        rows: &[Metrics],
+        swept: &(dyn Fn(u64) -> Vec<f64> + Sync),
+        p: Precision,
+    ) -> Result<()> {
+        CsvSink::write_rows(self, first, rows, swept, p)
     }
     fn commit(&mut self) -> Result<u64> {
         CsvSink::commit(self)
