@@ -684,6 +684,12 @@ fn run_study(opts: &study::RunOptions, sweep: &Path) -> anyhow::Result<ExitCode>
         Ok(done) => {
             if done.report.instances > 0 {
                 print_run_summary(&done.report, &done.out);
+                if vibrosweep::profile::enabled() {
+                    eprintln!(
+                        "vibrosweep: {}",
+                        vibrosweep::profile::summary(done.report.instances)
+                    );
+                }
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -1,6 +1,7 @@
 //! Streams a sweep through a backend into a sink: grid -> backend -> metrics -> file, in
 //! instance order, batch by batch, so memory stays bounded whatever the sweep's size.
 
+use crate::profile::{self, Stage};
 use std::time::{Duration, Instant};
 
 use crate::backend::{Backend, Precision, SetupEvent};
@@ -183,9 +184,10 @@ pub fn run_plan(
     while first < total {
         let last = first.saturating_add(batch_len).min(total);
         batch.clear();
-        for i in first..last {
-            batch.push(sweep.instance(i)?);
-        }
+        profile::time(Stage::Decode, || {
+            (first..last)
+                .try_for_each(|i| Ok::<_, crate::error::Error>(batch.push(sweep.instance(i)?)))
+        })?;
         let t_setup = Instant::now();
         backend.prepare(&batch, &mut |e| on_event(Event::Setup(e)))?;
         report.setup += t_setup.elapsed();
@@ -195,7 +197,9 @@ pub fn run_plan(
         for note in backend.take_notes() {
             on_event(Event::Note(note));
         }
-        sink.write_rows(first, &rows, &|i| sweep.column_values(i), precision)?;
+        profile::time(Stage::Rows, || {
+            sink.write_rows(first, &rows, &|i| sweep.column_values(i), precision)
+        })?;
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
             if let Some(p) = poincare.as_mut() {
@@ -216,7 +220,7 @@ pub fn run_plan(
         if let Some(a) = attractors.as_mut() {
             a.flush()?;
         }
-        let flow = after_batch(sink, last)?;
+        let flow = profile::time(Stage::Commit, || after_batch(sink, last))?;
         report.instances += last - first;
         first = last;
         on_event(Event::Progress(first, total));

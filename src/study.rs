@@ -6,7 +6,7 @@ use std::cell::Cell;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use crate::backend::{Backend, SetupEvent};
 use crate::cpu::CpuBackend;
@@ -507,7 +507,10 @@ pub fn run(
     result
 }
 
-/// Run `plan` into `sink`, committing each batch to `meta`, and record the end.
+/// Longest time between two commits of a run without `--batch`.
+const COMMIT_INTERVAL: Duration = Duration::from_secs(1);
+
+/// Run `plan` into `sink`, committing its batches to `meta`, and record the end.
 #[allow(clippy::too_many_arguments)]
 fn stream(
     sw: &Sweep,
@@ -528,33 +531,44 @@ fn stream(
     // The backend's warnings (a fallback), recorded with the commit they precede.
     let warnings = std::cell::RefCell::new(Vec::new());
     let header_bytes = sink.committed();
+    // A commit syncs the rows and the record to the disk: after every batch where --batch
+    // asks for it, else at most once per COMMIT_INTERVAL (a short run's batches take
+    // milliseconds, and a commit per batch took a tenth of its time). The last batch and an
+    // interrupted one always commit.
+    let paced = opts.batch.is_none();
+    let mut last_commit = Instant::now();
+    let mut first_commit = true;
     let result = run_plan(
         sw,
         be,
         sink,
         plan,
         |sink, next| {
+            let stop = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+            if paced && !stop && next < plan.range.end && last_commit.elapsed() < COMMIT_INTERVAL {
+                return Ok(Flow::Continue);
+            }
+            last_commit = Instant::now();
             let bytes = sink.commit()?;
             meta.warnings.append(&mut warnings.borrow_mut());
             meta.completed = next - first;
             meta.committed_bytes = bytes;
             meta.wall_s = wall_before + started.elapsed().as_secs_f64();
             meta.write(target)?;
-            // The size on the disk as the first batch measures it (a CSV's: Parquet's rows
+            // The size on the disk as the first commit measures it (a CSV's: Parquet's rows
             // are in their final form only when a row group is full).
-            if next == plan.range.start + plan.batch.min(len)
+            if std::mem::take(&mut first_commit)
                 && next < meta.end_instance
                 && meta.format == Format::Csv.as_str()
             {
                 let done = next - plan.range.start;
                 let per_row = (bytes - header_bytes) as f64 / done.max(1) as f64;
                 size_note.set(Some(format!(
-                    "output: about {} at {} bytes per row (as measured on the first batch)",
+                    "output: about {} at {} bytes per row (as measured on the first rows)",
                     human::bytes(bytes as f64 + per_row * (meta.end_instance - next) as f64),
                     per_row.round()
                 )));
             }
-            let stop = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
             Ok(if stop { Flow::Stop } else { Flow::Continue })
         },
         |event| match event {

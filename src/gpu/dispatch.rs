@@ -1,6 +1,7 @@
 //! Chunked dispatch: buffers sized once at the largest chunk and reused, bounded submissions
 //! (state carried in its storage buffer between them), and one readback at the end.
 
+use crate::profile::{self, Stage};
 use std::time::Instant;
 
 use super::layout::{GpuDispatch, GpuParams, GpuState};
@@ -41,10 +42,20 @@ pub(crate) const MIN_WORK_LIMIT: u32 = 3_200;
 /// none): run.lyapunov's twins (src/gpu/lyapunov.rs).
 pub(crate) type PauseHook<'a> = &'a mut dyn FnMut(&mut [GpuState]) -> u32;
 
+/// A chunk's final states and rings as read back, kept from chunk to chunk so that each
+/// reuses the memory of the last (fresh pages cost a short run more than the copy).
+#[derive(Default)]
+pub(crate) struct Readback {
+    /// Every lane's final state.
+    pub states: Vec<GpuState>,
+    /// Every lane's ring (metric marks, Poincare samples), `ring_stride` words each.
+    pub ring: Vec<f32>,
+}
+
 /// How a chunk ended.
 pub(crate) enum ChunkEnd {
-    /// Every instance finished: final states and Poincare rings.
-    Done(Vec<GpuState>, Vec<f32>),
+    /// Every instance finished: its final states and rings are in the [`Readback`].
+    Done,
     /// The adapter's loop limiter ended a submission before the work limit stopped a lane
     /// (the state of that lane is lost): the chunk must be rerun with a lower limit.
     Cut {
@@ -213,6 +224,18 @@ fn map_read<T: bytemuck::Pod>(
     buf: &wgpu::Buffer,
     bytes: u64,
 ) -> Result<Vec<T>> {
+    let mut out = Vec::new();
+    map_read_into(device, buf, bytes, &mut out)?;
+    Ok(out)
+}
+
+/// [`map_read`] into `out` (cleared first; its memory reused).
+fn map_read_into<T: bytemuck::Pod>(
+    device: &wgpu::Device,
+    buf: &wgpu::Buffer,
+    bytes: u64,
+    out: &mut Vec<T>,
+) -> Result<()> {
     let slice = buf.slice(..bytes);
     let (tx, rx) = std::sync::mpsc::channel();
     slice.map_async(wgpu::MapMode::Read, move |r| {
@@ -226,13 +249,22 @@ fn map_read<T: bytemuck::Pod>(
     rx.recv()
         .map_err(|e| lost(format!("readback: {e}")))?
         .map_err(|e| lost(format!("readback map: {e}")))?;
-    let out = bytemuck::pod_collect_to_vec(
-        &slice
+    {
+        let range = slice
             .get_mapped_range()
-            .map_err(|e| Error::Run(format!("GPU readback range: {e}")))?,
-    );
+            .map_err(|e| Error::Run(format!("GPU readback range: {e}")))?;
+        out.clear();
+        match bytemuck::try_cast_slice::<u8, T>(&range) {
+            Ok(values) => out.extend_from_slice(values),
+            Err(_) => out.extend(
+                range
+                    .chunks_exact(std::mem::size_of::<T>())
+                    .map(bytemuck::pod_read_unaligned::<T>),
+            ),
+        }
+    }
     buf.unmap();
-    Ok(out)
+    Ok(())
 }
 
 /// Integrate one chunk to the end: upload, bounded submissions, readback.
@@ -252,6 +284,7 @@ pub(crate) fn run_chunk(
     skip: u32,
     cut_after: u32,
     mut pause: Option<PauseHook<'_>>,
+    out: &mut Readback,
 ) -> Result<ChunkEnd> {
     // Every submission advances each unfinished instance by at least one piece; this many
     // submissions without finishing means something is wrong (reported as nonfinite).
@@ -313,8 +346,10 @@ pub(crate) fn run_chunk(
             enc.copy_buffer_to_buffer(&b.states, 0, &b.read_states, 0, state_bytes);
         }
         let t0 = Instant::now();
-        queue.submit([enc.finish()]);
-        let words: Vec<u32> = map_read(device, &b.read_progress, PROGRESS_BYTES)?;
+        let words: Vec<u32> = profile::time(Stage::Kernel, || {
+            queue.submit([enc.finish()]);
+            map_read(device, &b.read_progress, PROGRESS_BYTES)
+        })?;
         let secs = t0.elapsed().as_secs_f64();
         passes += 1;
         let (left, cut) = (words[0], words[3]);
@@ -340,39 +375,42 @@ pub(crate) fn run_chunk(
             continue;
         }
         if left == 0 || passes > max_passes {
-            let st = map_read_states(device, queue, b, n)?;
-            let ring = if ring_bytes > 0 {
-                let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                    label: Some("sweep.integrate.readback"),
-                });
-                enc.copy_buffer_to_buffer(&b.ring, 0, &b.read_ring, 0, ring_bytes);
-                queue.submit([enc.finish()]);
-                map_read(device, &b.read_ring, ring_bytes)?
-            } else {
-                Vec::new()
-            };
+            profile::time(Stage::Readback, || read_final(device, queue, b, n, ring_bytes, out))?;
             if let Some(e) = pollster::block_on(scope.pop()) {
                 return Err(Error::Run(format!("GPU dispatch: {e}")));
             }
             if let Some(e) = pollster::block_on(oom.pop()) {
                 return Err(scope_fault(e, "the chunk's submissions"));
             }
-            return Ok(ChunkEnd::Done(st, ring));
+            return Ok(ChunkEnd::Done);
         }
     }
 }
 
-fn map_read_states(
+/// The chunk's final states and rings (metric marks and Poincare samples) into `out`: both
+/// copies in one submission and one wait.
+fn read_final(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
     b: &Buffers,
     n: usize,
-) -> Result<Vec<GpuState>> {
-    let bytes = STATE_BYTES * n as u64;
+    ring_bytes: u64,
+    out: &mut Readback,
+) -> Result<()> {
+    let state_bytes = STATE_BYTES * n as u64;
     let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
         label: Some("sweep.integrate.readback"),
     });
-    enc.copy_buffer_to_buffer(&b.states, 0, &b.read_states, 0, bytes);
+    enc.copy_buffer_to_buffer(&b.states, 0, &b.read_states, 0, state_bytes);
+    if ring_bytes > 0 {
+        enc.copy_buffer_to_buffer(&b.ring, 0, &b.read_ring, 0, ring_bytes);
+    }
     queue.submit([enc.finish()]);
-    map_read(device, &b.read_states, bytes)
+    map_read_into(device, &b.read_states, state_bytes, &mut out.states)?;
+    if ring_bytes > 0 {
+        map_read_into(device, &b.read_ring, ring_bytes, &mut out.ring)?;
+    } else {
+        out.ring.clear();
+    }
+    Ok(())
 }

@@ -20,6 +20,8 @@ use std::collections::BTreeMap;
 
 use rayon::prelude::*;
 
+use crate::profile::{self, Stage};
+
 pub use context::{list_adapters, open, AdapterSummary};
 
 use crate::backend::{Backend, Precision, SetupEvent};
@@ -51,6 +53,10 @@ pub struct GpuBackend {
     chunks_started: u32,
     lost: std::sync::Arc<std::sync::atomic::AtomicBool>,
     notes: Vec<String>,
+    /// The last chunk's packed lanes (parameters, initial states) and readback: each chunk
+    /// reuses their memory.
+    packed: (Vec<layout::GpuParams>, Vec<layout::GpuState>),
+    readback: dispatch::Readback,
 }
 
 /// The fewest lanes a chunk is cut down to after the adapter ran out of memory.
@@ -136,6 +142,8 @@ impl GpuBackend {
             chunks_started: 0,
             lost,
             notes: Vec::new(),
+            packed: (Vec::new(), Vec::new()),
+            readback: dispatch::Readback::default(),
         })
     }
 
@@ -372,14 +380,14 @@ impl GpuBackend {
         self.fault_due()?;
         let mut out = Vec::with_capacity(part.len());
         // On the host's threads (a tenth of a bench.toml run on one): the adapter waits.
-        let params: Vec<layout::GpuParams> = part
-            .par_iter()
-            .map(|(i, t)| prepare::params(i, t))
-            .collect();
-        let states: Vec<layout::GpuState> = part
-            .par_iter()
-            .map(|(i, _)| prepare::initial_state(i))
-            .collect();
+        let (mut params, mut states) = std::mem::take(&mut self.packed);
+        let mut readback = std::mem::take(&mut self.readback);
+        profile::time(Stage::Pack, || {
+            params.clear();
+            params.par_extend(part.par_iter().map(|(i, t)| prepare::params(i, t)));
+            states.clear();
+            states.par_extend(part.par_iter().map(|(i, _)| prepare::initial_state(i)));
+        });
         let max_steps = part.iter().map(|(_, t)| t.t_end / t.dt).fold(0.0, f64::max) + 2.0;
         let pipeline = self.pipelines.get(&self.device, &variant)?;
         let b = self.buffers.as_ref().expect("buffers");
@@ -388,7 +396,7 @@ impl GpuBackend {
         // behind OpenGL, whose GLSL keeps the constant loops) cuts a submission: the chunk
         // is rerun from its start with half the limit, which the backend keeps. Rows do not
         // depend on where submissions end.
-        let (st, ring) = loop {
+        loop {
             let limit = self.work_limit.unwrap_or(if self.summary.is_software {
                 dispatch::WORK_LIMIT
             } else {
@@ -416,8 +424,9 @@ impl GpuBackend {
                 self.skip,
                 self.cut_after,
                 pause,
+                &mut readback,
             )? {
-                dispatch::ChunkEnd::Done(st, ring) => break (st, ring),
+                dispatch::ChunkEnd::Done => break,
                 dispatch::ChunkEnd::Cut { instance } => {
                     let lower = if limit == 0 {
                         dispatch::WORK_LIMIT
@@ -434,27 +443,33 @@ impl GpuBackend {
                     self.work_limit = Some(lower);
                 }
             }
-        };
+        }
+        let (st, ring) = (&readback.states, &readback.ring);
         if let Some(r) = self.raw.as_mut() {
             r.extend_from_slice(&st);
         }
         // The rows from the lanes on the host's threads too (a short run's host time).
         let pairs = pairs.as_ref();
         let stride = if lyap { 2 } else { 1 };
-        out.par_extend((0..part.len().div_ceil(stride)).into_par_iter().map(|j| {
-            let k = j * stride;
-            let (inst, timing) = part[k];
-            let lane = &ring[k * ring_stride..(k + 1) * ring_stride];
-            let (md, marks) = (&lane[..3 * lags], &lane[marks_at..samples_at]);
-            let mut m = finish::metrics(inst, timing, &st[k], md, marks);
-            m.poincare = finish::poincare_samples(inst, timing, &st[k], &m, &lane[samples_at..]);
-            if let Some(p) = pairs {
-                if !m.stopped() {
-                    m.lyapunov = p.value(k / 2);
+        profile::time(Stage::Finish, || {
+            out.par_extend((0..part.len().div_ceil(stride)).into_par_iter().map(|j| {
+                let k = j * stride;
+                let (inst, timing) = part[k];
+                let lane = &ring[k * ring_stride..(k + 1) * ring_stride];
+                let (md, marks) = (&lane[..3 * lags], &lane[marks_at..samples_at]);
+                let mut m = finish::metrics(inst, timing, &st[k], md, marks);
+                m.poincare =
+                    finish::poincare_samples(inst, timing, &st[k], &m, &lane[samples_at..]);
+                if let Some(p) = pairs {
+                    if !m.stopped() {
+                        m.lyapunov = p.value(k / 2);
+                    }
                 }
-            }
-            m
-        }));
+                m
+            }))
+        });
+        self.packed = (params, states);
+        self.readback = readback;
         Ok(out)
     }
 }
@@ -607,10 +622,12 @@ impl Backend for GpuBackend {
         for idx in groups.values_mut() {
             // Lanes in load-balanced order (rows go back in instance order).
             let keys: Vec<f64> = idx.iter().map(|&i| lane_key(&batch[i])).collect();
-            *idx = order::lanes(&keys, shaders::WORKGROUP_SIZE as usize)
-                .into_iter()
-                .map(|k| idx[k])
-                .collect();
+            *idx = profile::time(Stage::Order, || {
+                order::lanes(&keys, shaders::WORKGROUP_SIZE as usize)
+                    .into_iter()
+                    .map(|k| idx[k])
+                    .collect()
+            });
             let items: Vec<&(Instance, Timing)> = idx.iter().map(|&i| &batch[i]).collect();
             let res = self.run_group(&items)?;
             for (&i, m) in idx.iter().zip(res) {

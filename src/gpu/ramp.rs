@@ -148,6 +148,7 @@ impl GpuBackend {
         lags: usize,
         max_steps: f64,
     ) -> Result<(Vec<GpuState>, Vec<f32>)> {
+        let mut readback = dispatch::Readback::default();
         loop {
             let limit = self.work_limit.unwrap_or(if self.summary.is_software {
                 dispatch::WORK_LIMIT
@@ -170,8 +171,9 @@ impl GpuBackend {
                 self.skip,
                 self.cut_after,
                 None,
+                &mut readback,
             )? {
-                dispatch::ChunkEnd::Done(st, ring) => return Ok((st, ring)),
+                dispatch::ChunkEnd::Done => return Ok((readback.states, readback.ring)),
                 dispatch::ChunkEnd::Cut { instance } => {
                     let lower = if limit == 0 {
                         dispatch::WORK_LIMIT
