@@ -375,7 +375,9 @@ pub(crate) fn run_chunk(
             continue;
         }
         if left == 0 || passes > max_passes {
-            profile::time(Stage::Readback, || read_final(device, queue, b, n, ring_bytes, out))?;
+            profile::time(Stage::Readback, || {
+                read_final(device, queue, b, n, ring_bytes, out)
+            })?;
             if let Some(e) = pollster::block_on(scope.pop()) {
                 return Err(Error::Run(format!("GPU dispatch: {e}")));
             }

@@ -46,17 +46,22 @@ pub fn poincare_samples(
 /// The window's first half from the snapshot the shader took at the mid boundary (None when
 /// it took none).
 fn first_half(inst: &Instance, timing: &Timing, s: &GpuState) -> Option<FirstHalf> {
-    let a = |name: &str| s.acc[acc(name)] as f64;
+    // Slots by name, found at compile time.
+    macro_rules! a {
+        ($name:literal) => {
+            s.acc[const { acc($name) }] as f64
+        };
+    }
     let n = crate::metrics::mid_boundary(timing.t_settle, timing.t_end, inst.frequency)?;
-    if inst.material.is_none() || a("NC_MID") < 1.0 {
+    if inst.material.is_none() || a!("NC_MID") < 1.0 {
         return None;
     }
     Some(FirstHalf {
         t: n as f64 / inst.frequency - timing.t_settle,
-        du: (a("UM_HI") - a("U0_HI")) + (a("UM_LO") - a("U0_LO")),
-        n_cycles: a("NC_MID") as u64,
-        sum_x: a("SX_MID"),
-        sum_y: a("SY_MID"),
+        du: (a!("UM_HI") - a!("U0_HI")) + (a!("UM_LO") - a!("U0_LO")),
+        n_cycles: a!("NC_MID") as u64,
+        sum_x: a!("SX_MID"),
+        sum_y: a!("SY_MID"),
     })
 }
 
@@ -69,46 +74,55 @@ pub fn metrics(
     max_diff: &[f32],
     marks: &[f32],
 ) -> Metrics {
-    let st = |name: &str| s.status & bit(STATUS, name) != 0;
-    if st("GAP_CLOSED") || st("NONFINITE") || st("PAINLEVE") || !st("DONE") {
+    // Status bits and accumulator slots by name, found at compile time (a search by name per
+    // row took a third of a short run's finish).
+    macro_rules! st {
+        ($name:literal) => {
+            s.status & const { bit(STATUS, $name) } != 0
+        };
+    }
+    macro_rules! a {
+        ($name:literal) => {
+            s.acc[const { acc($name) }] as f64
+        };
+    }
+    if st!("GAP_CLOSED") || st!("NONFINITE") || st!("PAINLEVE") || !st!("DONE") {
         // The clock stays where the lane halted: at the start of the trial that stopped it.
         let t = s.cyc as f64 / inst.frequency + s.tau as f64;
         let mut m = Metrics::stopped_at(t, |m| {
-            m.gap_closed = st("GAP_CLOSED");
-            m.painleve = st("PAINLEVE");
+            m.gap_closed = st!("GAP_CLOSED");
+            m.painleve = st!("PAINLEVE");
             // An instance that did not finish is reported as nonfinite (it cannot be trusted).
-            m.nonfinite = st("NONFINITE") || !st("DONE");
+            m.nonfinite = st!("NONFINITE") || !st!("DONE");
         });
         m.unresolved_contact = timing.unresolved;
         return m;
     }
-    let a = |name: &str| s.acc[acc(name)] as f64;
-    let qw = |q: usize| s.acc[acc("QW") + q] as f64;
-    let range = |lo: &str, hi: &str| (a(lo), a(hi));
+    let qw = |q: usize| s.acc[const { acc("QW") } + q] as f64;
     let has_material = inst.material.is_some();
     let em = matches!(inst.drive, Drive::Electromagnetic { .. });
     let lags = (timing.period_max as usize).min(max_diff.len() / 3);
     let sums = WindowSums {
         t_w: timing.t_end - timing.t_settle,
-        x: range("X_LO", "X_HI"),
-        y: range("Y_LO", "Y_HI"),
+        x: (a!("X_LO"), a!("X_HI")),
+        y: (a!("Y_LO"), a!("Y_HI")),
         stroke: if matches!(inst.machine, Machine::TwoMass { .. }) {
-            range("S_LO", "S_HI")
+            (a!("S_LO"), a!("S_HI"))
         } else {
             (f64::NAN, f64::NAN)
         },
         n_cycles: s.n_cycles as u64,
-        sum_x: a("SUM_X"),
-        sum_y: a("SUM_Y"),
-        sum_dir: a("SUM_DIR"),
-        dir_amp: range("DA_LO", "DA_HI"),
-        max_neg_ay: a("MAX_NEG_AY"),
-        max_lift: a("MAX_LIFT"),
-        peak_n: a("PEAK_N"),
-        phi_max: if em { a("PHI_MAX") } else { 0.0 },
-        t_flight: a("FL_W"),
-        t_slide: a("SL_W"),
-        t_stick: a("ST_W"),
+        sum_x: a!("SUM_X"),
+        sum_y: a!("SUM_Y"),
+        sum_dir: a!("SUM_DIR"),
+        dir_amp: (a!("DA_LO"), a!("DA_HI")),
+        max_neg_ay: a!("MAX_NEG_AY"),
+        max_lift: a!("MAX_LIFT"),
+        peak_n: a!("PEAK_N"),
+        phi_max: if em { a!("PHI_MAX") } else { 0.0 },
+        t_flight: a!("FL_W"),
+        t_slide: a!("SL_W"),
+        t_stick: a!("ST_W"),
         impacts: s.impacts as u64,
         impact_marks: marks[..marks
             .len()
@@ -117,10 +131,10 @@ pub fn metrics(
             .iter()
             .map(|&c| c as u64)
             .collect(),
-        impacts_last: a("IMP_LAST") as u64,
+        impacts_last: a!("IMP_LAST") as u64,
         // u is kept relative to the cycle start and summed in two floats.
         du: if has_material {
-            (a("UE_HI") - a("U0_HI")) + (a("UE_LO") - a("U0_LO"))
+            (a!("UE_HI") - a!("U0_HI")) + (a!("UE_LO") - a!("U0_LO"))
         } else {
             f64::NAN
         },
@@ -132,15 +146,15 @@ pub fn metrics(
         q_electrical: qw(quad::ELECTRICAL),
         q_copper: qw(quad::COPPER),
         q_drive_abs: qw(quad::DRIVE_ABS),
-        impact_friction: a("IMP_FRIC"),
-        impact_contact: a("IMP_CONT"),
-        impact_drive: a("IMP_DRIVE"),
-        impulse_work: a("IMPULSE_WORK"),
+        impact_friction: a!("IMP_FRIC"),
+        impact_contact: a!("IMP_CONT"),
+        impact_drive: a!("IMP_DRIVE"),
+        impulse_work: a!("IMPULSE_WORK"),
         energy_rounding: ENERGY_ROUNDING,
-        e_start: a("E_START"),
-        e_end: a("E_END"),
-        wm_start: a("WM_START"),
-        wm_end: a("WM_END"),
+        e_start: a!("E_START"),
+        e_end: a!("E_END"),
+        wm_start: a!("WM_START"),
+        wm_end: a!("WM_END"),
         n_points: s.n_points as u64,
         max_diff: (0..lags)
             .map(|p| [0, 1, 2].map(|k| max_diff[3 * p + k] as f64))

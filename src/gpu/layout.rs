@@ -175,12 +175,15 @@ pub const STATUS: &[(&str, u32)] = &[
 ];
 
 /// Value of a named bit in one of the tables above.
-pub fn bit(table: &[(&str, u32)], name: &str) -> u32 {
-    table
-        .iter()
-        .find(|(n, _)| *n == name)
-        .map(|(_, b)| *b)
-        .expect("known bit")
+pub const fn bit(table: &[(&str, u32)], name: &str) -> u32 {
+    let mut i = 0;
+    while i < table.len() {
+        if const_eq(table[i].0, name) {
+            return table[i].1;
+        }
+        i += 1;
+    }
+    panic!("unknown bit")
 }
 
 /// Per-instance constants: WGSL `Params` in shaders/layout.wgsl (storage, read-only).

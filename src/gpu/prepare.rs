@@ -345,8 +345,13 @@ pub fn initial_state(inst: &Instance) -> GpuState {
             (s1 * cb, s1 * sb, 0.0, 0.0)
         }
     };
-    let fl = |name: &str| bit(FLAGS, name);
-    s.flags = fl("CYCLE_START");
+    // Flags and slots by name, found at compile time (per lane, a search costs).
+    macro_rules! fl {
+        ($name:literal) => {
+            const { bit(FLAGS, $name) }
+        };
+    }
+    s.flags = fl!("CYCLE_START");
     s.fric = 0;
     s.sigma = 1.0;
     s.kink_x = if x0 >= 0.0 { 1.0 } else { -1.0 };
@@ -381,7 +386,7 @@ pub fn initial_state(inst: &Instance) -> GpuState {
                 }
                 contact = true;
                 if rigid {
-                    s.flags |= fl("RIGID_CONTACT");
+                    s.flags |= fl!("RIGID_CONTACT");
                 }
             }
             Some(h) => {
@@ -396,7 +401,7 @@ pub fn initial_state(inst: &Instance) -> GpuState {
                 if h == 0.0 {
                     contact = true;
                     if rigid {
-                        s.flags |= fl("RIGID_CONTACT");
+                        s.flags |= fl!("RIGID_CONTACT");
                     }
                 }
             }
@@ -404,9 +409,9 @@ pub fn initial_state(inst: &Instance) -> GpuState {
         let vu = vu + nudge.vu;
         y[slot::VU] = vu as f32;
         if contact {
-            s.flags |= fl("NEED_SETTLE");
+            s.flags |= fl!("NEED_SETTLE");
             if vu - vx0 == 0.0 {
-                s.flags |= fl("INIT_STUCK");
+                s.flags |= fl!("INIT_STUCK");
             }
         }
     }
@@ -425,9 +430,9 @@ impl GpuState {
                 s.acc[acc(&format!("{name}_LO"))] = EMPTY;
                 s.acc[acc(&format!("{name}_HI"))] = -EMPTY;
             }
-            s.acc[acc("MAX_NEG_AY")] = -EMPTY;
-            s.acc[acc("MAX_LIFT")] = -EMPTY;
-            s.acc[acc("TD_AMP")] = -1.0;
+            s.acc[const { acc("MAX_NEG_AY") }] = -EMPTY;
+            s.acc[const { acc("MAX_LIFT") }] = -EMPTY;
+            s.acc[const { acc("TD_AMP") }] = -1.0;
             s
         })
     }
