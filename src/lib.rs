@@ -13,6 +13,7 @@ pub mod metrics;
 pub mod model;
 pub mod output;
 pub mod plot;
+pub mod refine;
 pub mod regions;
 pub mod report;
 pub mod results;

@@ -88,9 +88,18 @@ enum Command {
         /// Instances per committed batch (default: the backend's batch).
         #[arg(long, value_name = "N")]
         batch: Option<u64>,
-        /// Refuse to run more instances than this.
+        /// Refuse to run more instances than this (refined ones counted).
         #[arg(long, value_name = "N", default_value_t = study::DEFAULT_MAX_INSTANCES)]
         max_instances: u64,
+        /// Refine the grid up to L levels (1-8): cells whose corners differ in regime or in
+        /// transport speed by more than --refine-tol are halved on every axis; their new
+        /// points are appended with a `level` column.
+        #[arg(long, value_name = "L")]
+        refine: Option<u32>,
+        /// The speed difference (m/s) between a cell's corners that splits it (default: 5 %
+        /// of the base grid's speed range).
+        #[arg(long, value_name = "M_PER_S", requires = "refine")]
+        refine_tol: Option<f64>,
     },
     /// Join the complete shards of one sweep (`run --shard`) into the file one whole run
     /// writes (CSV or Parquet, as the shards are).
@@ -485,6 +494,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             shard,
             batch,
             max_instances,
+            refine,
+            refine_tol,
         } => {
             check_threads("run", threads)?;
             let format = Format::parse(&format).ok_or_else(|| {
@@ -530,6 +541,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 shard,
                 batch,
                 max_instances,
+                refine: refine.map(|levels| study::RefineOptions {
+                    levels,
+                    tol: refine_tol,
+                }),
                 stop: Some(stop_on_signals()?),
                 command_line: std::env::args().collect::<Vec<_>>().join(" "),
                 ..study::RunOptions::new(sweep.clone(), backend.into())
@@ -586,7 +601,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Metrics => {
             println!("{:<20} {:<8} meaning", "column", "unit");
-            for (name, unit, doc) in vibrosweep::metrics::METRIC_COLUMNS {
+            let level = vibrosweep::metrics::LEVEL_COLUMN;
+            for (name, unit, doc) in vibrosweep::metrics::METRIC_COLUMNS.iter().chain([&level]) {
                 println!("{name:<20} {unit:<8} {doc}");
             }
             Ok(ExitCode::SUCCESS)

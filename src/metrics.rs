@@ -237,6 +237,14 @@ impl ToCell for Option<Direction> {
     }
 }
 
+/// The column `run --refine` appends after the metrics: name, unit, meaning. Absent from an
+/// unrefined run's file, whose columns stay as they are.
+pub const LEVEL_COLUMN: (&str, &str, &str) = (
+    "level",
+    "1",
+    "run --refine: 0 for the base grid's rows, k for a point of the grid 2^k times finer",
+);
+
 metrics! {
     transport_speed: f64, "m/s", "mean along-tray speed of the material over the window, (u_end - u_start)/T; negative = reverse";
     speed_ratio: f64, "1", "transport_speed / (amp_x omega); NaN when amp_x < 1e-9 A_ref";

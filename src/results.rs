@@ -11,7 +11,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
-use crate::metrics::METRIC_COLUMNS;
+use crate::metrics::{LEVEL_COLUMN, METRIC_COLUMNS};
 use crate::model::params::scalar_key;
 
 /// One swept axis of a results table: its key, its sorted distinct values, and the other keys
@@ -84,6 +84,7 @@ pub fn unit_of(column: &str) -> Option<&'static str> {
     }
     METRIC_COLUMNS
         .iter()
+        .chain([&LEVEL_COLUMN])
         .find(|(n, _, _)| *n == column)
         .map(|(_, u, _)| *u)
 }
@@ -190,6 +191,10 @@ impl Table {
         if rows.is_empty() {
             return Err(bad("the results file has no rows".into()));
         }
+        let rows = match columns.iter().position(|c| c == LEVEL_COLUMN.0) {
+            Some(level) => rasterise(path, &columns, rows, level)?,
+            None => rows,
+        };
         let (axes, positions) = grid_of(&columns, &rows);
         Ok(Table {
             path: path.to_path_buf(),
@@ -306,6 +311,215 @@ impl Table {
         }
         Ok(out)
     }
+}
+
+/// The most nodes a refined run is rasterised onto ([`rasterise`]): its rows are copied per
+/// node, about 2.5 kB each.
+pub const MAX_RASTER_NODES: u64 = 1 << 20;
+
+/// A refined run's rows (`run --refine`, a `level` column) as rows of the grid 2^L times
+/// finer, L its deepest level: each node takes the row of the finest point that covers it
+/// (a level-k point covers the box of half a level-k cell around it on every axis; where two
+/// of one level touch, the later row), with the node's own swept values. Each row's place on
+/// the fine grid is found from the base rows' values: between two of them, at the fraction
+/// nearest a multiple of 2^-L in even or geometric spacing, whichever fits.
+fn rasterise(
+    path: &Path,
+    columns: &[String],
+    rows: Vec<Vec<String>>,
+    level_col: usize,
+) -> Result<Vec<Vec<String>>> {
+    let bad = |reason: String| Error::Usage(format!("{}: {reason}", path.display()));
+    let level: Vec<u32> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            r[level_col]
+                .parse::<u32>()
+                .ok()
+                .filter(|&l| l <= crate::refine::MAX_LEVELS)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "row {}: level {:?}: not 0 to 8",
+                        i + 1,
+                        r[level_col]
+                    ))
+                })
+        })
+        .collect::<Result<_>>()?;
+    let deepest = level.iter().copied().max().unwrap_or(0);
+    let base: Vec<Vec<String>> = rows
+        .iter()
+        .zip(&level)
+        .filter(|(_, &l)| l == 0)
+        .map(|(r, _)| r.clone())
+        .collect();
+    if deepest == 0 || base.is_empty() {
+        return Ok(rows);
+    }
+    let (axes, _) = grid_of(columns, &base);
+    let step = 1u64 << deepest;
+    let dims: Vec<u64> = axes
+        .iter()
+        .map(|a| ((a.len() as u64 - 1) << deepest) + 1)
+        .collect();
+    let nodes = dims.iter().try_fold(1u64, |acc, &d| acc.checked_mul(d));
+    let nodes = match nodes {
+        Some(n) if n <= MAX_RASTER_NODES => n as usize,
+        _ => {
+            return Err(bad(format!(
+                "a refined run of {deepest} levels: its grid {step} times finer has over {}                  nodes, more than plot and regions rasterise",
+                crate::output::human::grouped(MAX_RASTER_NODES)
+            )))
+        }
+    };
+    let key_cols: Vec<usize> = axes
+        .iter()
+        .map(|a| {
+            columns
+                .iter()
+                .position(|c| *c == a.key)
+                .expect("an axis is a column")
+        })
+        .collect();
+    // Each row's fine coordinates; per axis, votes for geometric spacing.
+    let mut geometric = vec![0i64; axes.len()];
+    let mut coords = Vec::with_capacity(rows.len());
+    for (i, r) in rows.iter().enumerate() {
+        let mut c = Vec::with_capacity(axes.len());
+        for (a, axis) in axes.iter().enumerate() {
+            let (q, log) = fine_position(&axis.values, number(&r[key_cols[a]]), step)
+                .ok_or_else(|| bad(format!("row {}: {} is off the base grid", i + 1, axis.key)))?;
+            geometric[a] += log;
+            c.push(q);
+        }
+        coords.push(c);
+    }
+    // Paint coarse to fine: a node's owner is the finest row covering it.
+    let mut order: Vec<usize> = (0..rows.len()).collect();
+    order.sort_by_key(|&i| level[i]);
+    let mut owner = vec![usize::MAX; nodes];
+    for &i in &order {
+        let half = if level[i] < deepest {
+            1u64 << (deepest - level[i] - 1)
+        } else {
+            0
+        };
+        let lo: Vec<u64> = coords[i].iter().map(|&q| q.saturating_sub(half)).collect();
+        let hi: Vec<u64> = coords[i]
+            .iter()
+            .zip(&dims)
+            .map(|(&q, &d)| (q + half).min(d - 1))
+            .collect();
+        let mut at = lo.clone();
+        'paint: loop {
+            let k = at.iter().zip(&dims).fold(0u64, |acc, (&x, &d)| acc * d + x);
+            owner[k as usize] = i;
+            for a in (0..at.len()).rev() {
+                if at[a] < hi[a] {
+                    at[a] += 1;
+                    continue 'paint;
+                }
+                at[a] = lo[a];
+            }
+            break;
+        }
+    }
+    let swept_values = fine_values(columns, &rows, &axes, &coords, &geometric, deepest);
+    let mut out = Vec::with_capacity(nodes);
+    for (k, &i) in owner.iter().enumerate() {
+        if i == usize::MAX {
+            continue;
+        }
+        let mut row = rows[i].clone();
+        let mut rest = k as u64;
+        for a in (0..axes.len()).rev() {
+            let q = (rest % dims[a]) as usize;
+            rest /= dims[a];
+            for (col, text) in &swept_values[a] {
+                row[*col] = text[q].clone();
+            }
+        }
+        out.push(row);
+    }
+    Ok(out)
+}
+
+/// The fine coordinate of `v` between the sorted base `values` (2^L = `step` fine steps a
+/// base step), and how it was placed: 0 on a base value, 1 by geometric spacing, -1 by even
+/// spacing (None: outside them).
+fn fine_position(values: &[f64], v: f64, step: u64) -> Option<(u64, i64)> {
+    let j = values.partition_point(|&g| g < v);
+    let same = |g: f64| g == v || (g - v).abs() <= 1e-12 * v.abs();
+    if j < values.len() && same(values[j]) {
+        return Some((j as u64 * step, 0));
+    }
+    if j > 0 && same(values[j - 1]) {
+        return Some(((j as u64 - 1) * step, 0));
+    }
+    if j == 0 || j == values.len() {
+        return None;
+    }
+    let (a, b) = (values[j - 1], values[j]);
+    let lin = (v - a) / (b - a) * step as f64;
+    let log = if a > 0.0 && v > 0.0 {
+        (v / a).ln() / (b / a).ln() * step as f64
+    } else {
+        f64::NAN
+    };
+    let off = |t: f64| (t - t.round()).abs();
+    let geometric = off(log) < off(lin);
+    let t = if geometric { log } else { lin };
+    let r = (t.round() as u64).clamp(1, step - 1);
+    Some(((j as u64 - 1) * step + r, if geometric { 1 } else { -1 }))
+}
+
+/// Per axis, each of its columns (the key's, the zipped keys') and its text at every fine
+/// position: a row's own text where a row lies there, else evenly (or geometrically, where
+/// most of the axis's rows were) between the base values.
+fn fine_values(
+    columns: &[String],
+    rows: &[Vec<String>],
+    axes: &[GridAxis],
+    coords: &[Vec<u64>],
+    geometric: &[i64],
+    deepest: u32,
+) -> Vec<Vec<(usize, Vec<String>)>> {
+    let step = 1u64 << deepest;
+    axes.iter()
+        .enumerate()
+        .map(|(a, axis)| {
+            let n = ((axis.len() - 1) << deepest) + 1;
+            let base = std::iter::once((&axis.key, &axis.values))
+                .chain(axis.zipped.iter().map(|(k, v)| (k, v)));
+            base.map(|(key, values)| {
+                let col = columns.iter().position(|c| c == key).expect("a column");
+                let mut text: Vec<Option<String>> = vec![None; n];
+                for (r, c) in rows.iter().zip(coords) {
+                    text[c[a] as usize].get_or_insert_with(|| r[col].clone());
+                }
+                let text = text
+                    .into_iter()
+                    .enumerate()
+                    .map(|(q, t)| {
+                        t.unwrap_or_else(|| {
+                            let (j, r) = (q / step as usize, (q % step as usize) as f64);
+                            let (lo, hi) = (values[j], values[j + 1]);
+                            let t = r / step as f64;
+                            let v = if geometric[a] > 0 && lo > 0.0 && hi > 0.0 {
+                                lo * (hi / lo).powf(t)
+                            } else {
+                                lo + (hi - lo) * t
+                            };
+                            crate::output::csv_sink::format_real(v)
+                        })
+                    })
+                    .collect();
+                (col, text)
+            })
+            .collect()
+        })
+        .collect()
 }
 
 /// At most 12 values, shortest text, `...` between when there are more.

@@ -48,6 +48,28 @@ impl RunReport {
         regimes
     }
 
+    /// Add the counts and times of a run that continued this one (`run --refine`'s levels).
+    pub fn absorb(&mut self, more: RunReport) {
+        self.instances += more.instances;
+        self.stopped += more.stopped;
+        self.wall += more.wall;
+        self.setup += more.setup;
+        self.instance_steps += more.instance_steps;
+        for (r, n) in more.regimes {
+            match self.regimes.iter_mut().find(|(q, _)| *q == r) {
+                Some((_, m)) => *m += n,
+                None => self.regimes.push((r, n)),
+            }
+        }
+        for (f, n) in more.flags {
+            match self.flags.iter_mut().find(|(g, _)| *g == f) {
+                Some((_, m)) => *m += n,
+                None => self.flags.push((f, n)),
+            }
+        }
+        self.interrupted |= more.interrupted;
+    }
+
     /// Count one row's regime and flags.
     pub(crate) fn tally(&mut self, m: &Metrics) {
         for ((name, _, _), cell) in METRIC_COLUMNS.iter().zip(m.cells()) {
@@ -132,6 +154,24 @@ pub fn run_plan(
     backend: &mut dyn Backend,
     sink: &mut dyn RowSink,
     plan: &Plan,
+    after_batch: impl FnMut(&mut dyn RowSink, u64) -> Result<Flow>,
+    on_event: impl FnMut(Event),
+) -> Result<RunReport> {
+    let grid = |i: u64| Ok((sweep.instance(i)?, sweep.column_values(i)));
+    run_points(sweep, backend, sink, plan, &grid, after_batch, on_event)
+}
+
+/// An instance of a plan, its timing and its swept columns' values.
+pub type Point = ((crate::model::Instance, crate::sweep::Timing), Vec<f64>);
+
+/// [`run_plan`] over any points: `point(i)` gives instance `i` of the plan's range and its
+/// swept values (the grid's, or `run --refine`'s points between them).
+pub fn run_points(
+    sweep: &Sweep,
+    backend: &mut dyn Backend,
+    sink: &mut dyn RowSink,
+    plan: &Plan,
+    point: &dyn Fn(u64) -> Result<Point>,
     mut after_batch: impl FnMut(&mut dyn RowSink, u64) -> Result<Flow>,
     mut on_event: impl FnMut(Event),
 ) -> Result<RunReport> {
@@ -150,6 +190,7 @@ pub fn run_plan(
     };
     let mut first = plan.range.start;
     let mut batch = Vec::with_capacity(batch_len.min(1 << 20) as usize);
+    let mut swept = Vec::with_capacity(batch.capacity());
     if sweep.run.poincare > 0 && sink.rows() > 0 {
         // Its rows are not part of the run's commit record.
         return Err(crate::error::Error::Usage(format!(
@@ -183,8 +224,11 @@ pub fn run_plan(
     while first < total {
         let last = first.saturating_add(batch_len).min(total);
         batch.clear();
+        swept.clear();
         for i in first..last {
-            batch.push(sweep.instance(i)?);
+            let (inst, values) = point(i)?;
+            batch.push(inst);
+            swept.push(values);
         }
         let t_setup = Instant::now();
         backend.prepare(&batch, &mut |e| on_event(Event::Setup(e)))?;
@@ -197,7 +241,7 @@ pub fn run_plan(
         }
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
-            sink.write(i, &sweep.column_values(i), m, precision)?;
+            sink.write(i, &swept[k], m, precision)?;
             if let Some(p) = poincare.as_mut() {
                 p.write(i, m, precision)?;
             }

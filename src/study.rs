@@ -148,8 +148,11 @@ pub struct RunOptions {
     pub shard: Option<Shard>,
     /// Instances per committed batch (None: the backend's preferred batch).
     pub batch: Option<u64>,
-    /// Refuse a run of more instances than this ([`DEFAULT_MAX_INSTANCES`]).
+    /// Refuse a run of more instances than this ([`DEFAULT_MAX_INSTANCES`]), refined
+    /// instances counted.
     pub max_instances: u64,
+    /// `--refine L` (and `--refine-tol`): refine the grid up to L levels.
+    pub refine: Option<RefineOptions>,
     /// Set (by a signal handler) to stop after the batch in flight, recorded `interrupted`.
     pub stop: Option<Arc<AtomicBool>>,
     /// The command line, for the metadata.
@@ -172,9 +175,45 @@ impl RunOptions {
             shard: None,
             batch: None,
             max_instances: DEFAULT_MAX_INSTANCES,
+            refine: None,
             stop: None,
             command_line: String::new(),
         }
+    }
+}
+
+/// `run --refine L [--refine-tol V]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefineOptions {
+    /// Levels of halving, 1 to [`crate::refine::MAX_LEVELS`].
+    pub levels: u32,
+    /// The speed difference (m/s) that splits a cell; None: [`crate::refine::default_tolerance`].
+    pub tol: Option<f64>,
+}
+
+/// Refuse what `--refine` does not take: the sweep (see [`crate::refine::refusal`]), a shard,
+/// `--resume`, a tolerance that is not a number >= 0.
+fn check_refine(opts: &RunOptions, sw: &Sweep) -> Result<()> {
+    let Some(r) = opts.refine else {
+        return Ok(());
+    };
+    let refuse = |why: &str| Err(Error::Usage(format!("{}: {why}", sw.path.display())));
+    if let Some(why) = crate::refine::refusal(sw, r.levels) {
+        return Err(Error::Usage(why));
+    }
+    if opts.shard.is_some() {
+        return refuse("--refine with --shard: a refined run is one file (its cells cross shards)");
+    }
+    if opts.resume {
+        return refuse(
+            "--refine with --resume: a refined run is not resumed (run it again with --force)",
+        );
+    }
+    match r.tol {
+        Some(t) if !(t.is_finite() && t >= 0.0) => {
+            refuse(&format!("--refine-tol {t}: must be a speed >= 0 (m/s)"))
+        }
+        _ => Ok(()),
     }
 }
 
@@ -349,6 +388,11 @@ fn check_resumable(
             &sw.source_hash[..12]
         )));
     }
+    if m.refine.is_some() {
+        return Err(refuse(
+            "the run was refined (run --refine), which is not resumed".into(),
+        ));
+    }
     if m.tool != "vibrosweep" || m.version != env!("CARGO_PKG_VERSION") {
         return Err(refuse(format!(
             "written by {} {}, this is vibrosweep {}",
@@ -392,6 +436,7 @@ pub fn run(
     mut on_event: impl FnMut(StudyEvent),
 ) -> std::result::Result<RunOutcome, RunFailure> {
     let sw = Sweep::load(&opts.sweep)?;
+    check_refine(opts, &sw)?;
     if sw.ramp.is_some() {
         return run_ramp(opts, &sw, &mut on_event).map_err(RunFailure::from);
     }
@@ -460,7 +505,11 @@ pub fn run(
     meta.write(&target)?;
     let mut sink: Box<dyn RowSink> = match (opts.format, resumed > 0) {
         (Format::Csv, true) => Box::new(CsvSink::reopen(&target, meta.committed_bytes, resumed)?),
-        (Format::Csv, false) => Box::new(CsvSink::create(&target, &sw.columns())?),
+        (Format::Csv, false) => Box::new(CsvSink::create_with(
+            &target,
+            &sw.columns(),
+            opts.refine.is_some(),
+        )?),
         (Format::Parquet, true) => Box::new(ParquetSink::reopen(
             &target,
             &sw.columns(),
@@ -468,10 +517,11 @@ pub fn run(
             meta.committed_bytes,
             resumed,
         )?),
-        (Format::Parquet, false) => Box::new(ParquetSink::create(
+        (Format::Parquet, false) => Box::new(ParquetSink::create_with(
             &target,
             &sw.columns(),
             meta.row_group_rows,
+            opts.refine.is_some(),
         )?),
     };
     on_event(StudyEvent::Started {
@@ -528,35 +578,44 @@ fn stream(
     // The backend's warnings (a fallback), recorded with the commit they precede.
     let warnings = std::cell::RefCell::new(Vec::new());
     let header_bytes = sink.committed();
+    // `run --refine`: the per-level counts so far, copied into the record at each commit.
+    let refined: std::cell::RefCell<Option<meta::RefineRecord>> = Default::default();
+    let mut after = |sink: &mut dyn RowSink, next: u64| {
+        let bytes = sink.commit()?;
+        meta.warnings.append(&mut warnings.borrow_mut());
+        meta.completed = next - first;
+        meta.committed_bytes = bytes;
+        meta.wall_s = wall_before + started.elapsed().as_secs_f64();
+        meta.refine = refined.borrow().clone();
+        meta.write(target)?;
+        // The size on the disk as the first batch measures it (a CSV's: Parquet's rows
+        // are in their final form only when a row group is full).
+        if next == plan.range.start + plan.batch.min(len)
+            && next < meta.end_instance
+            && meta.format == Format::Csv.as_str()
+        {
+            let done = next - plan.range.start;
+            let per_row = (bytes - header_bytes) as f64 / done.max(1) as f64;
+            size_note.set(Some(format!(
+                "output: about {} at {} bytes per row (as measured on the first batch)",
+                human::bytes(bytes as f64 + per_row * (meta.end_instance - next) as f64),
+                per_row.round()
+            )));
+        }
+        let stop = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+        Ok(if stop { Flow::Stop } else { Flow::Continue })
+    };
+    let note = |line: String, on_event: &mut dyn FnMut(StudyEvent)| {
+        warnings.borrow_mut().push(line.clone());
+        on_event(StudyEvent::Note(line))
+    };
+    let mut recorder = crate::refine::Recorder::new(sink, opts.refine.is_some());
     let result = run_plan(
         sw,
         be,
-        sink,
+        &mut recorder,
         plan,
-        |sink, next| {
-            let bytes = sink.commit()?;
-            meta.warnings.append(&mut warnings.borrow_mut());
-            meta.completed = next - first;
-            meta.committed_bytes = bytes;
-            meta.wall_s = wall_before + started.elapsed().as_secs_f64();
-            meta.write(target)?;
-            // The size on the disk as the first batch measures it (a CSV's: Parquet's rows
-            // are in their final form only when a row group is full).
-            if next == plan.range.start + plan.batch.min(len)
-                && next < meta.end_instance
-                && meta.format == Format::Csv.as_str()
-            {
-                let done = next - plan.range.start;
-                let per_row = (bytes - header_bytes) as f64 / done.max(1) as f64;
-                size_note.set(Some(format!(
-                    "output: about {} at {} bytes per row (as measured on the first batch)",
-                    human::bytes(bytes as f64 + per_row * (meta.end_instance - next) as f64),
-                    per_row.round()
-                )));
-            }
-            let stop = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
-            Ok(if stop { Flow::Stop } else { Flow::Continue })
-        },
+        &mut after,
         |event| match event {
             Event::Progress(done, _) => {
                 if let Some(line) = size_note.take() {
@@ -565,12 +624,39 @@ fn stream(
                 on_event(StudyEvent::Progress(done - first, len))
             }
             Event::Setup(e) => on_event(StudyEvent::Setup(e)),
-            Event::Note(line) => {
-                warnings.borrow_mut().push(line.clone());
-                on_event(StudyEvent::Note(line))
-            }
+            Event::Note(line) => note(line, &mut on_event),
         },
     );
+    let result = match (result, opts.refine) {
+        (Ok(report), Some(r)) if !report.interrupted => {
+            let levels = LevelRun {
+                sw,
+                opts,
+                refine: r,
+                first_instance: first + len,
+                batch: plan.batch,
+                refined: &refined,
+            };
+            let on_event = std::cell::RefCell::new(&mut on_event);
+            levels.run(
+                be,
+                &mut recorder,
+                report,
+                &mut after,
+                &mut |event| match event {
+                    Event::Setup(e) => (on_event.borrow_mut())(StudyEvent::Setup(e)),
+                    Event::Note(line) => note(line, &mut *on_event.borrow_mut()),
+                    Event::Progress(..) => {}
+                },
+                &mut |line| (on_event.borrow_mut())(StudyEvent::Note(line)),
+            )
+        }
+        (result, _) => result,
+    };
+    let sink = recorder.into_inner();
+    if opts.refine.is_some() {
+        meta.refine = refined.borrow().clone();
+    }
     // The finished file (Parquet: its row groups joined) before the record says complete;
     // where that fails, the run failed and its committed rows stay for --resume.
     let result = result.and_then(|report| {
@@ -607,7 +693,7 @@ fn stream(
                     target.to_path_buf()
                 },
                 rows: meta.completed,
-                of: len,
+                of: len.max(meta.completed),
             })
         }
         Err(error) => {
@@ -626,6 +712,101 @@ fn stream(
                 )),
             })
         }
+    }
+}
+
+/// `run --refine`'s levels after the base grid's rows: each level's new points computed as
+/// batches through the same backend and sink, numbered on from `first_instance`.
+struct LevelRun<'a> {
+    sw: &'a Sweep,
+    opts: &'a RunOptions,
+    refine: RefineOptions,
+    first_instance: u64,
+    batch: u64,
+    /// The record's `[refine]` table, updated before each level's first commit.
+    refined: &'a std::cell::RefCell<Option<meta::RefineRecord>>,
+}
+
+impl LevelRun<'_> {
+    /// Split, compute and record level after level, from the base rows' corners that `rec`
+    /// kept; `say` hears a line per level.
+    fn run(
+        &self,
+        be: &mut dyn Backend,
+        rec: &mut crate::refine::Recorder,
+        mut report: RunReport,
+        after: &mut dyn FnMut(&mut dyn RowSink, u64) -> Result<Flow>,
+        events: &mut dyn FnMut(Event),
+        say: &mut dyn FnMut(String),
+    ) -> Result<RunReport> {
+        use crate::refine::{default_tolerance, FineGrid, Refinement};
+        let sw = self.sw;
+        let levels = self.refine.levels;
+        let grid = FineGrid::new(sw, levels)?;
+        let uniform = grid.point_count();
+        let base = rec.take();
+        let tol = self.refine.tol.unwrap_or_else(|| default_tolerance(&base));
+        let mut per_level = vec![base.len() as u64];
+        let publish = |per_level: &[u64]| {
+            *self.refined.borrow_mut() = Some(meta::RefineRecord {
+                levels,
+                tolerance: tol,
+                instances_per_level: per_level.to_vec(),
+                uniform_instances: uniform,
+            });
+        };
+        publish(&per_level);
+        let mut refinement = Refinement::new(grid, base, tol);
+        let mut next = self.first_instance;
+        loop {
+            let points = refinement.next_level();
+            if points.is_empty() {
+                break;
+            }
+            let level = refinement.level();
+            let len = points.len() as u64;
+            if next + len > self.opts.max_instances {
+                return Err(Error::Usage(format!(
+                    "{}: --refine: level {level} brings the run to {} instances, above the                      limit of {} (--max-instances): raise it, or give fewer levels or a larger                      --refine-tol",
+                    sw.path.display(),
+                    human::grouped(next + len),
+                    human::grouped(self.opts.max_instances)
+                )));
+            }
+            per_level.push(len);
+            publish(&per_level);
+            rec.set_level(level);
+            let plan = Plan {
+                range: next..next + len,
+                batch: self.batch,
+            };
+            let grid = &refinement.grid;
+            let point = |i: u64| {
+                let values = grid.values(sw, &grid.coords(points[(i - next) as usize]));
+                Ok((sw.instance_at(&values, i)?, values))
+            };
+            let done =
+                crate::runner::run_points(sw, be, rec, &plan, &point, &mut *after, &mut *events)?;
+            refinement.record(&points, &rec.take());
+            let stopped = done.interrupted;
+            report.absorb(done);
+            say(format!(
+                "refine: level {level}: {} points (tolerance {} m/s)",
+                human::grouped(len),
+                crate::results::short_number(tol)
+            ));
+            next += len;
+            if stopped {
+                break;
+            }
+        }
+        say(format!(
+            "refine: {} instances in all, where the uniform grid {} times finer has {}",
+            human::grouped(per_level.iter().sum()),
+            1u64 << levels,
+            human::grouped(uniform)
+        ));
+        Ok(report)
     }
 }
 
@@ -816,6 +997,7 @@ fn new_record(
         instance_steps_per_s: 0.0,
         setup_s: 0.0,
         warnings: Vec::new(),
+        refine: None,
     }
 }
 

@@ -9,11 +9,13 @@ use std::path::{Path, PathBuf};
 
 use crate::backend::Precision;
 use crate::error::{Error, Result};
-use crate::metrics::{Cell, Metrics, METRIC_COLUMNS};
+use crate::metrics::{Cell, Metrics, LEVEL_COLUMN, METRIC_COLUMNS};
 
-/// Writes `instance`, the swept columns, then every metric.
+/// Writes `instance`, the swept columns, then every metric (and `level`, refined).
 pub struct CsvSink {
     path: PathBuf,
+    /// `run --refine`: the level of the rows being written ([`LEVEL_COLUMN`]).
+    level: Option<u32>,
     writer: csv::Writer<BufWriter<File>>,
     line: String,
     ends: Vec<usize>,
@@ -242,6 +244,11 @@ fn push_shortest(out: &mut String, exp: Scratch) {
 impl CsvSink {
     /// Create the file and write the header: `instance`, the swept columns, the metrics.
     pub fn create(path: &Path, swept: &[String]) -> Result<CsvSink> {
+        CsvSink::create_with(path, swept, false)
+    }
+
+    /// [`Self::create`] with the [`LEVEL_COLUMN`] last when `levelled` (`run --refine`).
+    pub fn create_with(path: &Path, swept: &[String], levelled: bool) -> Result<CsvSink> {
         let file = File::create(path).map_err(|cause| Error::Output {
             path: path.to_path_buf(),
             cause,
@@ -250,6 +257,10 @@ impl CsvSink {
         let mut header = vec!["instance".to_string()];
         header.extend(swept.iter().cloned());
         header.extend(METRIC_COLUMNS.iter().map(|c| c.0.to_string()));
+        if levelled {
+            header.push(LEVEL_COLUMN.0.to_string());
+            sink.level = Some(0);
+        }
         sink.writer
             .write_record(&header)
             .map_err(|cause| csv_error(path, cause))?;
@@ -286,6 +297,7 @@ impl CsvSink {
     fn over(path: &Path, file: File, rows: u64) -> CsvSink {
         CsvSink {
             path: path.to_path_buf(),
+            level: None,
             writer: csv::Writer::from_writer(BufWriter::with_capacity(1 << 16, file)),
             line: String::with_capacity(1024),
             ends: Vec::with_capacity(64),
@@ -316,6 +328,10 @@ impl CsvSink {
             push_cell(&mut self.line, &c, precision);
             self.ends.push(self.line.len());
         }
+        if let Some(level) = self.level {
+            write!(self.line, "{level}").expect("writing to a String");
+            self.ends.push(self.line.len());
+        }
         let line = self.line.as_bytes();
         let fields = self.ends.iter().scan(0, |from, &end| {
             let field = &line[*from..end];
@@ -327,6 +343,13 @@ impl CsvSink {
             .map_err(|cause| csv_error(&self.path, cause))?;
         self.rows += 1;
         Ok(())
+    }
+
+    /// The level of the rows written from now on, in a file made with the level column.
+    pub fn set_level(&mut self, level: u32) {
+        if self.level.is_some() {
+            self.level = Some(level);
+        }
     }
 
     /// Push everything written so far to the file.

@@ -79,6 +79,22 @@ pub struct RunMeta {
     /// over from a batch on), one line each.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// `run --refine`: the refinement (absent for a run of the grid alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refine: Option<RefineRecord>,
+}
+
+/// What `run --refine` did, in the run record's `[refine]` table.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct RefineRecord {
+    /// Levels asked for (`--refine L`).
+    pub levels: u32,
+    /// The speed difference that splits a cell, m/s (`--refine-tol`, or its default).
+    pub tolerance: f64,
+    /// Rows of each level computed so far: the base grid's first.
+    pub instances_per_level: Vec<u64>,
+    /// Instances of the uniform grid 2^L times finer, for comparison.
+    pub uniform_instances: u64,
 }
 
 fn csv() -> String {

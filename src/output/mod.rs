@@ -68,6 +68,9 @@ pub trait RowSink {
     fn rows(&self) -> u64;
     /// The results file.
     fn path(&self) -> &Path;
+    /// `run --refine`: the level of the rows written from now on (a file made with the
+    /// level column; otherwise nothing).
+    fn set_level(&mut self, level: u32);
 }
 
 impl RowSink for CsvSink {
@@ -92,6 +95,9 @@ impl RowSink for CsvSink {
     fn path(&self) -> &Path {
         CsvSink::path(self)
     }
+    fn set_level(&mut self, level: u32) {
+        CsvSink::set_level(self, level)
+    }
 }
 
 impl RowSink for ParquetSink {
@@ -115,5 +121,8 @@ impl RowSink for ParquetSink {
     }
     fn path(&self) -> &Path {
         ParquetSink::path(self)
+    }
+    fn set_level(&mut self, level: u32) {
+        ParquetSink::set_level(self, level)
     }
 }

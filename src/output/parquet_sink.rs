@@ -242,7 +242,7 @@ fn schema_and_properties(
             env!("CARGO_PKG_VERSION")
         ));
     for (k, (name, kind)) in cols.iter().enumerate() {
-        let metric = k >= cols.len() - METRIC_COLUMNS.len();
+        let metric = METRIC_COLUMNS.iter().any(|c| c.0 == name);
         let (physical, logical, repetition) = match kind {
             Kind::Int => (PhysicalType::INT64, None, Repetition::REQUIRED),
             Kind::Real => (PhysicalType::DOUBLE, None, Repetition::REQUIRED),
@@ -279,6 +279,8 @@ fn schema_and_properties(
 /// Streams rows into `<out>.parts/` and makes `<out>` at [`ParquetSink::finish`].
 pub struct ParquetSink {
     path: PathBuf,
+    /// `run --refine`: the level of the rows being written (the last column).
+    level: Option<u32>,
     parts: PathBuf,
     kinds: Vec<Kind>,
     schema: TypePtr,
@@ -311,12 +313,28 @@ pub fn parts_dir(out: &Path) -> PathBuf {
 impl ParquetSink {
     /// Start a file at `path` (its parts folder emptied) with these swept columns.
     pub fn create(path: &Path, swept: &[String], group_rows: u64) -> Result<ParquetSink> {
+        ParquetSink::create_with(path, swept, group_rows, false)
+    }
+
+    /// [`Self::create`] with the level column (INT64) last when `levelled` (`run --refine`).
+    pub fn create_with(
+        path: &Path,
+        swept: &[String],
+        group_rows: u64,
+        levelled: bool,
+    ) -> Result<ParquetSink> {
         let parts = parts_dir(path);
         if parts.exists() {
             std::fs::remove_dir_all(&parts).map_err(io_error(&parts))?;
         }
         std::fs::create_dir_all(&parts).map_err(io_error(&parts))?;
-        ParquetSink::over(path, columns(swept), group_rows, 0)
+        let mut cols = columns(swept);
+        if levelled {
+            cols.push((crate::metrics::LEVEL_COLUMN.0.to_string(), Kind::Int));
+        }
+        let mut sink = ParquetSink::over(path, cols, group_rows, 0)?;
+        sink.level = levelled.then_some(0);
+        Ok(sink)
     }
 
     /// Continue the file at `path` from its record: `rows` committed, `bytes` of them in the
@@ -411,6 +429,7 @@ impl ParquetSink {
         let kinds: Vec<Kind> = cols.iter().map(|c| c.1).collect();
         Ok(ParquetSink {
             path: path.to_path_buf(),
+            level: None,
             parts: parts_dir(path),
             buffer: kinds.iter().map(|&k| Values::new(k)).collect(),
             kinds,
@@ -459,7 +478,7 @@ impl ParquetSink {
                 v.push(x);
             }
         }
-        for (col, cell) in cols.zip(m.cells()) {
+        for (col, cell) in (&mut cols).take(METRIC_COLUMNS.len()).zip(m.cells()) {
             match (col, cell) {
                 (Values::Real(v), Cell::Real(x)) => v.push(match precision {
                     Precision::F64 => x,
@@ -471,12 +490,22 @@ impl ParquetSink {
                 _ => unreachable!("the metrics' cells in METRIC_COLUMNS order"),
             }
         }
+        if let (Some(level), Some(Values::Int(v))) = (self.level, cols.next()) {
+            v.push(i64::from(level));
+        }
         self.buffered += 1;
         self.rows += 1;
         if self.buffered == self.group_rows {
             self.seal_group()?;
         }
         Ok(())
+    }
+
+    /// The level of the rows written from now on, in a file made with the level column.
+    pub fn set_level(&mut self, level: u32) {
+        if self.level.is_some() {
+            self.level = Some(level);
+        }
     }
 
     /// Append whole columns of `n` rows (a shard's row group, in this file's column order and

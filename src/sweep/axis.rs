@@ -16,6 +16,19 @@ pub const MAX_AXIS_LEN: usize = 1 << 24;
 pub struct Axis {
     /// Each key with its values; all columns have the same length.
     pub columns: Vec<(&'static ScalarKey, Vec<f64>)>,
+    /// Per column: how its values were given (where `run --refine` puts points between them).
+    pub spacing: Vec<Spacing>,
+}
+
+/// How a column's values were given: the grid 2^L times finer follows it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Spacing {
+    /// A list: the finer grid's values between two are evenly spaced.
+    Values,
+    /// `linspace = [start, end, count]`.
+    Lin(f64, f64, usize),
+    /// `logspace = [start, end, count]`.
+    Log(f64, f64, usize),
 }
 
 impl Axis {
@@ -27,6 +40,23 @@ impl Axis {
     /// True for an axis without points (never the case for a loaded sweep).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// Column `col`'s value at position `q` of the axis 2^`levels` times finer (`run
+    /// --refine`): a linspace's or logspace's value of that finer count, so that a refined
+    /// point is the very point of a uniform sweep that much finer; a list's evenly between.
+    pub fn fine_value(&self, col: usize, q: u64, levels: u32) -> f64 {
+        let v = &self.columns[col].1;
+        let (j, r) = ((q >> levels) as usize, q & ((1 << levels) - 1));
+        if r == 0 {
+            return v[j];
+        }
+        let fine = |n: usize| ((n - 1) << levels) + 1;
+        match self.spacing[col] {
+            Spacing::Lin(a, b, n) => linspace_at(a, b, fine(n), q as usize),
+            Spacing::Log(a, b, n) => logspace_at(a, b, fine(n), q as usize),
+            Spacing::Values => v[j] + (v[j + 1] - v[j]) * (r as f64 / (1u64 << levels) as f64),
+        }
     }
 
     /// The dotted keys of the columns, in file order.
@@ -55,22 +85,29 @@ pub fn linspace(start: f64, end: f64, count: usize) -> Vec<f64> {
         0 => Vec::new(),
         1 => vec![start],
         _ => {
-            let last = count - 1;
-            let exact = ExactLin::new(start, end, last);
+            let exact = ExactLin::new(start, end, count - 1);
             (0..count)
-                .map(|i| {
-                    if i == 0 {
-                        start
-                    } else if i == last {
-                        end
-                    } else if let Some(v) = exact.as_ref().and_then(|e| e.value(i)) {
-                        v
-                    } else {
-                        (start * (last - i) as f64 + end * i as f64) / last as f64
-                    }
-                })
+                .map(|i| lin_value(start, end, count - 1, exact.as_ref(), i))
                 .collect()
         }
+    }
+}
+
+/// Value `i` of [`linspace`]`(start, end, count)` alone (`count >= 2`).
+pub fn linspace_at(start: f64, end: f64, count: usize, i: usize) -> f64 {
+    let exact = ExactLin::new(start, end, count - 1);
+    lin_value(start, end, count - 1, exact.as_ref(), i)
+}
+
+fn lin_value(start: f64, end: f64, last: usize, exact: Option<&ExactLin>, i: usize) -> f64 {
+    if i == 0 {
+        start
+    } else if i == last {
+        end
+    } else if let Some(v) = exact.and_then(|e| e.value(i)) {
+        v
+    } else {
+        (start * (last - i) as f64 + end * i as f64) / last as f64
     }
 }
 
@@ -135,20 +172,23 @@ fn decimal(x: f64) -> Option<(i128, i32)> {
 /// within 4 ulps of a decimal of at most 12 significant digits is that decimal (the rounding
 /// of log10 and pow is no more), so 1e-4..1e-2 gives 1e-3 and 2..8 gives 4 exactly.
 pub fn logspace(start: f64, end: f64, count: usize) -> Vec<f64> {
+    (0..count)
+        .map(|i| logspace_at(start, end, count, i))
+        .collect()
+}
+
+/// Value `i` of [`logspace`]`(start, end, count)` alone.
+pub fn logspace_at(start: f64, end: f64, count: usize, i: usize) -> f64 {
     let (ea, eb) = (start.log10(), end.log10());
     let last = count.saturating_sub(1);
-    (0..count)
-        .map(|i| {
-            if i == 0 {
-                start
-            } else if i == last {
-                end
-            } else {
-                let e = (ea * (last - i) as f64 + eb * i as f64) / last as f64;
-                snap_decimal(10f64.powf(e))
-            }
-        })
-        .collect()
+    if i == 0 {
+        start
+    } else if i == last {
+        end
+    } else {
+        let e = (ea * (last - i) as f64 + eb * i as f64) / last as f64;
+        snap_decimal(10f64.powf(e))
+    }
 }
 
 /// `v`, or the decimal of at most 12 significant digits within 4 ulps of it.
@@ -280,7 +320,13 @@ pub(crate) fn build(raw: &[AxisFile], initials: usize) -> Result<(Vec<Axis>, u64
     let mut axes = Vec::with_capacity(specs.len());
     for (i, cols) in specs.into_iter().enumerate() {
         let mut columns = Vec::with_capacity(cols.len());
+        let mut spacing = Vec::with_capacity(cols.len());
         for c in cols {
+            spacing.push(match c.gen {
+                Gen::Values(_) => Spacing::Values,
+                Gen::Lin(a, b, n) => Spacing::Lin(a, b, n),
+                Gen::Log(a, b, n) => Spacing::Log(a, b, n),
+            });
             let values = c.gen.expand();
             if is_integer_key(c.key.key) {
                 if let Some(v) = values.iter().find(|v| v.fract() != 0.0) {
@@ -294,7 +340,7 @@ pub(crate) fn build(raw: &[AxisFile], initials: usize) -> Result<(Vec<Axis>, u64
             }
             columns.push((c.key, values));
         }
-        axes.push(Axis { columns });
+        axes.push(Axis { columns, spacing });
     }
     Ok((axes, count))
 }

@@ -362,6 +362,35 @@ impl Sweep {
             })
     }
 
+    /// The instance at swept values off the grid (`run --refine`'s points between grid
+    /// points): the sections with every axis column set from `values` ([`Self::columns`]
+    /// order, one initial state); `instance` numbers it in errors.
+    pub fn instance_at(&self, values: &[f64], instance: u64) -> Result<(Instance, Timing)> {
+        let mut p = self.base.clone();
+        let keys = self
+            .axes
+            .iter()
+            .flat_map(|a| a.columns.iter().map(|(k, _)| *k));
+        for (key, &v) in keys.zip(values) {
+            (key.set)(&mut p, v);
+        }
+        let point = self
+            .columns()
+            .iter()
+            .zip(values)
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect::<Vec<_>>()
+            .join(" ");
+        Instance::from_params(&p)
+            .and_then(|inst| self.run.timing_detail(&inst).map(|(t, _)| (inst, t)))
+            .map_err(|problem: ParamError| Error::Instance {
+                path: self.path.clone(),
+                instance,
+                point,
+                problem: Box::new(problem),
+            })
+    }
+
     /// The walk of grid point `index` under `[ramp]`: each value's instance and timing, in
     /// the order visited; refused when a value changes the state's layout.
     ///
