@@ -767,7 +767,9 @@ impl LevelRun<'_> {
             let len = points.len() as u64;
             if next + len > self.opts.max_instances {
                 return Err(Error::Usage(format!(
-                    "{}: --refine: level {level} brings the run to {} instances, above the                      limit of {} (--max-instances): raise it, or give fewer levels or a larger                      --refine-tol",
+                    "{}: --refine: level {level} brings the run to {} instances, above the \
+                     limit of {} (--max-instances): raise it, or give fewer levels or a larger \
+                     --refine-tol",
                     sw.path.display(),
                     human::grouped(next + len),
                     human::grouped(self.opts.max_instances)

@@ -2,12 +2,14 @@
 //! signal, kill -9 and resume to the same bytes, `--force` that keeps the old results when
 //! the new run fails, shards and their merge, a full disk, and a grid too large to run.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use rand::{Rng, SeedableRng};
 use vibrosweep::output::RunMeta;
+use vibrosweep::results::Table;
 
 use crate::common::{bin, run_in, stderr, temp_with, SMALL};
 
@@ -792,4 +794,200 @@ fn a_forced_parquet_run_failing_at_its_join_keeps_the_old_file_and_resumes_to_it
     ] {
         assert!(!d.join(gone).exists(), "{gone}");
     }
+}
+
+/// sweeps/default.toml's grid (46 x 60) with a third of its cycles and a quarter of its steps
+/// (a quick map of the same boundaries), without its figures; `counts` replaces the axes'
+/// counts (46, 60) to make the uniform grid finer.
+fn quick_default(counts: (u64, u64)) -> String {
+    let text = std::fs::read_to_string(crate::common::root().join("sweeps/default.toml")).unwrap();
+    let text = &text[..text.find("# The figures").expect("default.toml's figures")];
+    text.replace("settle_cycles = 30", "settle_cycles = 10")
+        .replace("measure_cycles = 30", "measure_cycles = 10")
+        .replace("steps_per_cycle = 400", "steps_per_cycle = 100")
+        .replace("100.0, 46]", &format!("100.0, {}]", counts.0))
+        .replace("3.0e-3, 60]", &format!("3.0e-3, {}]", counts.1))
+        .replace("output = \"results/default.csv\"\n", "")
+}
+
+/// The CSV's lines after the header.
+fn csv_lines(path: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines().skip(1).map(str::to_string).collect()
+}
+
+#[test]
+fn a_refined_default_map_is_the_uniform_grid_4x_finer_at_fewer_instances() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("q.toml"), quick_default((46, 60))).unwrap();
+    std::fs::write(d.join("fine.toml"), quick_default((45 * 4 + 1, 59 * 4 + 1))).unwrap();
+    let o = run_in(d, &["run", "q.toml", "--refine", "2", "--out", "r.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run_in(d, &["run", "fine.toml", "--out", "u.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let refined = csv_lines(&d.join("r.csv"));
+    let uniform = Table::load(&d.join("u.csv")).unwrap();
+    // Measured: 32,568 instances refined (2,760 + 6,660 + 23,148) against 42,897: the
+    // speckled multistable region (hop, aperiodic, unsettled mixed) is split throughout.
+    let m = record(&d.join("r.csv"));
+    let r = m.refine.as_ref().expect("a [refine] record");
+    assert_eq!(r.uniform_instances, 42_897);
+    assert_eq!(
+        r.instances_per_level.iter().sum::<u64>(),
+        refined.len() as u64
+    );
+    assert_eq!(m.completed, refined.len() as u64);
+    assert!(
+        refined.len() as f64 <= 0.8 * 42_897.0,
+        "{} instances refined",
+        refined.len()
+    );
+    // A refined point is the uniform grid's very instance: the same row, but its number.
+    let key = |cells: &[String]| (cells[1].clone(), cells[2].clone());
+    let by_point: HashMap<_, _> = uniform
+        .rows
+        .iter()
+        .map(|r| (key(r), r[3..].to_vec()))
+        .collect();
+    for line in &refined {
+        let cells: Vec<String> = line.split(',').map(str::to_string).collect();
+        let metrics = &cells[3..cells.len() - 1];
+        assert_eq!(by_point[&key(&cells)], metrics, "row {line}");
+    }
+    // Rasterised on the fine grid, its regime map is the uniform one's but at the nodes of
+    // cells left whole whose corners agree and whose inside does not (measured: 593 nodes, 1.4 %).
+    let raster = Table::load(&d.join("r.csv")).unwrap();
+    assert_eq!(raster.rows.len(), 42_897);
+    assert_eq!(raster.axes[0].values, uniform.axes[0].values);
+    assert_eq!(raster.axes[1].values, uniform.axes[1].values);
+    let regime = uniform.column("regime").unwrap();
+    let differ = raster
+        .rows
+        .iter()
+        .filter(|r| by_point[&key(r)][regime - 3] != r[regime])
+        .count();
+    assert!(
+        differ as f64 / raster.rows.len() as f64 <= 0.02,
+        "{differ} of {} nodes differ in regime",
+        raster.rows.len()
+    );
+}
+
+#[test]
+fn a_refined_run_keeps_the_base_rows_reruns_to_its_bytes_and_writes_parquet_alike() {
+    let (dir, _) = temp_with("many.toml", MANY);
+    let d = dir.path();
+    let refine = ["--refine", "1", "--batch", "100"];
+    for out in ["a.csv", "b.csv"] {
+        let o = run_in(
+            d,
+            &[&["run", "many.toml", "--out", out][..], &refine].concat(),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let o = run_in(d, &["run", "many.toml", "--out", "plain.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let a = std::fs::read(d.join("a.csv")).unwrap();
+    assert!(
+        a == std::fs::read(d.join("b.csv")).unwrap(),
+        "a rerun differs"
+    );
+    // The base rows are the unrefined run's, numbered alike, with level 0 last.
+    let plain = csv_lines(&d.join("plain.csv"));
+    let refined = csv_lines(&d.join("a.csv"));
+    assert!(refined.len() > plain.len(), "nothing refined");
+    for (p, r) in plain.iter().zip(&refined) {
+        assert_eq!(&format!("{p},0"), r);
+    }
+    for (k, r) in refined[plain.len()..].iter().enumerate() {
+        assert!(r.starts_with(&format!("{},", plain.len() + k)), "{r}");
+        assert!(r.ends_with(",1"), "{r}");
+    }
+    let m = record(&d.join("a.csv"));
+    let r = m.refine.expect("a [refine] record");
+    assert_eq!((r.levels, r.uniform_instances), (1, 59 * 79));
+    assert_eq!(r.instances_per_level[0], 1200);
+    assert_eq!(
+        r.instances_per_level.iter().sum::<u64>(),
+        refined.len() as u64
+    );
+    // Parquet: the same rows, the level an INT64 column.
+    let o = run_in(
+        d,
+        &parquet_args(
+            "many.toml",
+            "a.parquet",
+            &["--refine", "1", "--batch", "100"],
+        ),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = parquet_rows(&d.join("a.parquet"));
+    assert_eq!(rows.len(), refined.len());
+    for (pq, line) in rows.iter().zip(&refined) {
+        let (name, level) = pq.last().unwrap();
+        assert_eq!(name, "level");
+        assert!(
+            matches!(level, parquet::record::Field::Long(_)),
+            "{level:?}"
+        );
+        for ((_, f), cell) in pq.iter().zip(line.split(',')) {
+            assert!(same_cell(cell, f), "{cell} vs {f:?}");
+        }
+    }
+    let (t_csv, t_pq) = (
+        Table::load(&d.join("a.csv")).unwrap(),
+        Table::load(&d.join("a.parquet")).unwrap(),
+    );
+    assert_eq!(t_csv.rows, t_pq.rows);
+}
+
+#[test]
+fn refine_refuses_what_it_does_not_take_in_one_line() {
+    let (dir, _) = temp_with("many.toml", MANY);
+    let d = dir.path();
+    let root = crate::common::root();
+    let afr = root.join("sweeps/afr.toml");
+    std::fs::write(d.join("point.toml"), MANY.split("[[axis]]").next().unwrap()).unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["many.toml", "--refine", "0"], "must be 1 to 8"),
+        (vec!["many.toml", "--refine", "9"], "must be 1 to 8"),
+        (
+            vec!["many.toml", "--refine", "1", "--shard", "0/2"],
+            "--shard",
+        ),
+        (
+            vec!["many.toml", "--refine", "1", "--resume"],
+            "not resumed",
+        ),
+        (
+            vec!["many.toml", "--refine", "1", "--refine-tol=-1"],
+            "--refine-tol -1",
+        ),
+        (vec![afr.to_str().unwrap(), "--refine", "1"], "[ramp]"),
+        (vec!["point.toml", "--refine", "1"], "no axis"),
+    ];
+    for (args, needle) in cases {
+        let o = run_in(d, &[&["run"][..], &args, &["--out", "x.csv"]].concat());
+        refused(&o, needle);
+    }
+    // The refined instances count against --max-instances: level 1 would pass 1,300.
+    let o = run_in(
+        d,
+        &[
+            "run",
+            "many.toml",
+            "--refine",
+            "1",
+            "--max-instances",
+            "1300",
+            "--out",
+            "y.csv",
+        ],
+    );
+    failed_with(&o, "above the limit of 1,300");
+    assert_eq!(record(&d.join("y.csv")).status, "failed");
+    // A refined run is not resumed.
+    let o = run_in(d, &["run", "many.toml", "--resume", "--out", "y.csv"]);
+    refused(&o, "refined");
 }
