@@ -985,3 +985,55 @@ fn parquet_results_draw_the_figures_and_regions_of_the_csv() {
     let pq = Table::load(&dir.path().join("r.parquet")).unwrap();
     assert_eq!((csv.columns, csv.axes), (pq.columns, pq.axes));
 }
+
+#[test]
+fn plot_and_regions_read_a_refined_run_on_its_finest_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let sweep = crate::common::root().join("sweeps/kinematic.toml");
+    let o = run_in(
+        d,
+        &[
+            "run",
+            sweep.to_str().unwrap(),
+            "--out",
+            "k.csv",
+            "--refine",
+            "2",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run_in(d, &["run", sweep.to_str().unwrap(), "--out", "base.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (fine, base) = (
+        Table::load(&d.join("k.csv")).unwrap(),
+        Table::load(&d.join("base.csv")).unwrap(),
+    );
+    // Every node of the grid 4 times finer, each once.
+    let nodes: usize = base.axes.iter().map(|a| (a.len() - 1) * 4 + 1).product();
+    assert_eq!(fine.rows.len(), nodes);
+    for (f, b) in fine.axes.iter().zip(&base.axes) {
+        assert_eq!(f.len(), (b.len() - 1) * 4 + 1, "{}", f.key);
+    }
+    let o = run_in(
+        d,
+        &["plot", "k.csv", "--metric", "regime", "--out", "k.png"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (w, h) = png_size(&d.join("k.png"));
+    assert!(w > 100 && h > 100, "{w} x {h}");
+    let o = run_in(d, &["regions", "k.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The regions' boxes end between the base grid's values: sharper than its own.
+    let all = regions::parse_criteria(None).unwrap();
+    let r = regions::find(&fine, &all);
+    assert!(!r.regions.is_empty());
+    let off_base = |k: usize, v: f64| base.axes[k].position(v).is_none();
+    let between = r
+        .regions
+        .iter()
+        .flat_map(|g| g.lo.iter().zip(&g.hi).enumerate())
+        .filter(|&(k, (&lo, &hi))| off_base(k, lo) || off_base(k, hi))
+        .count();
+    assert!(between > 0, "every box edge is on the base grid");
+}
