@@ -226,7 +226,8 @@ fn metrics_command_lists_every_column_with_its_unit() {
 fn readme_documents_every_metric_and_bundled_sweep() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
-    for (name, unit, _) in vibrosweep::metrics::METRIC_COLUMNS {
+    let level = vibrosweep::metrics::LEVEL_COLUMN;
+    for (name, unit, _) in vibrosweep::metrics::METRIC_COLUMNS.iter().chain([&level]) {
         let row = format!("| `{name}` | {unit} |");
         assert!(readme.contains(&row), "README lacks the metric row {row}");
     }
