@@ -688,9 +688,13 @@ fn run_study(opts: &study::RunOptions, sweep: &Path) -> anyhow::Result<ExitCode>
     }
     match result {
         Ok(done) if done.report.interrupted => {
+            let next = if opts.refine.is_some() {
+                "a refined run is not resumed: run it again with --force"
+            } else {
+                "the same command with --resume continues"
+            };
             eprintln!(
-                "vibrosweep: interrupted: {} of {} rows committed in {}; the same command with \
-                 --resume continues",
+                "vibrosweep: interrupted: {} of {} rows committed in {}; {next}",
                 human::grouped(done.rows),
                 human::grouped(done.of),
                 done.out.display()
