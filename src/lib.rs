@@ -14,6 +14,7 @@ pub mod model;
 pub mod output;
 pub mod plot;
 pub mod profile;
+pub mod refine;
 pub mod regions;
 pub mod report;
 pub mod results;

@@ -9,11 +9,13 @@ use std::path::{Path, PathBuf};
 
 use crate::backend::Precision;
 use crate::error::{Error, Result};
-use crate::metrics::{Cell, Metrics, METRIC_COLUMNS};
+use crate::metrics::{Cell, Metrics, LEVEL_COLUMN, METRIC_COLUMNS};
 
-/// Writes `instance`, the swept columns, then every metric.
+/// Writes `instance`, the swept columns, then every metric (and `level`, refined).
 pub struct CsvSink {
     path: PathBuf,
+    /// `run --refine`: the level of the rows being written ([`LEVEL_COLUMN`]).
+    level: Option<u32>,
     writer: BufWriter<File>,
     line: Vec<u8>,
     /// Per task of [`Self::write_rows`]: the text of its rows.
@@ -322,7 +324,15 @@ fn put_shortest(out: &mut Vec<u8>, text: &[u8]) {
 /// One row's line: `instance`, the swept values, the metric cells, comma-separated and ended
 /// by a newline. No field needs quoting: numbers, and categories of the model's own words
 /// (checked in debug builds), so the line is what the `csv` crate would write.
-fn put_row(line: &mut Vec<u8>, instance: u64, swept: &[f64], m: &Metrics, precision: Precision) {
+/// `level`: `run --refine`'s last column.
+fn put_row(
+    line: &mut Vec<u8>,
+    instance: u64,
+    swept: &[f64],
+    m: &Metrics,
+    precision: Precision,
+    level: Option<u32>,
+) {
     line.extend_from_slice(itoa::Buffer::new().format(instance).as_bytes());
     for v in swept {
         line.push(b',');
@@ -336,6 +346,10 @@ fn put_row(line: &mut Vec<u8>, instance: u64, swept: &[f64], m: &Metrics, precis
         );
         put_cell(line, &c, precision);
     }
+    if let Some(level) = level {
+        line.push(b',');
+        line.extend_from_slice(itoa::Buffer::new().format(level).as_bytes());
+    }
     line.push(b'\n');
 }
 
@@ -346,6 +360,11 @@ impl CsvSink {
     /// Create the file and write the header: `instance`, the swept columns, the metrics
     /// (through the `csv` crate, which quotes a name where it must).
     pub fn create(path: &Path, swept: &[String]) -> Result<CsvSink> {
+        CsvSink::create_with(path, swept, false)
+    }
+
+    /// [`Self::create`] with the [`LEVEL_COLUMN`] last when `levelled` (`run --refine`).
+    pub fn create_with(path: &Path, swept: &[String], levelled: bool) -> Result<CsvSink> {
         let file = File::create(path).map_err(|cause| Error::Output {
             path: path.to_path_buf(),
             cause,
@@ -354,6 +373,10 @@ impl CsvSink {
         let mut header = vec!["instance".to_string()];
         header.extend(swept.iter().cloned());
         header.extend(METRIC_COLUMNS.iter().map(|c| c.0.to_string()));
+        if levelled {
+            header.push(LEVEL_COLUMN.0.to_string());
+            sink.level = Some(0);
+        }
         let mut w = csv::Writer::from_writer(Vec::new());
         w.write_record(&header)
             .map_err(|cause| csv_error(path, cause))?;
@@ -394,6 +417,7 @@ impl CsvSink {
     fn over(path: &Path, file: File, rows: u64) -> CsvSink {
         CsvSink {
             path: path.to_path_buf(),
+            level: None,
             writer: BufWriter::with_capacity(1 << 16, file),
             line: Vec::with_capacity(1024),
             texts: Vec::new(),
@@ -420,7 +444,7 @@ impl CsvSink {
     ) -> Result<()> {
         let mut line = std::mem::take(&mut self.line);
         line.clear();
-        put_row(&mut line, instance, swept, m, precision);
+        put_row(&mut line, instance, swept, m, precision, self.level);
         let written = self.put(&line);
         self.line = line;
         written?;
@@ -428,14 +452,14 @@ impl CsvSink {
         Ok(())
     }
 
-    /// Append the rows of instances `first`, `first + 1`, ...: the same bytes as
-    /// [`Self::write`] row by row, formatted on every core (a short run's rows cost the host
-    /// more than its kernel); `swept` gives an instance's swept values.
+    /// Append the rows of instances `first`, `first + 1`, ... (`swept`: each one's swept
+    /// values): the same bytes as [`Self::write`] row by row, formatted on every core (a short
+    /// run's rows cost the host more than its kernel).
     pub fn write_rows(
         &mut self,
         first: u64,
         rows: &[Metrics],
-        swept: &(dyn Fn(u64) -> Vec<f64> + Sync),
+        swept: &[Vec<f64>],
         precision: Precision,
     ) -> Result<()> {
         use rayon::prelude::*;
@@ -444,6 +468,7 @@ impl CsvSink {
         let tasks = rows.len().div_ceil(ROWS_PER_TASK);
         let mut texts = std::mem::take(&mut self.texts);
         texts.resize_with(texts.len().max(tasks), Vec::new);
+        let level = self.level;
         texts[..tasks]
             .par_iter_mut()
             .zip(rows.par_chunks(ROWS_PER_TASK))
@@ -451,8 +476,8 @@ impl CsvSink {
             .for_each(|(t, (text, chunk))| {
                 text.clear();
                 for (k, m) in chunk.iter().enumerate() {
-                    let i = first + (t * ROWS_PER_TASK + k) as u64;
-                    put_row(text, i, &swept(i), m, precision);
+                    let j = t * ROWS_PER_TASK + k;
+                    put_row(text, first + j as u64, &swept[j], m, precision, level);
                 }
             });
         let written = texts[..tasks].iter().try_for_each(|t| self.put(t));
@@ -460,6 +485,13 @@ impl CsvSink {
         written?;
         self.rows += rows.len() as u64;
         Ok(())
+    }
+
+    /// The level of the rows written from now on, in a file made with the level column.
+    pub fn set_level(&mut self, level: u32) {
+        if self.level.is_some() {
+            self.level = Some(level);
+        }
     }
 
     /// Push everything written so far to the file.

@@ -57,17 +57,17 @@ pub trait RowSink {
         precision: Precision,
     ) -> Result<()>;
     /// Append the rows of instances `first`, `first + 1`, ... as [`Self::write`] would, one
-    /// by one; `swept` gives an instance's swept values.
+    /// by one; `swept`: each one's swept values.
     fn write_rows(
         &mut self,
         first: u64,
         rows: &[Metrics],
-        swept: &(dyn Fn(u64) -> Vec<f64> + Sync),
+        swept: &[Vec<f64>],
         precision: Precision,
     ) -> Result<()> {
         for (k, m) in rows.iter().enumerate() {
             let i = first + k as u64;
-            self.write(i, &swept(i), m, precision)?;
+            self.write(i, &swept[k], m, precision)?;
         }
         Ok(())
     }
@@ -83,6 +83,9 @@ pub trait RowSink {
     fn rows(&self) -> u64;
     /// The results file.
     fn path(&self) -> &Path;
+    /// `run --refine`: the level of the rows written from now on (a file made with the
+    /// level column; otherwise nothing).
+    fn set_level(&mut self, level: u32);
 }
 
 impl RowSink for CsvSink {
@@ -93,7 +96,7 @@ impl RowSink for CsvSink {
         &mut self,
         first: u64,
         rows: &[Metrics],
-        swept: &(dyn Fn(u64) -> Vec<f64> + Sync),
+        swept: &[Vec<f64>],
         p: Precision,
     ) -> Result<()> {
         CsvSink::write_rows(self, first, rows, swept, p)
@@ -115,6 +118,9 @@ impl RowSink for CsvSink {
     }
     fn path(&self) -> &Path {
         CsvSink::path(self)
+    }
+    fn set_level(&mut self, level: u32) {
+        CsvSink::set_level(self, level)
     }
 }
 
@@ -139,5 +145,8 @@ impl RowSink for ParquetSink {
     }
     fn path(&self) -> &Path {
         ParquetSink::path(self)
+    }
+    fn set_level(&mut self, level: u32) {
+        ParquetSink::set_level(self, level)
     }
 }
