@@ -159,6 +159,11 @@ macro_rules! metrics {
                 vec![ $( ToCell::cell(&self.$name), )* ]
             }
 
+            /// Each cell in [`METRIC_COLUMNS`] order to `f` (a sink's row: no allocation).
+            pub fn each_cell(&self, mut f: impl FnMut(Cell)) {
+                $( f(ToCell::cell(&self.$name)); )*
+            }
+
             /// Set column `k` (in [`METRIC_COLUMNS`] order) from a cell of its own kind (a
             /// category by its CSV spelling); false when the kind or the spelling does not fit.
             pub fn set_cell(&mut self, k: usize, c: Cell) -> bool {

@@ -338,14 +338,14 @@ fn put_row(
         line.push(b',');
         put_real(line, *v);
     }
-    for c in m.cells() {
+    m.each_cell(|c| {
         line.push(b',');
         debug_assert!(
             !matches!(c, Cell::Text(Some(s)) if s.contains([',', '"', '\r', '\n'])),
             "a category that needs quoting"
         );
         put_cell(line, &c, precision);
-    }
+    });
     if let Some(level) = level {
         line.push(b',');
         line.extend_from_slice(itoa::Buffer::new().format(level).as_bytes());
