@@ -172,7 +172,7 @@ pub fn run_points(
     backend: &mut dyn Backend,
     sink: &mut dyn RowSink,
     plan: &Plan,
-    point: &dyn Fn(u64) -> Result<Point>,
+    point: &(dyn Fn(u64) -> Result<Point> + Sync),
     mut after_batch: impl FnMut(&mut dyn RowSink, u64) -> Result<Flow>,
     mut on_event: impl FnMut(Event),
 ) -> Result<RunReport> {
@@ -226,14 +226,18 @@ pub fn run_points(
         let last = first.saturating_add(batch_len).min(total);
         batch.clear();
         swept.clear();
-        profile::time(Stage::Decode, || {
-            (first..last).try_for_each(|i| {
-                let (inst, values) = point(i)?;
-                batch.push(inst);
-                swept.push(values);
-                Ok::<_, crate::error::Error>(())
-            })
+        // On every core: a short run's grid points cost the host as much as their rows.
+        let points = profile::time(Stage::Decode, || {
+            use rayon::prelude::*;
+            (first..last)
+                .into_par_iter()
+                .map(point)
+                .collect::<Result<Vec<Point>>>()
         })?;
+        for (inst, values) in points {
+            batch.push(inst);
+            swept.push(values);
+        }
         let t_setup = Instant::now();
         backend.prepare(&batch, &mut |e| on_event(Event::Setup(e)))?;
         report.setup += t_setup.elapsed();
