@@ -609,3 +609,30 @@ fn check_refuses_an_empty_sample() {
     assert!(err.contains("--sample 0"), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
 }
+
+/// `VIBROSWEEP_PROFILE=1` adds one line of stage times to a run's summary (the stages the
+/// backend went through, each in seconds and per instance), and changes no row.
+#[test]
+fn a_profiled_run_says_where_its_time_went_and_writes_the_same_rows() {
+    let (dir, _) = temp_with("small.toml", SMALL);
+    let plain = run_in(dir.path(), &["run", "small.toml", "--out", "plain.csv"]);
+    assert!(plain.status.success(), "{}", stderr(&plain));
+    assert!(!stderr(&plain).contains("profile"), "{}", stderr(&plain));
+    let profiled = bin()
+        .current_dir(dir.path())
+        .env("VIBROSWEEP_PROFILE", "1")
+        .args(["run", "small.toml", "--out", "profiled.csv"])
+        .output()
+        .unwrap();
+    let e = stderr(&profiled);
+    assert!(profiled.status.success(), "{e}");
+    let line = e
+        .lines()
+        .find(|l| l.starts_with("vibrosweep: profile (wall, us per instance): "))
+        .unwrap_or_else(|| panic!("no profile line in: {e}"));
+    for stage in ["decode grid ", "rows ", "commit "] {
+        assert!(line.contains(stage), "{stage:?} not in {line}");
+    }
+    let read = |f: &str| std::fs::read(dir.path().join(f)).unwrap();
+    assert_eq!(read("plain.csv"), read("profiled.csv"));
+}
