@@ -12,7 +12,7 @@ use std::time::Instant;
 pub enum Stage {
     /// Grid points decoded into instances.
     Decode,
-    /// Parameters and initial states packed for the GPU's lanes.
+    /// Parameters and initial states packed for the GPU's lanes and uploaded.
     Pack,
     /// Lanes ordered by their work.
     Order,

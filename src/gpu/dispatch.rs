@@ -293,8 +293,10 @@ pub(crate) fn run_chunk(
     assert!(n <= b.capacity && states.len() == n);
     let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    queue.write_buffer(&b.params, 0, bytemuck::cast_slice(params));
-    queue.write_buffer(&b.states, 0, bytemuck::cast_slice(states));
+    profile::time(Stage::Pack, || {
+        queue.write_buffer(&b.params, 0, bytemuck::cast_slice(params));
+        queue.write_buffer(&b.states, 0, bytemuck::cast_slice(states));
+    });
     let ring_bytes = 4 * (b.ring_stride * n) as u64;
     let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
         label: Some("sweep.integrate.clear"),

@@ -621,8 +621,8 @@ impl Backend for GpuBackend {
         let mut rows: Vec<Option<Metrics>> = vec![None; batch.len()];
         for idx in groups.values_mut() {
             // Lanes in load-balanced order (rows go back in instance order).
-            let keys: Vec<f64> = idx.iter().map(|&i| lane_key(&batch[i])).collect();
             *idx = profile::time(Stage::Order, || {
+                let keys: Vec<f64> = idx.par_iter().map(|&i| lane_key(&batch[i])).collect();
                 order::lanes(&keys, shaders::WORKGROUP_SIZE as usize)
                     .into_iter()
                     .map(|k| idx[k])
