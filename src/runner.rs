@@ -232,9 +232,11 @@ pub fn run_points(
             (first..last)
                 .into_par_iter()
                 .map(point)
-                .collect::<Result<Vec<Point>>>()
-        })?;
-        for (inst, values) in points {
+                .collect::<Vec<Result<Point>>>()
+        });
+        // The first bad point's error, as a loop in order would give.
+        for p in points {
+            let (inst, values) = p?;
             batch.push(inst);
             swept.push(values);
         }

@@ -713,6 +713,8 @@ fn stream(
         Err(error) => {
             meta.status = meta::FAILED.into();
             meta.error = Some(error.to_string());
+            // Notes since the last commit (commits are paced) belong to the failed record too.
+            meta.warnings.append(&mut warnings.borrow_mut());
             Err(RunFailure {
                 error,
                 // A Parquet run's committed rows are in its parts until it completes.
@@ -773,6 +775,17 @@ impl LevelRun<'_> {
         let mut refinement = Refinement::new(grid, base, tol);
         let mut next = self.first_instance;
         loop {
+            // A stop in the grid's last batch or a level's last one ends the refinement too
+            // (the batch it came in committed).
+            if self
+                .opts
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(Ordering::SeqCst))
+            {
+                report.interrupted = true;
+                break;
+            }
             let points = refinement.next_level();
             if points.is_empty() {
                 break;
